@@ -124,6 +124,63 @@ class PlantParams(NamedTuple):
     torque_limit: jnp.ndarray
 
 
+class RigidParts(NamedTuple):
+    """The named bodies of the detailed model, grouped into the rigid bodies that MJX simulates.
+
+    MuJoCo's ``fusestatic`` merges every jointless (welded) body into its parent, which makes MJX about
+    four times faster here (7 instead of 43 bodies). The part data below let :func:`apply_params`
+    rebuild each fused body's mass, CoM and inertia from scaled parts inside jit.
+
+    Attributes:
+        fused_body: Fused-model body id of each part's rigid body, (P,).
+        mass: Part masses, kg, (P,).
+        pos: Part body origin in its rigid body's frame, m, (P, 3) (scales with stature).
+        ipos: Part CoM offset from its own origin, in the rigid body's frame, m, (P, 3).
+        inertia: Part inertia about its CoM in the rigid body's frame, kg m^2, (P, 3, 3).
+        wearer: 1.0 for wearer segments (scaled by mass and stature), 0.0 for exo links, (P,).
+        segment: Index into :data:`SEGMENTS` for wearer parts (0 for exo parts), (P,).
+        moving: Fused ids of the bodies to rewrite (those carrying a joint).
+        on_joint: Fused ids of moving bodies whose origin sits on a wearer joint above another moving
+            body (their offset in the parent scales with stature; the ankle's place on the floor does not).
+    """
+
+    fused_body: np.ndarray
+    mass: np.ndarray
+    pos: np.ndarray
+    ipos: np.ndarray
+    inertia: np.ndarray
+    wearer: np.ndarray
+    segment: np.ndarray
+    moving: np.ndarray
+    on_joint: np.ndarray
+
+
+def _rigid_parts(detailed: mujoco.MjModel, fused: mujoco.MjModel) -> RigidParts:
+    d = mujoco.MjData(detailed)
+    mujoco.mj_kinematics(detailed, d)
+    rows = []
+    for b in range(1, detailed.nbody):
+        carrier = detailed.body_weldid[b]
+        if carrier == 0 or detailed.body_mass[b] == 0:
+            continue  # welded to the world: no dynamics
+        name = mujoco.mj_id2name(detailed, mujoco.mjtObj.mjOBJ_BODY, b)
+        fused_id = mujoco.mj_name2id(fused, mujoco.mjtObj.mjOBJ_BODY,
+                                     mujoco.mj_id2name(detailed, mujoco.mjtObj.mjOBJ_BODY, carrier))
+        Rc = d.xmat[carrier].reshape(3, 3)
+        to_c = lambda v: Rc.T @ v  # noqa: E731  (world vector -> carrier frame)
+        pos = to_c(d.xpos[b] - d.xpos[carrier])
+        ipos = to_c(d.xipos[b] - d.xpos[b])
+        Ri = Rc.T @ d.ximat[b].reshape(3, 3)
+        inertia = Ri @ np.diag(detailed.body_inertia[b]) @ Ri.T
+        wearer = name.startswith("human_")
+        seg = SEGMENTS.index(name[len("human_"):].rsplit("_", 1)[0]) if wearer else 0
+        rows.append((fused_id, detailed.body_mass[b], pos, ipos, inertia, float(wearer), seg))
+    cols = list(zip(*rows))
+    moving = np.unique(np.array(cols[0]))
+    on_joint = np.array([b for b in moving if fused.body_parentid[b] != 0], dtype=int)
+    return RigidParts(*(np.array(c) for c in cols), moving=moving, on_joint=on_joint)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Plant:
     """A loaded plant: native and MJX models, joint map and the static data :func:`apply_params` needs.
@@ -132,27 +189,25 @@ class Plant:
 
     Attributes:
         name: Model name or path.
-        mj_model: Native MuJoCo model (float64).
-        mjx_model: MJX model with the nominal parameters.
-        joints: The joint map.
-        wearer_bodies: Body ids of wearer segments (empty for ``exo``).
-        wearer_segment: Index into :data:`SEGMENTS` of each wearer body.
-        scaled_pos_bodies: Bodies whose position in their parent scales with the wearer's height.
-        nominal_mass: Wearer body mass (kg) the MJCF was built for; NaN-free 75.0 for ``exo``.
+        mj_model: Native MuJoCo model as written in the MJCF (every named body; float64).
+        sim_model: Native model with welded bodies fused: what MJX simulates (identical dynamics).
+        mjx_model: MJX version of ``sim_model`` with the nominal parameters.
+        joints: The joint map (valid for both native models).
+        parts: Data to rebuild fused bodies from scaled parts.
+        nominal_mass: Wearer body mass (kg) the MJCF was built for.
     """
 
     name: str
     mj_model: mujoco.MjModel
+    sim_model: mujoco.MjModel
     mjx_model: mjx.Model
     joints: JointMap
-    wearer_bodies: np.ndarray
-    wearer_segment: np.ndarray
-    scaled_pos_bodies: np.ndarray
+    parts: RigidParts
     nominal_mass: float = anth.SUBJECT_MASS
 
     @property
     def has_wearer(self) -> bool:
-        return self.wearer_bodies.size > 0
+        return bool(self.parts.wearer.any())
 
     @property
     def dt(self) -> float:
@@ -168,27 +223,19 @@ def load(name: str = "human_exo") -> Plant:
         >>> plant.joints.names[:3]
         ('hip_r', 'knee_r', 'ankle_r')
     """
-    m = mujoco.MjModel.from_xml_path(str(mjcf_path(name)))
-    joints = joint_map(m)
-    body_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or "" for b in range(m.nbody)]
-    wearer, segment = [], []
-    for b, body in enumerate(body_names):
-        if body.startswith("human_"):
-            seg = body[len("human_"):].rsplit("_", 1)[0]
-            wearer.append(b)
-            segment.append(SEGMENTS.index(seg))
-    # Bodies that sit on a wearer joint (carriers and the exo links welded at a joint) move with stature;
-    # bodies fixed to the world (feet) keep their place.
-    scaled = [b for b in range(1, m.nbody) if m.body_parentid[b] != 0] if wearer else []
-    return Plant(
-        name=name,
-        mj_model=m,
-        mjx_model=mjx.put_model(m),
-        joints=joints,
-        wearer_bodies=np.array(wearer, dtype=int),
-        wearer_segment=np.array(segment, dtype=int),
-        scaled_pos_bodies=np.array(scaled, dtype=int),
-    )
+    path = str(mjcf_path(name))
+    detailed = mujoco.MjModel.from_xml_path(path)
+    spec = mujoco.MjSpec.from_file(path)
+    spec.compiler.fusestatic = True
+    fused = spec.compile()
+    joints = joint_map(detailed)
+    if not _same_map(joint_map(fused), joints):
+        raise ValueError("fusing welded bodies changed the joint layout")
+    return Plant(name, detailed, fused, mjx.put_model(fused), joints, _rigid_parts(detailed, fused))
+
+
+def _same_map(a: JointMap, b: JointMap) -> bool:
+    return all(np.array_equal(x, y) for x, y in zip(a[1:], b[1:]))
 
 
 def default_params(plant: Plant) -> PlantParams:
@@ -204,22 +251,43 @@ def default_params(plant: Plant) -> PlantParams:
 
 
 def apply_params(plant: Plant, params: PlantParams) -> mjx.Model:
-    """Return ``plant.mjx_model`` with ``params`` written in (traceable; use inside jit/vmap/grad)."""
-    mx, j = plant.mjx_model, plant.joints
+    """Return ``plant.mjx_model`` with ``params`` written in (traceable; use inside jit/vmap/grad).
+
+    Wearer parts scale their mass by ``body_mass / 75 kg x segment_mass_scale``, their offsets by
+    ``height_scale`` and their inertia by mass x height^2; exo parts keep their own mass and CoM but move
+    with the joints they sit on. Each fused body gets the parts' total mass, CoM and inertia about that
+    CoM. Only the diagonal of the inertia is kept (``body_iquat`` = identity): with every hinge along y,
+    products of inertia produce no torque about any joint axis, so the dynamics are exact (a test compares
+    with the detailed native model).
+    """
+    mx, j, p = plant.mjx_model, plant.joints, plant.parts
     updates = {
         "dof_damping": mx.dof_damping.at[j.qvel].set(params.joint_damping),
         "actuator_ctrlrange": mx.actuator_ctrlrange.at[j.actuator].set(
             jnp.stack([-params.torque_limit, params.torque_limit], axis=-1)
         ),
     }
+    h = jnp.where(p.wearer > 0, params.height_scale, 1.0) if plant.has_wearer else jnp.ones(len(p.mass))
+    mass_scale = jnp.where(p.wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[p.segment],
+                           1.0)
+    hp = params.height_scale if plant.has_wearer else 1.0
+    m = p.mass * mass_scale
+    com = p.pos * hp + p.ipos * h[:, None]
+    inertia = p.inertia * (mass_scale * h**2)[:, None, None]
+    nb = mx.nbody
+    M = jnp.zeros(nb).at[p.fused_body].add(m)
+    C = jnp.zeros((nb, 3)).at[p.fused_body].add(m[:, None] * com) / jnp.maximum(M, 1e-12)[:, None]
+    d = com - C[p.fused_body]
+    parallel = m[:, None, None] * (jnp.sum(d * d, -1)[:, None, None] * jnp.eye(3) - d[:, :, None] * d[:, None, :])
+    I = jnp.zeros((nb, 3, 3)).at[p.fused_body].add(inertia + parallel)
+    mv = p.moving
+    updates["body_mass"] = mx.body_mass.at[mv].set(M[mv])
+    updates["body_ipos"] = mx.body_ipos.at[mv].set(C[mv])
+    updates["body_iquat"] = mx.body_iquat.at[mv].set(jnp.array([1.0, 0.0, 0.0, 0.0]))
+    updates["body_inertia"] = mx.body_inertia.at[mv].set(jnp.diagonal(I[mv], axis1=-2, axis2=-1))
     if plant.has_wearer:
-        wb = plant.wearer_bodies
-        mass_scale = params.body_mass / plant.nominal_mass * params.segment_mass_scale[plant.wearer_segment]
-        h = params.height_scale
-        updates["body_mass"] = mx.body_mass.at[wb].multiply(mass_scale)
-        updates["body_inertia"] = mx.body_inertia.at[wb].multiply((mass_scale * h**2)[:, None])
-        updates["body_ipos"] = mx.body_ipos.at[wb].multiply(h)
-        updates["body_pos"] = mx.body_pos.at[plant.scaled_pos_bodies].multiply(h)
+        # Joint positions (each moving body's origin in its parent) follow the wearer's segment lengths.
+        updates["body_pos"] = mx.body_pos.at[p.on_joint].multiply(params.height_scale)
     return mx.replace(**updates)
 
 

@@ -76,7 +76,7 @@ def test_wearer_segments_are_de_leva(human):
             assert m.body_mass[b] == pytest.approx(expected, rel=1e-9)
             cx, cz = part.com()
             np.testing.assert_allclose(m.body_ipos[b], [cx, 0.0, cz], atol=1e-9)
-    wearer = human.wearer_bodies
+    wearer = [b for b in range(m.nbody) if m.body(b).name.startswith("human_")]
     assert m.body_mass[wearer].sum() == pytest.approx(75.0, abs=1e-9)
     assert m.body_mass.sum() == pytest.approx(75.0 + 3.582, abs=1e-6)  # plant mass: 78.582 kg
     # segment lengths: de Leva scaled to 1.75 m
@@ -96,15 +96,17 @@ def _random_states(plant, n, seed):
 
 
 def test_mjx_forward_matches_native(plant):
+    """The fused MJX model with parameters applied against native MuJoCo on the detailed MJCF."""
     m, j = plant.mj_model, plant.joints
+    mx = apply_params(plant, default_params(plant))
     d = mujoco.MjData(m)
     forward = jax.jit(mjx.forward)
     q, qd, tau = _random_states(plant, 50, seed=0)
-    dx = mjx.make_data(plant.mjx_model)
+    dx = mjx.make_data(mx)
     for i in range(50):
         d.qpos[j.qpos], d.qvel[j.qvel], d.ctrl[j.actuator] = q[i], qd[i], tau[i]
         mujoco.mj_forward(m, d)
-        out = forward(plant.mjx_model, dx.replace(qpos=jnp.asarray(d.qpos), qvel=jnp.asarray(d.qvel),
+        out = forward(mx, dx.replace(qpos=jnp.asarray(d.qpos), qvel=jnp.asarray(d.qvel),
                                                    ctrl=jnp.asarray(d.ctrl)))
         np.testing.assert_allclose(np.asarray(out.qacc), d.qacc, rtol=1e-6, atol=1e-6 * np.abs(d.qacc).max())
 
@@ -155,9 +157,10 @@ def test_flexion_positive_geometry(human):
 
 
 def test_mjx_inverse_matches_native(human):
-    dx = mjx.make_data(human.mjx_model)
+    mx = apply_params(human, default_params(human))
+    dx = mjx.make_data(mx)
     dx = dx.replace(qpos=dx.qpos.at[human.joints.qpos].set(_seated(human)))
-    out = jax.jit(mjx.inverse)(human.mjx_model, mjx.forward(human.mjx_model, dx).replace(qacc=jnp.zeros(6)))
+    out = jax.jit(mjx.inverse)(mx, mjx.forward(mx, dx).replace(qacc=jnp.zeros(6)))
     np.testing.assert_allclose(np.asarray(out.qfrc_inverse)[human.joints.qvel], _holding_torques_native(human),
                                rtol=1e-9)
 
@@ -198,12 +201,26 @@ def test_height_and_segment_scaling(human):
     m = human.mj_model
     k, a = m.joint("knee_r").id, m.joint("ankle_r").id
     assert float(dx.xanchor[k, 2] - dx.xanchor[a, 2]) == pytest.approx(1.1 * 0.4340 * 1.75 / 1.741, rel=1e-9)
-    # total wearer mass unchanged by height; segment scale changes only its segment
-    assert float(mx.body_mass[human.wearer_bodies].sum()) == pytest.approx(75.0)
+    # moving mass (feet and their exo links are welded to the floor) unchanged by height; a segment
+    # scale changes only its segment
+    moving = 75.0 * (1 - 2 * anth.DE_LEVA_MALE["foot"].mass_fraction) + 3.582 - 2 * (0.366 + 0.068)
+    assert float(mx.body_mass.sum()) == pytest.approx(moving, abs=1e-9)
     scale = jnp.ones(len(SEGMENTS)).at[SEGMENTS.index("trunk")].set(2.0)
     mx2 = apply_params(human, params._replace(segment_mass_scale=scale))
     trunk = 75.0 * anth.DE_LEVA_MALE["trunk"].mass_fraction
-    assert float(mx2.body_mass.sum()) == pytest.approx(78.582 + trunk, abs=1e-6)
+    assert float(mx2.body_mass.sum()) == pytest.approx(moving + trunk, abs=1e-6)
+
+
+def test_fused_simulation_model_equals_detailed(plant):
+    """apply_params at nominal values rebuilds the fused bodies MuJoCo's own compiler fuses."""
+    mx = apply_params(plant, default_params(plant))
+    sm = plant.sim_model
+    assert sm.nbody < plant.mj_model.nbody
+    mv = plant.parts.moving
+    np.testing.assert_allclose(np.asarray(mx.body_mass)[mv], sm.body_mass[mv], rtol=1e-12)
+    d = mujoco.MjData(sm)
+    mujoco.mj_kinematics(sm, d)
+    np.testing.assert_allclose(np.asarray(mx.body_ipos)[mv], sm.body_ipos[mv], atol=1e-12)
 
 
 def test_damping_and_torque_limits_are_applied(plant):
