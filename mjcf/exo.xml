@@ -36,7 +36,7 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
           <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.75 0.78 0.82 1"/>
           <body name="exo_hip_joint_connector_r" pos="0 0 0" quat="1 0 0 0">
             <!-- L4 hip joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
-            <joint name="hip_r" axis="-1 0 0"/>
+            <joint name="hip_r" axis="-1 0 0" range="-0.523598776 2.44346095"/>
             <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
             <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
             <body name="exo_thigh_link_r" pos="0 0 0" quat="1 0 0 0">
@@ -45,7 +45,7 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
               <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
               <body name="exo_knee_joint_connector_r" pos="0 0.395 0" quat="1 0 0 0">
                 <!-- L6 knee joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
-                <joint name="knee_r" axis="1 0 0"/>
+                <joint name="knee_r" axis="1 0 0" range="-0.174532925 2.7925268"/>
                 <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
                 <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
                 <body name="exo_shank_link_r" pos="0 0 0" quat="1 0 0 0">
@@ -54,7 +54,7 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
                   <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
                   <body name="exo_ankle_joint_connector_r" pos="0 0.33 0" quat="1 0 0 0">
                     <!-- L8 ankle joint connector: 0.068 kg, CoM (0.003, 0.031, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
-                    <joint name="ankle_r" axis="-1 0 0"/>
+                    <joint name="ankle_r" axis="-1 0 0" range="-0.872664626 0.785398163"/>
                     <inertial pos="0.003 0.031 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
                     <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
                     <body name="exo_foot_r" pos="0 0 0" quat="1 0 0 0">
@@ -79,7 +79,7 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
           <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.75 0.78 0.82 1"/>
           <body name="exo_hip_joint_connector_l" pos="0 0 0" quat="1 0 0 0">
             <!-- L4 hip joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
-            <joint name="hip_l" axis="-1 0 0"/>
+            <joint name="hip_l" axis="-1 0 0" range="-0.523598776 2.44346095"/>
             <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
             <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
             <body name="exo_thigh_link_l" pos="0 0 0" quat="1 0 0 0">
@@ -88,7 +88,7 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
               <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
               <body name="exo_knee_joint_connector_l" pos="0 0.395 0" quat="1 0 0 0">
                 <!-- L6 knee joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
-                <joint name="knee_l" axis="1 0 0"/>
+                <joint name="knee_l" axis="1 0 0" range="-0.174532925 2.7925268"/>
                 <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
                 <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
                 <body name="exo_shank_link_l" pos="0 0 0" quat="1 0 0 0">
@@ -97,7 +97,7 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
                   <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
                   <body name="exo_ankle_joint_connector_l" pos="0 0.33 0" quat="1 0 0 0">
                     <!-- L8 ankle joint connector: 0.068 kg, CoM (0.003, 0.031, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
-                    <joint name="ankle_l" axis="-1 0 0"/>
+                    <joint name="ankle_l" axis="-1 0 0" range="-0.872664626 0.785398163"/>
                     <inertial pos="0.003 0.031 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
                     <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
                     <body name="exo_foot_l" pos="0 0 0" quat="1 0 0 0">

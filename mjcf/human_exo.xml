@@ -45,7 +45,7 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
         <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.75 0.78 0.82 1"/>
       </body>
       <body name="shank_r">
-        <joint name="ankle_r" axis="0 1 0"/>
+        <joint name="ankle_r" axis="0 1 0" range="-0.872664626 0.785398163"/>
         <body name="human_shank_r">
           <!-- de Leva (1996) Table 4 male shank (KJC-LMAL): mass 0.0433 x 75 kg x share 1 = 3.2475 kg; CoM 0.4459 L from KJC, L = 0.4362 m; r_sag/r_trans/r_long = 0.255/0.249/0.103 L -->
           <inertial pos="0 0 0.241722545" mass="3.2475" diaginertia="0.0401871802 0.0383182678 0.00655664429"/>
@@ -62,7 +62,7 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
           <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
         </body>
         <body name="thigh_r" pos="0 0 0.436243538">
-          <joint name="knee_r" axis="0 -1 0"/>
+          <joint name="knee_r" axis="0 -1 0" range="-0.174532925 2.7925268"/>
           <body name="human_thigh_r">
             <!-- de Leva (1996) Table 4 male thigh (HJC-KJC): mass 0.1416 x 75 kg x share 1 = 10.62 kg; CoM 0.4095 L from HJC, L = 0.4244 m; r_sag/r_trans/r_long = 0.329/0.329/0.149 L -->
             <inertial pos="0 0 0.250597889" mass="10.62" diaginertia="0.207029067 0.207029067 0.0424631362"/>
@@ -79,7 +79,7 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
             <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
           </body>
           <body name="pelvis_r" pos="0 0 0.424382539">
-            <joint name="hip_r" axis="0 1 0"/>
+            <joint name="hip_r" axis="0 1 0" range="-0.523598776 2.44346095"/>
             <body name="human_trunk_r">
               <!-- de Leva (1996) Table 4 male trunk (CERV-MIDH): mass 0.4346 x 75 kg x share 0.5 = 16.2975 kg; CoM 0.4486 L from CERV, L = 0.5346 m; r_sag/r_trans/r_long = 0.372/0.347/0.191 L -->
               <inertial pos="0 0 0.294805804" mass="16.2975" diaginertia="0.644681793 0.560942667 0.169951992"/>
@@ -141,7 +141,7 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
         <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.75 0.78 0.82 1"/>
       </body>
       <body name="shank_l">
-        <joint name="ankle_l" axis="0 1 0"/>
+        <joint name="ankle_l" axis="0 1 0" range="-0.872664626 0.785398163"/>
         <body name="human_shank_l">
           <!-- de Leva (1996) Table 4 male shank (KJC-LMAL): mass 0.0433 x 75 kg x share 1 = 3.2475 kg; CoM 0.4459 L from KJC, L = 0.4362 m; r_sag/r_trans/r_long = 0.255/0.249/0.103 L -->
           <inertial pos="0 0 0.241722545" mass="3.2475" diaginertia="0.0401871802 0.0383182678 0.00655664429"/>
@@ -158,7 +158,7 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
           <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
         </body>
         <body name="thigh_l" pos="0 0 0.436243538">
-          <joint name="knee_l" axis="0 -1 0"/>
+          <joint name="knee_l" axis="0 -1 0" range="-0.174532925 2.7925268"/>
           <body name="human_thigh_l">
             <!-- de Leva (1996) Table 4 male thigh (HJC-KJC): mass 0.1416 x 75 kg x share 1 = 10.62 kg; CoM 0.4095 L from HJC, L = 0.4244 m; r_sag/r_trans/r_long = 0.329/0.329/0.149 L -->
             <inertial pos="0 0 0.250597889" mass="10.62" diaginertia="0.207029067 0.207029067 0.0424631362"/>
@@ -175,7 +175,7 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
             <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
           </body>
           <body name="pelvis_l" pos="0 0 0.424382539">
-            <joint name="hip_l" axis="0 1 0"/>
+            <joint name="hip_l" axis="0 1 0" range="-0.523598776 2.44346095"/>
             <body name="human_trunk_l">
               <!-- de Leva (1996) Table 4 male trunk (CERV-MIDH): mass 0.4346 x 75 kg x share 0.5 = 16.2975 kg; CoM 0.4486 L from CERV, L = 0.5346 m; r_sag/r_trans/r_long = 0.372/0.347/0.191 L -->
               <inertial pos="0 0 0.294805804" mass="16.2975" diaginertia="0.644681793 0.560942667 0.169951992"/>

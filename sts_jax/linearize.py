@@ -9,6 +9,7 @@ A = df/dx and B = df/du. The LQR gain K = R^-1 B^T P comes from the differentiab
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -70,8 +71,9 @@ def holding_torque(plant: Plant, params: PlantParams, q: Array) -> Array:
     return d.qfrc_inverse[j.qvel] * j.sign / gear
 
 
+@functools.partial(jax.jit, static_argnums=0)
 def linearize(plant: Plant, params: PlantParams, q_op: Array) -> Linearization:
-    """A, B by forward-mode autodiff of the MJX dynamics at (q_op, 0, u_op)."""
+    """A, B by forward-mode autodiff of the MJX dynamics at (q_op, 0, u_op) (jitted; plant static)."""
     q_op = jnp.asarray(q_op)
     u_op = holding_torque(plant, params, q_op)
     f = continuous_dynamics(plant, params)

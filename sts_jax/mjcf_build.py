@@ -14,6 +14,7 @@ zero at the standing pose.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -27,6 +28,11 @@ TORQUE_LIMITS = {"hip": 150.0, "knee": 200.0, "ankle": 150.0}
 sit-to-stand (knee about 120 N m and ankle about 80 N m per side when seated) with margin, and in the range
 of powered knee/hip exoskeleton drives (100-200 N m peak). They are defaults: ``PlantParams.torque_limit``
 overrides them per rollout."""
+
+JOINT_RANGES_DEG = {"hip": (-30.0, 140.0), "knee": (-10.0, 160.0), "ankle": (-50.0, 45.0)}
+"""Range of motion in degrees (flexion/dorsiflexion positive): a generous band around adult ranges
+(hip -20..125, knee 0..140, ankle -50..20 (weight-bearing dorsiflexion up to ~40)). Stored in the MJCF
+as unenforced ranges (``limited="false"``); a rollout leaving them is flagged as failed (the wearer fell)."""
 
 SIDES = {"r": -1.0, "l": 1.0}  # sign of the lateral (world y) offset
 EXO_HIP_HALF_WIDTH = 0.19  # m: the 380 mm backboard spans the two hip joints
@@ -82,9 +88,14 @@ def _header(model: str, doc: str) -> str:
     )
 
 
+def _range(name: str) -> str:
+    lo, hi = JOINT_RANGES_DEG[name.split("_")[0]]
+    return f'range="{math.radians(lo):.9g} {math.radians(hi):.9g}"'
+
+
 def _joint(name: str, axis_sign: float, frame: str) -> str:
     axis = {"world": (0.0, axis_sign, 0.0), "cad": (axis_sign, 0.0, 0.0)}[frame]
-    return f'  <joint name="{name}" axis="{_f(*axis)}"/>\n'
+    return f'  <joint name="{name}" axis="{_f(*axis)}" {_range(name)}/>\n'
 
 
 def _actuators() -> str:
@@ -212,7 +223,7 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
 
         pelvis = (
             f'<body name="pelvis_{side}" pos="0 0 {L_thigh:.9g}">\n'
-            f'  <joint name="hip_{side}" axis="0 1 0"/>\n'
+            f'  <joint name="hip_{side}" axis="0 1 0" {_range("hip")}/>\n'
             + _indent(welded("pelvis"))
             + _indent(exo("exo_backboard", side, (0, 0, 0), share=0.5))
             + _indent(exo("exo_hip_rotation_bracket", side, (0, 0, 0)))
@@ -221,7 +232,7 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
         )
         thigh = (
             f'<body name="thigh_{side}" pos="0 0 {L_shank:.9g}">\n'
-            f'  <joint name="knee_{side}" axis="0 -1 0"/>\n'
+            f'  <joint name="knee_{side}" axis="0 -1 0" {_range("knee")}/>\n'
             + _indent(welded("thigh"))
             + _indent(exo("exo_hip_joint_connector", side, (0, 0, L_thigh)))
             + _indent(exo("exo_thigh_link", side, (0, 0, L_thigh)))
@@ -230,7 +241,7 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
         )
         shank = (
             f'<body name="shank_{side}">\n'
-            f'  <joint name="ankle_{side}" axis="0 1 0"/>\n'
+            f'  <joint name="ankle_{side}" axis="0 1 0" {_range("ankle")}/>\n'
             + _indent(welded("shank"))
             + _indent(exo("exo_knee_joint_connector", side, (0, 0, L_shank)))
             + _indent(exo("exo_shank_link", side, (0, 0, L_shank)))

@@ -214,6 +214,16 @@ class Plant:
         """Simulation time step in s."""
         return float(self.mj_model.opt.timestep)
 
+    @property
+    def joint_range(self) -> np.ndarray:
+        """Range of motion (rad, flexion-positive, canonical order), shape (6, 2): the MJCF joint ranges,
+        which the physics does not enforce; a rollout outside them is flagged (see ``rollout``)."""
+        m, j = self.mj_model, self.joints
+        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in j.names]
+        r = m.jnt_range[jids] * j.sign[:, None]
+        has = np.any(r != 0, axis=1)
+        return np.where(has[:, None], np.sort(r, axis=1), np.array([-np.pi, np.pi]))
+
 
 def load(name: str = "human_exo") -> Plant:
     """Load a plant by name (``"human_exo"``, the default, or ``"exo"``) or by MJCF path.

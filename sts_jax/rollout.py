@@ -9,9 +9,10 @@ Timing: at step k (time t_k = k dt) the controller reads the state x_k and the r
 holds its torque tau_k over [t_k, t_k + dt); MuJoCo's Euler step (implicit in joint damping) gives x_{k+1}.
 Records hold (t_k, x_k, tau_k) for k = 0 .. T-1, starting from the reference's initial state.
 
-A rollout that leaves the physically meaningful range (non-finite state, |q| > ``q_bound`` or
-|q'| > ``qd_bound``) is flagged ``diverged`` and its state frozen from that step on, so its numbers stay
-finite and its lane of a vmapped batch cannot poison the others (or their gradients).
+A rollout that leaves the physically meaningful range (a non-finite state, a joint outside the plant's
+range of motion ``plant.joint_range`` — the wearer fell — or |q'| > ``qd_bound``) is flagged ``diverged``
+and its state frozen from that step on, so its numbers stay finite and its lane of a vmapped batch cannot
+poison the others (or their gradients).
 """
 
 from __future__ import annotations
@@ -87,7 +88,6 @@ def rollout_closed_loop(
     t_motion_end: float = metrics.T_MOTION_END,
     decimation: int = 1,
     checkpoint: bool = False,
-    q_bound: float = 2.0 * jnp.pi,
     qd_bound: float = 50.0,
 ) -> Rollout:
     """Simulate the closed loop over the reference.
@@ -102,7 +102,6 @@ def rollout_closed_loop(
         decimation: Record every n-th step (cost terms always use every step).
         checkpoint: Rematerialise each step in reverse mode (``jax.checkpoint``): far less memory for
             ``jax.grad`` at some extra compute.
-        q_bound: Divergence threshold on |q|, rad.
         qd_bound: Divergence threshold on |q'|, rad/s.
 
     Returns:
@@ -114,6 +113,7 @@ def rollout_closed_loop(
     d0 = mjx.make_data(mx)
     d0 = d0.replace(qpos=d0.qpos.at[j.qpos].set(ref.q[0] * j.sign), qvel=d0.qvel.at[j.qvel].set(ref.qd[0] * j.sign))
     in_motion = metrics.motion_mask(ref.t, t_motion_end)
+    q_lo, q_hi = jnp.asarray(plant.joint_range[:, 0]), jnp.asarray(plant.joint_range[:, 1])
 
     def step(carry, inputs):
         d, c_state, ok, sq_err, eff = carry
@@ -124,7 +124,7 @@ def rollout_closed_loop(
         d_next = mjx.step(mx, d.replace(ctrl=d.ctrl.at[j.actuator].set(tau * j.sign)))
         q_next, qd_next = d_next.qpos[j.qpos] * j.sign, d_next.qvel[j.qvel] * j.sign
         ok_next = ok & jnp.all(jnp.isfinite(q_next) & jnp.isfinite(qd_next))
-        ok_next &= jnp.all(jnp.abs(q_next) < q_bound) & jnp.all(jnp.abs(qd_next) < qd_bound)
+        ok_next &= jnp.all((q_next > q_lo) & (q_next < q_hi)) & jnp.all(jnp.abs(qd_next) < qd_bound)
         # Freeze a diverged lane: keep its last valid state and controller state.
         d_next = jax.tree.map(lambda a, b: jnp.where(ok_next, a, b), d_next, d)
         c_next = jax.tree.map(lambda a, b: jnp.where(ok_next, a, b), c_next, c_state)
