@@ -65,6 +65,7 @@ class AlphaGrid:
 @dataclasses.dataclass(frozen=True)
 class Gradient:
     starts: tuple[float, ...] = (0.1, 0.5, 0.9)
+    optimizer: str = "rprop"
     learning_rate: float = 0.3
     steps: int = 40
     checkpoint: bool = False
@@ -102,6 +103,7 @@ CHOICES = {
     "scenario.precision": ("float64", "float32"),
     "lqr.rule": ("inertia_scaled", "paper"),
     "hybrid.pid_part": ("tuned_pid", "paper_ratio"),
+    "gradient.optimizer": ("rprop", "adam"),
 }
 
 QUICK = {

@@ -154,8 +154,8 @@ def run(cfg: config_mod.Config, out_dir: Path, progress: tuning.ProgressFn | Non
     t0 = mark("alpha_grid_s", t0)
 
     paths = tuning.alpha_gradient_descent(ev, base, cfg.gradient.starts, w1, w2, cfg.gradient.learning_rate,
-                                          cfg.gradient.steps, progress)
-    alpha_gd = [float(p.alpha[-1]) for p in paths]
+                                          cfg.gradient.steps, cfg.gradient.optimizer, progress)
+    alpha_gd = [p.best_alpha for p in paths]
     t0 = mark("gradient_descent_s", t0)
 
     ws = cfg.weight_sweep
@@ -212,7 +212,8 @@ def run(cfg: config_mod.Config, out_dir: Path, progress: tuning.ProgressFn | Non
                      "effort_N2m2s": grid.effort.tolist(), "diverged": grid.diverged.tolist(),
                      "alpha_star": alpha_grid},
             "gradient_descent": [{"start": float(s), "alpha": p.alpha.tolist(), "J": p.J.tolist(),
-                                  "alpha_star": float(p.alpha[-1])} for s, p in zip(cfg.gradient.starts, paths)],
+                                  "alpha_star": p.best_alpha, "alpha_last": float(p.alpha[-1])}
+                                 for s, p in zip(cfg.gradient.starts, paths)],
             "alpha_star_grid": alpha_grid,
             "alpha_star_gd": alpha_gd,
             "grid_gd_agree_within_0.02": bool(all(abs(a - alpha_grid) <= 0.02 for a in alpha_gd)),

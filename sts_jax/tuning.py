@@ -239,15 +239,25 @@ class GDPath(NamedTuple):
     alpha: np.ndarray
     J: np.ndarray
 
+    @property
+    def best_alpha(self) -> float:
+        """The iterate with the lowest J: the run's answer (the last iterate may still oscillate)."""
+        return float(self.alpha[int(np.argmin(self.J))])
+
 
 def alpha_gradient_descent(ev: Evaluator, base: HybridParams, starts, w1: float, w2: float,
-                           learning_rate: float, steps: int,
+                           learning_rate: float, steps: int, optimizer: str = "rprop",
                            progress: ProgressFn = _no_progress) -> list[GDPath]:
     """Minimise J over alpha = sigmoid(theta) with Adam, from several starts at once (vmapped).
 
     The gradient is ``jax.grad`` of J through the whole closed-loop MJX rollout. The logit
     parameterisation keeps alpha in (0, 1) without clipping; an optimum on a bound is approached
-    asymptotically. Adam's step decays from ``learning_rate`` (in theta) to 2 % of it (cosine).
+    asymptotically.
+
+    ``optimizer``: ``"rprop"`` (default; optax's resilient propagation: a per-parameter step that grows
+    by 1.2 while the gradient keeps its sign and halves when it flips, starting at ``learning_rate`` in
+    theta) converges reliably on this one-dimensional, often flat J; ``"adam"`` uses a cosine-decayed step
+    from ``learning_rate``, whose momentum tends to overshoot a flat minimum.
     """
 
     def J_of_theta(theta):
@@ -255,8 +265,12 @@ def alpha_gradient_descent(ev: Evaluator, base: HybridParams, starts, w1: float,
         return composite_cost(out, w1, w2)
 
     value_and_grad = jax.jit(jax.vmap(jax.value_and_grad(J_of_theta)))
-    # Cosine-decayed step: J(alpha) is often flat near its minimum, where a constant Adam step oscillates.
-    opt = optax.adam(optax.cosine_decay_schedule(learning_rate, max(steps, 1), alpha=0.02))
+    if optimizer == "rprop":
+        opt = optax.rprop(learning_rate, min_step_size=1e-8, max_step_size=2.0)
+    elif optimizer == "adam":
+        opt = optax.adam(optax.cosine_decay_schedule(learning_rate, max(steps, 1), alpha=0.02))
+    else:
+        raise ValueError(f"unknown optimizer {optimizer!r}; use 'rprop' or 'adam'")
     theta = jnp.log(jnp.asarray(starts)) - jnp.log1p(-jnp.asarray(starts))
     state = opt.init(theta)
     alphas, Js = [], []

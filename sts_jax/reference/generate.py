@@ -1,0 +1,523 @@
+"""Generate the shipped sit-to-stand reference with OpenSim Moco (needs the ``opensim`` extra).
+
+Usage::
+
+    python -m sts_jax.reference.generate      # full solve; rewrites sts_jax/reference/data/default.*
+    python -m sts_jax.reference.generate --coarse --out /tmp/coarse.csv      # fast check (CI runs this)
+
+Model: a torque-driven planar chain built here from ``sts_jax.anthropometry.lumped_chain(75, 1.75, sides=2)``:
+ground -> foot (welded, ankle axis ``ANKLE_HEIGHT`` above the floor) -> shank (ankle pin) -> thigh (knee
+pin) -> pelvis with head, arms and trunk (hip pin). Both legs and the whole upper body are on the one chain,
+which is exact for symmetric motion, so its joint torques are the SUM of the two sides. Each coordinate has an
+``ActivationCoordinateActuator`` (torque = activation x optimal force, activation a first-order lag of the
+control, both in [-1, 1]) whose optimal force is twice the exoskeleton's per-side limit (hip 150, knee 200,
+ankle 150 N m per side), so the solution is feasible for the exoskeleton by construction.
+
+Coordinates (OpenSim names ``hip_flexion``, ``knee_angle``, ``ankle_angle``) are flexion / dorsiflexion
+positive, the project's convention: the ankle and hip pins rotate about the bodies' -z axis (their joint
+frames are turned by pi about y), the knee pin about +z (x anterior, y up, z to the right). No sign mapping
+is needed anywhere downstream.
+
+Problem (the choices the paper leaves open; all in ``MocoSettings``):
+
+* Goal: minimise the integral of the summed squared controls (``MocoControlGoal``), i.e. effort relative to
+  each actuator's capacity.
+* Start: seated, hip 88, knee 98, ankle 15 deg (the trunk then leans 5 deg forward), at rest and in static
+  equilibrium (q' = 0 and, through the initial activations, q'' = 0).
+* End: at rest and in static equilibrium (final activations = static torques) at the standing pose of least
+  static effort with every joint in 1-5 deg (the paper's 0-5 deg residual flexion, kept 1 deg off full
+  extension so the filtered reference never crosses zero); it comes out as hip 1.0, knee 2.9, ankle 1.0 deg.
+* Duration: 1.3 s, then normalised to the paper's 3.0 s. An effort-minimising solve over a long horizon stands
+  up early and then waits (holding the crouch costs effort, standing almost none); at 1.3 s the motion fills
+  the window and the phases fall near 33 / 66 %.
+* Torque lag 0.05 s (0.115 s after normalisation): without it the optimum starts and stops with a jump in
+  torque, i.e. in acceleration, which the 6 Hz filter smears into ~2 deg/s at the ends.
+* Path bounds: hip and knee 0-130 deg, ankle -15 to 25 deg; none is active. The ankle peak (about 19 deg, at
+  the 33 % boundary) comes out of the optimisation, not off a bound.
+* Solver: CasADi/IPOPT, Hermite-Simpson, 100 mesh intervals (25 with ``--coarse``), tolerance 1e-6. The
+  tolerance matters more than the mesh: at 1e-4 the slow final extension stops wherever IPOPT does (several
+  degrees apart between meshes); at 1e-6 25 and 200 intervals agree within 0.5 deg.
+
+Post-processing (``processing.process``): cubic-Hermite resampling of Moco's (q, q') on the stretched time,
+1 kHz, 4th-order zero-lag Butterworth at 6 Hz, q' and q'' by central differences of the filtered q.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime as dt
+import logging
+import math
+import os
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import anthropometry as anth
+from . import processing
+from .io import write_reference
+from .loader import DATA_DIR, PHASE_FRACTIONS
+
+log = logging.getLogger(__name__)
+
+JOINTS = ("hip", "knee", "ankle")
+COORDS = {"hip": "hip_flexion", "knee": "knee_angle", "ankle": "ankle_angle"}
+"""OpenSim coordinate per joint (all flexion / dorsiflexion positive in this model)."""
+
+EXO_LIMITS_PER_SIDE_NM = {"hip": 150.0, "knee": 200.0, "ankle": 150.0}
+"""Exoskeleton actuator limits per side, N m (the MuJoCo models use the same)."""
+
+COARSE_MESH_INTERVALS = 25
+FULL_MESH_INTERVALS = 100
+
+DEFAULT_OUT = DATA_DIR / "default.csv"
+
+_POSE_KEYS = ("final_pose_deg", "static_torque_nm_start", "static_torque_nm_end")
+_PROBLEM_KEYS = ("solve_duration_s", "initial_deg", "final_range_deg", "path_bounds_deg", "speed_bound",
+                 "activation_time_constant_s")
+
+
+@dataclass(frozen=True)
+class MocoSettings:
+    """Everything that defines the Moco problem and its solver (angles in degrees, SI otherwise).
+
+    Attributes:
+        body_mass: Subject mass, kg.
+        height: Subject stature, m.
+        sides: Chains lumped into the planar model (2: both legs, the whole upper body).
+        solve_duration_s: Fixed duration of the optimal-control problem, s (stretched to 3.0 s later).
+        initial_deg: Seated pose at t = 0 (velocities 0).
+        final_range_deg: Range of final flexion of every joint; with a torque lag the standing pose is the
+            pose of least static effort in it, without one the final pose is free in it.
+        path_bounds_deg: Joint-angle bounds over the whole motion.
+        speed_bound: |q'| bound, rad/s (loose; only helps the solver's scaling).
+        torque_limits_nm: Actuator limits of the two-sided chain (controls in [-1, 1] times these).
+        activation_time_constant_s: First-order lag from control to torque, s (in the solved horizon);
+            ``None`` for torque = control x limit with no lag.
+        mesh_intervals: Collocation mesh intervals.
+        transcription: Moco transcription scheme.
+        tolerance: IPOPT convergence and constraint tolerance.
+        max_iterations: IPOPT iteration cap.
+    """
+
+    body_mass: float = anth.SUBJECT_MASS
+    height: float = anth.SUBJECT_HEIGHT
+    sides: int = 2
+    solve_duration_s: float = 1.3
+    initial_deg: Mapping[str, float] = field(
+        default_factory=lambda: {"hip": 88.0, "knee": 98.0, "ankle": 15.0}
+    )
+    final_range_deg: tuple[float, float] = (1.0, 5.0)
+    path_bounds_deg: Mapping[str, tuple[float, float]] = field(
+        default_factory=lambda: {"hip": (0.0, 130.0), "knee": (0.0, 130.0), "ankle": (-15.0, 25.0)}
+    )
+    speed_bound: float = 20.0
+    torque_limits_nm: Mapping[str, float] = field(
+        default_factory=lambda: {j: 2.0 * v for j, v in EXO_LIMITS_PER_SIDE_NM.items()}
+    )
+    activation_time_constant_s: float | None = 0.05
+    mesh_intervals: int = FULL_MESH_INTERVALS
+    transcription: str = "hermite-simpson"
+    tolerance: float = 1e-6
+    max_iterations: int = 1000
+
+
+def require_opensim():
+    """Import and return the ``opensim`` module, or fail with how to get it."""
+    try:
+        import opensim
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "the reference generator needs OpenSim: pip install 'sts_jax[opensim]' (opensim==4.6)"
+        ) from exc
+    return opensim
+
+
+@contextlib.contextmanager
+def _silenced_stdout(enabled: bool):
+    """Send the process's C-level stdout to /dev/null: IPOPT and CasADi print there, not via Python."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def coordinate_path(joint: str) -> str:
+    """Moco state path of a joint's angle."""
+    return f"/jointset/{joint}/{COORDS[joint]}"
+
+
+def build_model(settings: MocoSettings, actuators: bool = True):
+    """The planar torque-driven sit-to-stand model (``opensim.Model``, system initialised).
+
+    Args:
+        settings: Subject and actuator parameters.
+        actuators: Add the actuators (off for inverse dynamics).
+    """
+    osim = require_opensim()
+    chain = anth.lumped_chain(settings.body_mass, settings.height, sides=settings.sides)
+    model = osim.Model()
+    model.setName("sts_planar_torque")
+    model.setGravity(osim.Vec3(0.0, -anth.G, 0.0))
+    bodies = {}
+    for name in ("foot", "shank", "thigh", "pelvis"):
+        lb = chain[name]
+        # Project frames are (x anterior, z up); OpenSim's are (x anterior, y up, z right). Only Izz enters
+        # the planar dynamics; the other two moments are set equal so the inertia is physically valid.
+        body = osim.Body(name, lb.mass, osim.Vec3(lb.com[0], lb.com[1], 0.0),
+                         osim.Inertia(lb.inertia, lb.inertia, lb.inertia))
+        model.addBody(body)
+        bodies[name] = body
+    zero = osim.Vec3(0.0, 0.0, 0.0)
+    about_minus_z = osim.Vec3(0.0, math.pi, 0.0)  # joint frame turned so the pin axis is the bodies' -z
+    ankle_in_ground = osim.Vec3(0.0, anth.ANKLE_HEIGHT, 0.0)
+    knee_in_shank = osim.Vec3(0.0, anth.segment_length("shank", settings.height), 0.0)
+    hip_in_thigh = osim.Vec3(0.0, anth.segment_length("thigh", settings.height), 0.0)
+    model.addJoint(osim.WeldJoint("foot_weld", model.getGround(), ankle_in_ground, zero,
+                                  bodies["foot"], zero, zero))
+    joints = {
+        "ankle": osim.PinJoint("ankle", bodies["foot"], zero, about_minus_z,
+                               bodies["shank"], zero, about_minus_z),
+        "knee": osim.PinJoint("knee", bodies["shank"], knee_in_shank, zero, bodies["thigh"], zero, zero),
+        "hip": osim.PinJoint("hip", bodies["thigh"], hip_in_thigh, about_minus_z,
+                             bodies["pelvis"], zero, about_minus_z),
+    }
+    for joint in ("ankle", "knee", "hip"):
+        coord = joints[joint].updCoordinate()
+        coord.setName(COORDS[joint])
+        lo, hi = settings.path_bounds_deg[joint]
+        coord.setRangeMin(math.radians(lo))
+        coord.setRangeMax(math.radians(hi))
+        model.addJoint(joints[joint])
+    if actuators:
+        for joint in JOINTS:
+            if settings.activation_time_constant_s is None:
+                act = osim.CoordinateActuator(COORDS[joint])
+            else:
+                act = osim.ActivationCoordinateActuator(COORDS[joint])
+                act.set_activation_time_constant(settings.activation_time_constant_s)
+            act.setName(f"tau_{joint}")
+            act.setOptimalForce(settings.torque_limits_nm[joint])
+            act.setMinControl(-1.0)
+            act.setMaxControl(1.0)
+            model.addForce(act)
+    model.finalizeConnections()
+    model.initSystem()
+    return model
+
+
+@dataclass(frozen=True)
+class MocoResult:
+    """A solved problem, hip/knee/ankle columns, flexion positive.
+
+    Attributes:
+        t: Solution times (mesh and Hermite-Simpson midpoints), s.
+        q: Angles, rad, shape ``(N, 3)``.
+        qd: Velocities, rad/s, shape ``(N, 3)``.
+        tau: Actuator torques of the two-sided chain, N m, shape ``(N, 3)``.
+        info: Solver status, iterations, objective, wall time.
+        solution: The ``opensim.MocoSolution``.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    info: dict[str, Any]
+    solution: Any
+
+
+def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
+    """Build and solve the predictive sit-to-stand problem.
+
+    Raises:
+        RuntimeError: the solver did not converge.
+    """
+    osim = require_opensim()
+    osim.Logger.setLevelString("Info" if verbose else "Warn")
+    model = build_model(settings)
+    study = osim.MocoStudy()
+    study.setName("sts_predictive")
+    problem = study.updProblem()
+    problem.setModel(model)
+    problem.setTimeBounds(osim.MocoInitialBounds(0.0), osim.MocoFinalBounds(settings.solve_duration_s))
+    rad = math.radians
+    lagged = settings.activation_time_constant_s is not None
+    q_start = np.radians([settings.initial_deg[j] for j in JOINTS])
+    if lagged:
+        # "At rest" includes q'' = 0 at both ends: start and end in static equilibrium, so the torques there
+        # are the static ones (inverse dynamics at zero velocity and acceleration) and the torque lag makes
+        # the accelerations rise from and decay to zero. That needs a fixed final pose: the standing pose of
+        # least static effort within the allowed residual flexion.
+        q_end = standing_pose(settings)
+        tau_start, tau_end = static_torques(settings, np.stack([q_start, q_end]))
+        log.info("static torques (N m): seated %s, standing %s at %s deg", np.round(tau_start, 1).tolist(),
+                 np.round(tau_end, 1).tolist(), np.degrees(q_end).round(2).tolist())
+    for i, joint in enumerate(JOINTS):
+        lo, hi = settings.path_bounds_deg[joint]
+        if lagged:
+            limit = settings.torque_limits_nm[joint]
+            problem.setStateInfo(f"/forceset/tau_{joint}/activation", [-1.0, 1.0],
+                                 float(tau_start[i] / limit), float(tau_end[i] / limit))
+            final = float(q_end[i])
+        else:
+            final = [rad(v) for v in settings.final_range_deg]
+        problem.setStateInfo(f"{coordinate_path(joint)}/value", [rad(lo), rad(hi)], float(q_start[i]), final)
+        problem.setStateInfo(f"{coordinate_path(joint)}/speed", [-settings.speed_bound, settings.speed_bound],
+                             0.0, 0.0)
+        problem.setControlInfo(f"/forceset/tau_{joint}", [-1.0, 1.0])
+    problem.addGoal(osim.MocoControlGoal("effort", 1.0))
+
+    solver = study.initCasADiSolver()
+    solver.set_num_mesh_intervals(settings.mesh_intervals)
+    solver.set_transcription_scheme(settings.transcription)
+    solver.set_optim_convergence_tolerance(settings.tolerance)
+    solver.set_optim_constraint_tolerance(settings.tolerance)
+    solver.set_optim_max_iterations(settings.max_iterations)
+    solver.set_verbosity(2 if verbose else 0)
+    solver.set_optim_ipopt_print_level(5 if verbose else 0)
+
+    log.info("solving: %.2f s horizon, %d mesh intervals, %s", settings.solve_duration_s,
+             settings.mesh_intervals, settings.transcription)
+    t0 = time.perf_counter()
+    with _silenced_stdout(not verbose):
+        solution = study.solve()
+    wall = time.perf_counter() - t0
+    info = {
+        "status": solution.getStatus(),
+        "success": bool(solution.success()),
+        "iterations": int(solution.getNumIterations()),
+        "objective": float(solution.getObjective()),
+        "solve_wall_s": round(wall, 2),
+    }
+    if lagged:
+        info["final_pose_deg"] = dict(zip(JOINTS, np.round(np.degrees(q_end), 2).tolist()))
+        info["static_torque_nm_start"] = dict(zip(JOINTS, np.round(tau_start, 2).tolist()))
+        info["static_torque_nm_end"] = dict(zip(JOINTS, np.round(tau_end, 2).tolist()))
+    log.info("solver: %s after %d iterations, objective %.6f, %.1f s", info["status"], info["iterations"],
+             info["objective"], wall)
+    if not solution.success():
+        raise RuntimeError(f"Moco did not converge: {info}")
+    def column(values) -> np.ndarray:
+        return np.array(values).ravel()
+
+    t = column(solution.getTimeMat())
+    q = np.column_stack([column(solution.getStateMat(f"{coordinate_path(j)}/value")) for j in JOINTS])
+    qd = np.column_stack([column(solution.getStateMat(f"{coordinate_path(j)}/speed")) for j in JOINTS])
+    # torque = activation (or, without the lag, control) x optimal force
+    tau = np.column_stack([
+        column(solution.getStateMat(f"/forceset/tau_{j}/activation") if lagged
+               else solution.getControlMat(f"/forceset/tau_{j}")) * settings.torque_limits_nm[j]
+        for j in JOINTS])
+    return MocoResult(t, q, qd, tau, info, solution)
+
+
+def inverse_dynamics(settings: MocoSettings, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Joint torques (two-sided chain, N m, flexion positive) that produce a given motion.
+
+    Args:
+        q, qd, qdd: Hip/knee/ankle angles, velocities, accelerations, shape ``(N, 3)``, rad, rad/s, rad/s^2.
+
+    Returns:
+        Torques, shape ``(N, 3)``.
+    """
+    osim = require_opensim()
+    model = build_model(settings, actuators=False)
+    state = model.initSystem()
+    coords = [model.getCoordinateSet().get(COORDS[j]) for j in JOINTS]
+    # The solver works in mobility order; find each coordinate's slot by tagging its value.
+    for i, coord in enumerate(coords):
+        coord.setValue(state, 0.1 * (i + 1), False)
+    state_q = state.getQ()
+    slot = [min(range(state_q.size()), key=lambda m, v=0.1 * (i + 1): abs(state_q.get(m) - v))
+            for i in range(len(coords))]
+    solver = osim.InverseDynamicsSolver(model)
+    out = np.empty_like(q)
+    udot = osim.Vector(len(coords), 0.0)
+    for k in range(q.shape[0]):
+        for i, coord in enumerate(coords):
+            coord.setValue(state, float(q[k, i]), False)
+            coord.setSpeedValue(state, float(qd[k, i]))
+            udot.set(slot[i], float(qdd[k, i]))
+        model.realizeVelocity(state)
+        tau = solver.solve(state, udot)
+        for i in range(3):
+            out[k, i] = tau.get(slot[i])
+    return out
+
+
+def static_torques(settings: MocoSettings, q: np.ndarray) -> np.ndarray:
+    """Torques (two-sided chain, N m) holding poses ``q`` (rad, shape ``(N, 3)``) at rest."""
+    q = np.atleast_2d(q)
+    return inverse_dynamics(settings, q, np.zeros_like(q), np.zeros_like(q))
+
+
+def standing_pose(settings: MocoSettings) -> np.ndarray:
+    """Standing pose (rad, hip/knee/ankle) of least static effort with every joint in ``final_range_deg``.
+
+    Minimises the sum over joints of (static torque / limit)^2, the same measure as the effort goal, and
+    rounds to 0.1 deg so the pose is a plain number in the metadata.
+    """
+    from scipy.optimize import minimize
+
+    limits = np.array([settings.torque_limits_nm[j] for j in JOINTS])
+    lo, hi = settings.final_range_deg
+
+    def cost(q_deg: np.ndarray) -> float:
+        return float(np.sum((static_torques(settings, np.radians(q_deg))[0] / limits) ** 2))
+
+    res = minimize(cost, x0=np.full(3, 0.5 * (lo + hi)), bounds=[(lo, hi)] * 3, method="L-BFGS-B")
+    return np.radians(np.round(res.x, 1))
+
+
+def angle_table(t: np.ndarray, q: np.ndarray,
+                percents: Sequence[float] = range(0, 101, 10)) -> dict[str, list]:
+    """Hip/knee/ankle angles in degrees at given % of the motion (rounded to 0.01 deg)."""
+    t_pct = 100.0 * (t - t[0]) / (t[-1] - t[0])
+    table: dict[str, list] = {"percent": [float(p) for p in percents]}
+    for i, joint in enumerate(JOINTS):
+        table[joint] = [round(float(np.degrees(np.interp(p, t_pct, q[:, i]))), 2) for p in percents]
+    return table
+
+
+def _peaks(tau: np.ndarray) -> dict[str, float]:
+    return {j: round(float(np.max(np.abs(tau[:, i]))), 1) for i, j in enumerate(JOINTS)}
+
+
+def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: bool = False) -> dict[str, Any]:
+    """Solve, post-process and write ``out`` (CSV, degrees), ``out.json`` and ``<stem>_moco_solution.sto``.
+
+    Returns:
+        The metadata written to the sidecar.
+    """
+    osim = require_opensim()
+    out = Path(out)
+    t_start = time.perf_counter()
+    res = solve(settings, verbose=verbose)
+    t, q, qd, qdd = processing.process(res.t, res.q, res.qd, duration=processing.DURATION)
+    log.info("post-processed: %d samples over %.3f s", t.size, t[-1])
+    tau_id = inverse_dynamics(settings, q, qd, qdd)
+    sto = out.with_name(out.stem + "_moco_solution.sto")
+    sto.parent.mkdir(parents=True, exist_ok=True)
+    res.solution.write(str(sto))
+
+    limits = dict(settings.torque_limits_nm)
+    meta: dict[str, Any] = {
+        "name": out.stem,
+        "description": "Predictive torque-driven sit-to-stand (OpenSim Moco), normalised to 3.0 s, 1 kHz, "
+                       "6 Hz zero-lag Butterworth; symmetric (one side listed, same for both legs).",
+        "generator": "python -m sts_jax.reference.generate"
+                     + (f" --mesh-intervals {settings.mesh_intervals}"
+                        if settings.mesh_intervals != FULL_MESH_INTERVALS else ""),
+        "opensim_version": osim.GetVersionAndDate(),
+        "date_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "units": "time s; angles deg, velocities deg/s, accelerations deg/s^2 in the CSV; flexion positive",
+        "model": {
+            "source": "sts_jax.anthropometry.lumped_chain (de Leva 1996)",
+            "body_mass_kg": settings.body_mass,
+            "height_m": settings.height,
+            "sides": settings.sides,
+            "bodies": {k: v._asdict() for k, v in anth.lumped_chain(settings.body_mass, settings.height,
+                                                                   settings.sides).items()},
+            "shank_length_m": anth.segment_length("shank", settings.height),
+            "thigh_length_m": anth.segment_length("thigh", settings.height),
+            "ankle_height_m": anth.ANKLE_HEIGHT,
+            "feet": "welded to the ground",
+            "coordinates": "hip_flexion, knee_angle, ankle_angle; all flexion/dorsiflexion positive",
+        },
+        "actuators": {
+            "type": ("CoordinateActuator" if settings.activation_time_constant_s is None
+                     else "ActivationCoordinateActuator") + ", controls and activations in [-1, 1]",
+            "optimal_force_nm_two_sided": limits,
+            "exo_limit_nm_per_side": dict(EXO_LIMITS_PER_SIDE_NM),
+        },
+        "problem": {
+            "goal": "MocoControlGoal 'effort' (integral of summed squared controls), weight 1",
+            **{k: v for k, v in asdict(settings).items() if k in _PROBLEM_KEYS},
+            "ends": "at rest (q' = 0) at both ends; with the torque lag also in static equilibrium (initial "
+                    "and final activations = static torques / optimal force), the final pose being the pose "
+                    "of least static effort in final_range_deg",
+            **{k: v for k, v in res.info.items() if k in _POSE_KEYS},
+        },
+        "solver": {
+            "name": "MocoCasADiSolver (IPOPT)",
+            "transcription": settings.transcription,
+            "mesh_intervals": settings.mesh_intervals,
+            "convergence_tolerance": settings.tolerance,
+            "constraint_tolerance": settings.tolerance,
+            "max_iterations": settings.max_iterations,
+            "guess": "Moco default (from bounds)",
+            **{k: v for k, v in res.info.items() if k not in _POSE_KEYS},
+        },
+        "processing": {
+            "duration_s": processing.DURATION,
+            "time_scale": processing.DURATION / settings.solve_duration_s,
+            "fs_hz": processing.FS,
+            "interpolation": "cubic Hermite through Moco's q and q' (velocities divided by the time scale)",
+            "filter": f"scipy.signal.butter({processing.ORDER}, {processing.CUTOFF_HZ} Hz) + sosfiltfilt "
+                      f"(zero lag), {processing.PAD_S} s hold padding at both ends",
+            "derivatives": "q', q'' by second-order central differences of the filtered q (numpy.gradient)",
+        },
+        "peak_torque_nm_two_sided": {
+            "moco_solution": _peaks(res.tau),
+            "inverse_dynamics_of_3s_reference": _peaks(tau_id),
+            "limits": limits,
+            "note": "sum of both sides; per side half of it (exo limits per side: exo_limit_nm_per_side)",
+        },
+        "phase_fractions": list(PHASE_FRACTIONS),
+        "angles_deg_at_percent": angle_table(t, q),
+        "wall_s": None,  # filled below
+    }
+    meta["wall_s"] = round(time.perf_counter() - t_start, 1)
+    write_reference(out, t, q, qd, qdd, meta,
+                    comments=[f"sts_jax reference '{out.stem}' from OpenSim Moco ({osim.GetVersion()}), "
+                              f"solved over {settings.solve_duration_s} s, {settings.mesh_intervals} mesh "
+                              f"intervals, normalised to {processing.DURATION} s"])
+    log.info("wrote %s (+ .json, %s); peak torques (N m, two-sided): Moco %s, inverse dynamics %s",
+             out, sto.name, meta["peak_torque_nm_two_sided"]["moco_solution"],
+             meta["peak_torque_nm_two_sided"]["inverse_dynamics_of_3s_reference"])
+    return meta
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point (``python -m sts_jax.reference.generate --help``)."""
+    parser = argparse.ArgumentParser(prog="python -m sts_jax.reference.generate",
+                                     description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help="output CSV; a .json sidecar and a _moco_solution.sto go beside it "
+                             f"(default {DEFAULT_OUT})")
+    parser.add_argument("--coarse", action="store_true",
+                        help=f"coarse mesh ({COARSE_MESH_INTERVALS} intervals) for a fast check")
+    parser.add_argument("--mesh-intervals", type=int, default=None,
+                        help=f"mesh intervals (default {FULL_MESH_INTERVALS}, "
+                             f"or {COARSE_MESH_INTERVALS} with --coarse)")
+    parser.add_argument("-v", "--verbose", action="store_true", help="show OpenSim / IPOPT output")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s: %(message)s")
+    mesh = args.mesh_intervals or (COARSE_MESH_INTERVALS if args.coarse else FULL_MESH_INTERVALS)
+    meta = generate(MocoSettings(mesh_intervals=mesh), out=args.out, verbose=args.verbose)
+    table = meta["angles_deg_at_percent"]
+    log.info("angles (deg) at %% of motion:\n%s", "\n".join(
+        f"{p:5.0f} %  hip {h:7.2f}  knee {k:7.2f}  ankle {a:6.2f}"
+        for p, h, k, a in zip(table["percent"], table["hip"], table["knee"], table["ankle"])))
+    log.info("total wall time %.1f s", meta["wall_s"])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

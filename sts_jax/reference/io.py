@@ -1,0 +1,365 @@
+"""Reading and checking joint-trajectory files (CSV, OpenSim .sto/.mot); writing the shipped reference.
+
+No OpenSim needed: the formats are parsed here.
+
+User files
+----------
+* CSV (``.csv``, ``.txt``): lines starting with ``#`` and blank lines are skipped; the first other line is
+  the comma-separated header, the rest are numbers.
+* OpenSim storage (``.sto``, ``.mot``): ``key=value`` header lines up to a line ``endheader``
+  (``inDegrees=yes/no`` is read), then a tab- or space-separated header and numbers.
+
+Accepted column names (case-insensitive):
+
+* time: ``time``, ``time_s``, ``t`` (seconds).
+* hip: ``hip_flexion``, ``hip_flex``, ``hip``;
+  knee: ``knee_angle``, ``knee_flexion``, ``knee_flex``, ``knee``;
+  ankle: ``ankle_angle``, ``ankle_dorsiflexion``, ``ankle_dorsi``, ``ankle_flexion``, ``ankle``.
+  Each may carry a side suffix ``_r`` / ``_l`` and then a unit suffix ``_deg`` / ``_rad``
+  (e.g. ``knee_angle_r``, ``hip_flex_deg``, ``ankle_angle_l_rad``). An OpenSim state path
+  ``/jointset/<joint>/<coordinate>/value`` is read as ``<coordinate>``; ``.../speed`` columns and all
+  other columns are ignored.
+* A joint given for one side only (or without a side) is used for both legs: the symmetric reference.
+
+Signs: every angle must be flexion / dorsiflexion positive (the paper's convention). Files in another
+convention (gait2392's ``knee_angle_r`` is negative in flexion; opensim-core's ``sitToStand_3dof9musc``
+is negative in flexion at all three joints) are read with ``signs={"knee": -1, ...}``.
+
+Units: a column's ``_deg`` / ``_rad`` suffix wins; else the caller's ``in_degrees``; else the file's
+``inDegrees`` header; a CSV with none of these is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+JOINTS = ("hip", "knee", "ankle")
+"""Joint order of the three-column (one-side) arrays."""
+
+SIDES = ("r", "l")
+
+TIME_NAMES = ("time", "time_s", "t")
+
+ANGLE_NAMES: dict[str, tuple[str, ...]] = {
+    "hip": ("hip_flexion", "hip_flex", "hip"),
+    "knee": ("knee_angle", "knee_flexion", "knee_flex", "knee"),
+    "ankle": ("ankle_angle", "ankle_dorsiflexion", "ankle_dorsi", "ankle_flexion", "ankle"),
+}
+
+_ALIAS_TO_JOINT = {alias: joint for joint, aliases in ANGLE_NAMES.items() for alias in aliases}
+
+RADIAN_LIMIT = 2.0 * math.pi
+"""A joint angle claimed to be in rad with |q| above this is taken to be in degrees."""
+
+DEGREE_FLOOR = 3.2
+"""A sit-to-stand file claimed to be in degrees whose largest |angle| is below this (about pi) is taken to be
+in radians: the knee alone travels about 90 deg."""
+
+MIN_ROWS = 4
+
+
+class ReferenceFileError(ValueError):
+    """A trajectory file that cannot be used, with a message naming the problem and where it is."""
+
+
+@dataclass(frozen=True, eq=False)
+class Table:
+    """A numeric table read from a file.
+
+    Attributes:
+        path: Where it came from.
+        columns: Column names as written in the file.
+        data: Values, shape ``(rows, len(columns))``.
+        lines: 1-based file line number of each data row (for error messages).
+        in_degrees: The file's ``inDegrees`` header (``None`` where it has none).
+    """
+
+    path: Path
+    columns: tuple[str, ...]
+    data: np.ndarray
+    lines: np.ndarray
+    in_degrees: bool | None
+
+
+def _parse_rows(path: Path, rows: list[tuple[int, list[str]]],
+                columns: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Numbers of the data rows ``(line number, cells)`` and their line numbers."""
+    data = np.empty((len(rows), len(columns)))
+    for i, (line_no, cells) in enumerate(rows):
+        if len(cells) != len(columns):
+            raise ReferenceFileError(
+                f"{path.name}: line {line_no} has {len(cells)} values but the header has "
+                f"{len(columns)} columns"
+            )
+        for j, cell in enumerate(cells):
+            try:
+                data[i, j] = float(cell)
+            except ValueError:
+                raise ReferenceFileError(
+                    f"{path.name}: line {line_no}, column {columns[j]!r}: cannot read {cell!r} as a number"
+                ) from None
+    return data, np.array([r[0] for r in rows], dtype=int)
+
+
+def read_table(path: str | os.PathLike) -> Table:
+    """Read a CSV or OpenSim .sto/.mot file into a ``Table`` (no checks beyond the format).
+
+    Raises:
+        ReferenceFileError: unreadable format (no header, ragged rows, non-numbers, no ``endheader``).
+        FileNotFoundError: no such file.
+    """
+    path = Path(path)
+    text = path.read_text().splitlines()
+    storage = path.suffix.lower() in (".sto", ".mot")
+    in_degrees = None
+    start = 0
+    if storage:
+        for i, line in enumerate(text):
+            key, _, value = line.strip().partition("=")
+            if key.strip().lower() == "indegrees":
+                in_degrees = value.strip().lower() in ("yes", "true", "1")
+            if line.strip().lower() == "endheader":
+                start = i + 1
+                break
+        else:
+            raise ReferenceFileError(f"{path.name}: no 'endheader' line; not an OpenSim .sto/.mot file")
+    body = [
+        (i + 1, line) for i, line in enumerate(text[start:], start=start)
+        if line.strip() and not (not storage and line.lstrip().startswith("#"))
+    ]
+    if not body:
+        raise ReferenceFileError(f"{path.name}: no header line with column names")
+    split = (lambda s: s.split("\t") if "\t" in s else s.split()) if storage else (lambda s: s.split(","))
+    columns = tuple(c.strip() for c in split(body[0][1].strip()))
+    rows = [(n, [c.strip() for c in split(line.strip())]) for n, line in body[1:]]
+    data, lines = _parse_rows(path, rows, columns)
+    return Table(path, columns, data, lines, in_degrees)
+
+
+def _classify(name: str) -> tuple[str, str | None, str | None] | None:
+    """Map a column name to ``(joint, side, unit)``, or ``None`` if it is not a joint angle."""
+    s = name.strip().lower()
+    if "/" in s:
+        parts = [p for p in s.split("/") if p]
+        if len(parts) < 2 or parts[-1] != "value":
+            return None
+        s = parts[-2]
+    unit = None
+    for suffix in ("_deg", "_rad"):
+        if s.endswith(suffix):
+            unit, s = suffix[1:], s[: -len(suffix)]
+            break
+    side = None
+    for sd in SIDES:
+        if s.endswith("_" + sd):
+            side, s = sd, s[:-2]
+            break
+    joint = _ALIAS_TO_JOINT.get(s)
+    return None if joint is None else (joint, side, unit)
+
+
+def _accepted_names() -> str:
+    return "; ".join(f"{j}: {', '.join(a)}" for j, a in ANGLE_NAMES.items())
+
+
+def angles_from_table(
+    table: Table,
+    *,
+    in_degrees: bool | None = None,
+    signs: Mapping[str, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pick time and hip/knee/ankle angles of both sides out of a table and check them.
+
+    Args:
+        table: From ``read_table``.
+        in_degrees: Units of angle columns without a ``_deg``/``_rad`` suffix; ``None`` uses the file's
+            ``inDegrees`` header.
+        signs: Multipliers applied to the file's values per joint (``"hip"``, ``"knee"``, ``"ankle"``),
+            e.g. ``{"knee": -1}`` for a flexion-negative knee. Default: all +1.
+
+    Returns:
+        ``(t, q)``: time in s, shape ``(N,)``; flexion-positive angles in rad, shape ``(N, 6)`` ordered
+        ``[hip_r, knee_r, ankle_r, hip_l, knee_l, ankle_l]``.
+
+    Raises:
+        ReferenceFileError: missing time or angle columns, ambiguous columns, NaN/inf, time not strictly
+            increasing, too few rows, units contradicting the magnitudes, an angle of the wrong sign.
+    """
+    name = table.path.name
+    signs = dict(signs or {})
+    unknown = set(signs) - set(JOINTS)
+    if unknown:
+        raise ValueError(f"signs: unknown joint(s) {sorted(unknown)}; use {JOINTS}")
+    lower = [c.strip().lower() for c in table.columns]
+    time_idx = next((lower.index(n) for n in TIME_NAMES if n in lower), None)
+    found: dict[tuple[str, str | None], tuple[int, str | None]] = {}
+    for idx, col in enumerate(table.columns):
+        cls = _classify(col)
+        if cls is None:
+            continue
+        joint, side, unit = cls
+        if (joint, side) in found:
+            other = table.columns[found[(joint, side)][0]]
+            raise ReferenceFileError(f"{name}: columns {other!r} and {col!r} both give {joint}"
+                                     f"{'_' + side if side else ''}; keep one")
+        found[(joint, side)] = (idx, unit)
+    missing = [j for j in JOINTS if not any(k[0] == j for k in found)]
+    if time_idx is None:
+        missing.insert(0, "time")
+    if missing:
+        raise ReferenceFileError(
+            f"{name}: missing column(s) for {', '.join(missing)}. Accepted names: time: "
+            f"{', '.join(TIME_NAMES)}; {_accepted_names()} (optionally with _r/_l and _deg/_rad suffixes). "
+            f"Columns found: {', '.join(table.columns)}"
+        )
+    if table.data.shape[0] < MIN_ROWS:
+        raise ReferenceFileError(f"{name}: {table.data.shape[0]} data rows; at least {MIN_ROWS} are needed")
+
+    picks: list[tuple[str, int, str | None]] = []  # (joint, column index, unit) in model order
+    for side in SIDES:
+        other = "l" if side == "r" else "r"
+        for joint in JOINTS:
+            key = next(k for k in ((joint, side), (joint, None), (joint, other)) if k in found)
+            picks.append((joint, *found[key]))
+
+    used = sorted({time_idx, *(p[1] for p in picks)})
+    bad = ~np.isfinite(table.data[:, used])
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        value = table.data[row, used[col]]
+        raise ReferenceFileError(
+            f"{name}: {'NaN' if np.isnan(value) else value} in column {table.columns[used[col]]!r} "
+            f"at line {table.lines[row]}"
+        )
+    t = table.data[:, time_idx].copy()
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        i = int(np.argmax(steps <= 0)) + 1
+        raise ReferenceFileError(
+            f"{name}: time is not strictly increasing at line {table.lines[i]} "
+            f"(t = {t[i]:g} s after {t[i - 1]:g} s)"
+        )
+
+    q = np.empty((t.size, len(picks)))
+    claims_degrees = []
+    for k, (joint, idx, unit) in enumerate(picks):
+        col = table.columns[idx]
+        if unit is not None:
+            deg = unit == "deg"
+        elif in_degrees is not None:
+            deg = in_degrees
+        elif table.in_degrees is not None:
+            deg = table.in_degrees
+        else:
+            raise ReferenceFileError(
+                f"{name}: cannot tell the units of column {col!r}; name it with a _deg or _rad suffix "
+                f"or pass in_degrees=True/False"
+            )
+        values = table.data[:, idx]
+        peak = float(np.max(np.abs(values)))
+        if not deg and peak > RADIAN_LIMIT:
+            source = "inDegrees=no" if unit is None and in_degrees is None else "the units say radians"
+            raise ReferenceFileError(
+                f"{name}: values look like degrees but {source}: column {col!r} reaches |q| = {peak:g} "
+                f"(> 2 pi rad); fix the header or pass in_degrees=True"
+            )
+        claims_degrees.append(deg)
+        q[:, k] = signs.get(joint, 1.0) * (np.radians(values) if deg else values)
+    deg_cols = [k for k, d in enumerate(claims_degrees) if d]
+    if deg_cols and len(deg_cols) == len(picks):
+        peak = float(np.max(np.abs(np.degrees(q))))
+        if peak < DEGREE_FLOOR:
+            raise ReferenceFileError(
+                f"{name}: values look like radians but the units say degrees (inDegrees=yes or _deg): "
+                f"the largest |angle| is {peak:g}, too small for a sit-to-stand; pass in_degrees=False"
+            )
+    for k, (joint, idx, _) in enumerate(picks):
+        if joint in ("hip", "knee") and q[:, k].max() < 0.0 and q[:, k].min() < -math.radians(10.0):
+            raise ReferenceFileError(
+                f"{name}: column {table.columns[idx]!r} is negative throughout (min "
+                f"{math.degrees(q[:, k].min()):.1f} deg) but {joint} angles must be flexion-positive; "
+                f"pass signs={{{joint!r}: -1}} if the file uses the opposite sign"
+            )
+    return t, q
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same directory and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o644)  # mkstemp makes 0600; the shipped data and figures are ordinary files
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+_SHIPPED_ANGLES = ("hip_flexion", "knee_flexion", "ankle_dorsiflexion")
+SHIPPED_COLUMNS = (
+    ("time_s", "t", None),
+    *((f"{n}_deg", "q", i) for i, n in enumerate(_SHIPPED_ANGLES)),
+    *((f"{n}_vel_deg_s", "qd", i) for i, n in enumerate(_SHIPPED_ANGLES)),
+    *((f"{n}_acc_deg_s2", "qdd", i) for i, n in enumerate(_SHIPPED_ANGLES)),
+)
+"""Columns of a shipped reference CSV: (name, array, joint index). Degrees, flexion positive."""
+
+
+def write_reference(csv_path: str | os.PathLike, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                    qdd: np.ndarray, meta: Mapping, comments: Sequence[str] = ()) -> None:
+    """Write a processed one-side reference as CSV (degrees) plus a JSON sidecar of the same stem.
+
+    Args:
+        csv_path: Output CSV path; the sidecar is ``csv_path`` with suffix ``.json``.
+        t: Time, shape ``(N,)``, s.
+        q, qd, qdd: Hip/knee/ankle angles, velocities, accelerations, shape ``(N, 3)``, rad, rad/s, rad/s^2,
+            flexion positive (converted to degrees in the file).
+        meta: JSON-serialisable provenance (written to the sidecar).
+        comments: Extra ``#`` header lines.
+    """
+    csv_path = Path(csv_path)
+    arrays = {"t": np.asarray(t), "q": np.degrees(q), "qd": np.degrees(qd), "qdd": np.degrees(qdd)}
+    cols = [arrays[a] if i is None else arrays[a][:, i] for _, a, i in SHIPPED_COLUMNS]
+    table = np.column_stack(cols)
+    lines = [f"# {c}" for c in comments]
+    lines.append("# units: time s; angles deg; velocities deg/s; accelerations deg/s^2; "
+                 "flexion/dorsiflexion positive; one side (the reference is symmetric)")
+    lines.append(f"# provenance: {csv_path.with_suffix('.json').name}")
+    lines.append(",".join(name for name, _, _ in SHIPPED_COLUMNS))
+    fmt = ["%.3f"] + ["%.10g"] * (table.shape[1] - 1)
+    lines += [",".join(f % v for f, v in zip(fmt, row)) for row in table]
+    atomic_write_text(csv_path.with_suffix(".json"), json.dumps(meta, indent=2, sort_keys=False) + "\n")
+    atomic_write_text(csv_path, "\n".join(lines) + "\n")
+
+
+def read_reference(
+    csv_path: str | os.PathLike,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Read a CSV written by ``write_reference`` and its sidecar.
+
+    Returns:
+        ``(t, q, qd, qdd, meta)``: time in s ``(N,)``; angles, velocities, accelerations ``(N, 3)`` in rad,
+        rad/s, rad/s^2 (hip, knee, ankle; flexion positive); the sidecar's dict (empty if absent).
+    """
+    csv_path = Path(csv_path)
+    table = read_table(csv_path)
+    names = [name for name, _, _ in SHIPPED_COLUMNS]
+    if table.columns != tuple(names):
+        raise ReferenceFileError(f"{csv_path.name}: not a shipped reference file (columns {table.columns})")
+    d = table.data
+    t, q, qd, qdd = d[:, 0], np.radians(d[:, 1:4]), np.radians(d[:, 4:7]), np.radians(d[:, 7:10])
+    sidecar = csv_path.with_suffix(".json")
+    meta = json.loads(sidecar.read_text()) if sidecar.exists() else {}
+    return t, q, qd, qdd, meta

@@ -1,0 +1,61 @@
+"""Tuning configuration: defaults, validation messages that name the key."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sts_jax import config
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    return p
+
+
+def test_default_toml_equals_dataclass_defaults():
+    assert config.load(ROOT / "tuning" / "default.toml") == config.Config()
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[weights]\nw3 = 1.0\n", r"unknown key weights\.w3"),
+        ("[weight]\nw1_per_rad = 1.0\n", r"unknown section \[weight\]"),
+        ("[alpha_grid]\nstep = 1.5\n", r"alpha_grid\.step must be in \(0, 1\]"),
+        ("[alpha_grid]\nstep = -0.1\n", r"alpha_grid\.step"),
+        ("[gradient]\nstarts = [0.5, 1.2]\n", r"gradient\.starts values must lie in \(0, 1\)"),
+        ("[weights]\nw2_per_N2m2s = -1e-6\n", r"weights\.w2_per_N2m2s must be >= 0"),
+        ("[weights]\nw1_per_rad = \"one\"\n", r"weights\.w1_per_rad must be a number"),
+        ("[scenario]\noperating_point = \"middle\"\n", r"scenario\.operating_point = 'middle' is not one of"),
+        ("[pid_tuning]\nkp_scale = []\n", r"pid_tuning\.kp_scale must be a non-empty list"),
+        ("[wearer]\nbody_mass_kg = 0\n", r"wearer\.body_mass_kg must be > 0"),
+        ("[weights\n", r"invalid TOML"),
+    ],
+)
+def test_bad_configs_name_the_key(tmp_path, text, message):
+    with pytest.raises(config.ConfigError, match=message):
+        config.load(_write(tmp_path, text))
+
+
+def test_partial_file_keeps_defaults_and_quick_overrides(tmp_path):
+    cfg = config.load(_write(tmp_path, "[weights]\nw2_per_N2m2s = 2e-6\n"))
+    assert cfg.weights.w2_per_N2m2s == 2e-6 and cfg.weights.w1_per_rad == 1.0
+    assert cfg.alpha_grid.step == 0.01
+    quick = config.load(_write(tmp_path, ""), quick=True)
+    assert quick.alpha_grid.step == 0.1 and quick.gradient.steps < cfg.gradient.steps
+    json.dumps(config.to_dict(cfg))  # serialisable into summary.json
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(config.ConfigError, match="config file not found"):
+        config.load(tmp_path / "nope.toml")
+
+
+def test_committed_results_were_made_with_the_default_config():
+    summary = json.loads((ROOT / "results" / "summary.json").read_text())
+    assert summary["config"] == config.to_dict(config.load(ROOT / "tuning" / "default.toml"))
+    assert summary["config_file"] == "tuning/default.toml"

@@ -1,0 +1,381 @@
+"""Tests of the sit-to-stand reference: the shipped file, the loader, its errors, processing and the figure.
+
+Everything except the last section runs without OpenSim. The generator test needs the ``opensim`` extra
+(CI installs it) and runs ``python -m sts_jax.reference.generate --coarse`` (about 20-60 s here).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from sts_jax import reference
+from sts_jax.reference import ReferenceFileError, load, load_file, processing
+from sts_jax.reference.io import read_reference
+
+DEG = math.pi / 180.0
+REPO = Path(__file__).resolve().parents[1]
+SHIPPED = Path(reference.__file__).parent / "data" / "default.csv"
+
+
+@pytest.fixture(scope="module")
+def ref() -> reference.Reference:
+    return load()
+
+
+# ----------------------------------------------------------------------------------------------------
+# The shipped reference
+
+
+def test_default_grid_and_hold(ref):
+    assert ref.name == "default"
+    assert ref.joint_names == ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
+    assert ref.q.shape == ref.qd.shape == ref.qdd.shape == (4000, 6)
+    np.testing.assert_allclose(ref.t, np.arange(4000) / 1000.0, atol=1e-12)
+    assert ref.fs == pytest.approx(1000.0)
+    assert ref.t_motion_end == pytest.approx(3.0)
+    assert ref.motion.sum() == 3001  # 0 .. 3.000 s inclusive; the hold is 3.001 .. 3.999 s
+    assert ref.phase_times == pytest.approx((0.99, 1.98))
+    hold = ~ref.motion
+    np.testing.assert_array_equal(ref.q[hold], np.broadcast_to(ref.q[3000], (999, 6)))
+    assert not ref.qd[hold].any() and not ref.qdd[hold].any()
+
+
+def test_symmetric_and_readonly(ref):
+    np.testing.assert_array_equal(ref.q[:, :3], ref.q[:, 3:])
+    np.testing.assert_array_equal(ref.qd[:, :3], ref.qd[:, 3:])
+    with pytest.raises(ValueError):
+        ref.q[0, 0] = 0.0
+
+
+def test_initial_pose(ref):
+    hip, knee, ankle = ref.q[0, :3] / DEG
+    assert hip == pytest.approx(88.0, abs=2.0)
+    assert knee == pytest.approx(98.0, abs=2.0)
+    assert ankle == pytest.approx(15.0, abs=2.0)
+
+
+def test_ankle_peak(ref):
+    ankle = ref.q[:, 2] / DEG
+    assert ankle.max() == pytest.approx(18.0, abs=3.0)
+    # the peak falls in the motion, around the flexion-momentum / momentum-transfer boundary (seat-off)
+    assert 0.2 < ref.t[np.argmax(ankle)] / ref.t_motion_end < 0.5
+
+
+def test_final_residual_flexion(ref):
+    final = ref.q[ref.motion][-1, :3] / DEG
+    assert np.all(final >= 0.0) and np.all(final <= 5.0)
+    assert np.all(ref.q[:, :3] / DEG >= -0.5)  # no hyperextension anywhere
+
+
+def test_three_phases_visible(ref):
+    q = ref.q[ref.motion, :3] / DEG
+    pct = ref.percent[ref.motion]
+    p1, p2, p3 = (pct <= 33.0), (pct > 33.0) & (pct <= 66.0), pct > 66.0
+    # flexion momentum: the trunk leans forward (hip flexion rises) while the knee stays flexed
+    assert q[p1, 0].max() > q[0, 0] + 2.0
+    assert q[p1, 1].min() > 75.0
+    # momentum transfer carries the bulk of the extension; extension finishes it
+    drop = [q[m, 1].max() - q[m, 1].min() for m in (p1, p2, p3)]
+    assert drop[1] > drop[0] and drop[1] > drop[2] > 5.0
+
+
+def test_end_velocities_small(ref):
+    motion = ref.motion
+    for k in (0, int(np.flatnonzero(motion)[-1])):
+        assert np.all(np.abs(ref.qd[k, :3]) / DEG < 1.0), (k, ref.qd[k, :3] / DEG)
+
+
+def test_little_energy_above_6hz(ref):
+    qd = ref.qd[ref.motion, :3]  # velocities start and end near zero, so the FFT sees no end jumps
+    power = np.abs(np.fft.rfft(qd - qd.mean(axis=0), axis=0)) ** 2
+    freq = np.fft.rfftfreq(qd.shape[0], ref.dt)
+    assert np.all(power[freq > 6.0].sum(axis=0) / power.sum(axis=0) < 1e-4)
+
+
+def test_derivatives_consistent_with_q(ref):
+    m = ref.motion
+    dt = ref.dt
+    np.testing.assert_allclose(ref.qd[m], np.gradient(ref.q[m], dt, axis=0, edge_order=2), atol=0.01 * DEG)
+    np.testing.assert_allclose(ref.qdd[m], np.gradient(ref.qd[m], dt, axis=0, edge_order=2), atol=0.1 * DEG)
+    # and integrating q' gives back q (trapezoid over the 3 s motion)
+    steps = 0.5 * (ref.qd[m][1:] + ref.qd[m][:-1]) * dt
+    q_int = ref.q[0] + np.concatenate([np.zeros((1, 6)), np.cumsum(steps, axis=0)])
+    np.testing.assert_allclose(q_int, ref.q[m], atol=0.01 * DEG)
+
+
+def test_metadata_states_provenance(ref):
+    meta = ref.meta
+    assert "4.6" in meta["opensim_version"]
+    for key in ("date_utc", "solver", "problem", "processing", "peak_torque_nm_two_sided"):
+        assert key in meta
+    assert meta["solver"]["success"] is True
+    assert meta["processing"]["duration_s"] == 3.0
+    peaks, limits = meta["peak_torque_nm_two_sided"], meta["peak_torque_nm_two_sided"]["limits"]
+    for joint in ("hip", "knee", "ankle"):
+        assert peaks["moco_solution"][joint] <= limits[joint] + 1e-6
+        assert peaks["inverse_dynamics_of_3s_reference"][joint] <= limits[joint]
+    assert "opensim" in SHIPPED.read_text().splitlines()[0].lower()
+
+
+def test_hold_length_and_validation():
+    assert load(hold_s=0.0).q.shape == (3000, 6)
+    r = load(hold_s=0.5)
+    assert r.q.shape == (3500, 6) and r.t[-1] == pytest.approx(3.499)
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="hold_s must be a finite number >= 0"):
+            load(hold_s=bad)
+
+
+def test_unknown_name_lists_available():
+    assert "default" in reference.available()
+    with pytest.raises(ValueError, match=r"unknown reference 'nope'; available: .*default"):
+        load("nope")
+
+
+# ----------------------------------------------------------------------------------------------------
+# User files
+
+
+def _write_sto(path: Path, t, columns: dict[str, np.ndarray], in_degrees: bool) -> Path:
+    lines = [path.stem, "version=1", f"nRows={len(t)}", f"nColumns={len(columns) + 1}",
+             f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(["time", *columns])]
+    lines += ["\t".join(f"{v:.10g}" for v in row) for row in np.column_stack([t, *columns.values()])]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _write_csv(path: Path, header: list[str], rows) -> Path:
+    path.write_text("# a user trajectory\n" + ",".join(header) + "\n"
+                    + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+    return path
+
+
+def test_user_sto_round_trip(ref, tmp_path):
+    # An OpenSim-style .sto: state paths, radians, flexion-NEGATIVE coordinates (like sitToStand_3dof9musc),
+    # 100 Hz over 1.5 s: stretching, resampling and the sign option must give the shipped motion back.
+    m = ref.motion
+    t = np.linspace(0.0, 1.5, 151)
+    q = np.stack([np.interp(t * 2.0, ref.t[m], ref.q[m, i]) for i in range(3)], axis=1)
+    coords = (("hip", "hip_flexion_r"), ("knee", "knee_angle_r"), ("ankle", "ankle_angle_r"))
+    cols = {f"/jointset/{j}_r/{c}/value": -q[:, i] for i, (j, c) in enumerate(coords)}
+    cols["/jointset/knee_r/knee_angle_r/speed"] = np.zeros_like(t)  # ignored
+    path = _write_sto(tmp_path / "user.sto", t, cols, in_degrees=False)
+    with pytest.raises(ReferenceFileError, match="negative throughout"):
+        load_file(path)
+    user = load(path=path, signs={"hip": -1, "knee": -1, "ankle": -1})
+    assert user.name == "user" and user.q.shape == (4000, 6)
+    assert user.t_motion_end == pytest.approx(3.0)
+    np.testing.assert_allclose(user.q[m], ref.q[m], atol=0.1 * DEG)
+    qd_num = np.gradient(user.q[m], user.dt, axis=0, edge_order=2)
+    np.testing.assert_allclose(user.qd[m], qd_num, atol=0.01 * DEG)
+    np.testing.assert_array_equal(user.q[:, :3], user.q[:, 3:])  # right side only -> both legs
+
+
+def test_user_csv_sides_units_and_duration(tmp_path):
+    t = np.linspace(0.0, 2.0, 41)
+    s = 0.5 * (1.0 + np.cos(np.pi * t / 2.0))  # 1 -> 0, at rest at both ends
+    header = ["time", "hip_flexion_r", "knee_angle_r", "ankle_angle_r", "hip_flexion_l", "knee_angle_l",
+              "ankle_angle_l", "pelvis_tilt"]
+    rows = np.column_stack([t, 90 * s, 100 * s, 15 * s, 80 * s, 95 * s, 10 * s, 0 * s])
+    path = _write_csv(tmp_path / "two_sides.csv", header, rows)
+    with pytest.raises(ReferenceFileError, match="cannot tell the units of column 'hip_flexion_r'"):
+        load_file(path)
+    user = load_file(path, in_degrees=True, duration=None, hold_s=0.25, cutoff_hz=None)
+    assert user.t_motion_end == pytest.approx(2.0) and user.q.shape == (2250, 6)
+    assert user.phase_times == pytest.approx((0.66, 1.32))
+    np.testing.assert_allclose(user.q[0] / DEG, [90, 100, 15, 80, 95, 10], atol=1e-9)
+    np.testing.assert_allclose(user.q[user.motion][-1], 0.0, atol=1e-9)
+
+
+def test_user_csv_unit_suffix(tmp_path):
+    t = np.linspace(0.0, 3.0, 31)
+    s = 0.5 * (1.0 + np.cos(np.pi * t / 3.0))
+    path = _write_csv(tmp_path / "deg.csv", ["time_s", "hip_flex_deg", "knee_flex_deg", "ankle_dorsi_deg"],
+                      np.column_stack([t, 88 * s, 98 * s, 15 * s]))
+    user = load_file(path)
+    assert user.q[0, 1] / DEG == pytest.approx(98.0, abs=0.05)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Bad files: each error names the problem
+
+
+def _good_rows(n: int = 10):
+    t = np.linspace(0.0, 1.0, n)
+    return np.column_stack([t, np.linspace(88, 0, n), np.linspace(98, 0, n), np.linspace(15, 0, n)])
+
+
+def test_error_missing_column(tmp_path):
+    path = _write_csv(tmp_path / "f.csv", ["time", "hip_deg", "knee_deg"], _good_rows()[:, :3])
+    with pytest.raises(ReferenceFileError, match=r"f\.csv: missing column\(s\) for ankle\. Accepted names"):
+        load_file(path)
+    path = _write_csv(tmp_path / "g.csv", ["hip_deg", "knee_deg", "ankle_deg"], _good_rows()[:, 1:])
+    with pytest.raises(ReferenceFileError, match=r"missing column\(s\) for time"):
+        load_file(path)
+
+
+def test_error_nan(tmp_path):
+    rows = _good_rows().astype(object)
+    rows[4, 2] = "nan"
+    path = _write_csv(tmp_path / "f.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], rows)
+    # line 1 is the comment, line 2 the header, so data row 4 (0-based) is line 7
+    with pytest.raises(ReferenceFileError, match=r"NaN in column 'knee_deg' at line 7"):
+        load_file(path)
+
+
+def test_error_non_monotonic_time(tmp_path):
+    rows = _good_rows()
+    rows[6, 0] = rows[5, 0]
+    path = _write_csv(tmp_path / "f.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], rows)
+    with pytest.raises(ReferenceFileError,
+                       match=r"time is not strictly increasing at line 9 \(t = 0\.5+\d* s after"):
+        load_file(path)
+
+
+def test_error_degrees_but_in_degrees_no(tmp_path):
+    rows = _good_rows()
+    cols = {"hip_flexion_r": rows[:, 1], "knee_angle_r": rows[:, 2], "ankle_angle_r": rows[:, 3]}
+    path = _write_sto(tmp_path / "f.sto", rows[:, 0], cols, in_degrees=False)
+    with pytest.raises(ReferenceFileError,
+                       match=r"values look like degrees but inDegrees=no: column 'hip_flexion_r'"):
+        load_file(path)
+    assert load_file(path, in_degrees=True).q[0, 0] / DEG == pytest.approx(88.0, abs=0.5)
+
+
+def test_error_radians_but_in_degrees_yes(tmp_path):
+    rows = _good_rows()
+    rows[:, 1:] = np.radians(rows[:, 1:])
+    path = _write_sto(tmp_path / "f.sto", rows[:, 0], {"hip_flexion": rows[:, 1], "knee_angle": rows[:, 2],
+                                                       "ankle_angle": rows[:, 3]}, in_degrees=True)
+    with pytest.raises(ReferenceFileError, match="values look like radians but the units say degrees"):
+        load_file(path)
+
+
+def test_error_format_problems(tmp_path):
+    no_end = tmp_path / "f.sto"
+    no_end.write_text("inDegrees=yes\ntime\thip\n0\t1\n")
+    with pytest.raises(ReferenceFileError, match="no 'endheader' line"):
+        load_file(no_end)
+    rows = _good_rows().astype(object)
+    rows[2, 1] = "abc"
+    bad = _write_csv(tmp_path / "g.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], rows)
+    with pytest.raises(ReferenceFileError, match=r"line 5, column 'hip_deg': cannot read 'abc' as a number"):
+        load_file(bad)
+    short = _write_csv(tmp_path / "h.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], _good_rows(3))
+    with pytest.raises(ReferenceFileError, match="3 data rows; at least 4"):
+        load_file(short)
+    dup = _write_csv(tmp_path / "i.csv", ["time", "hip_deg", "hip_flexion_deg", "knee_deg", "ankle_deg"],
+                     np.column_stack([_good_rows()[:, :2], _good_rows()[:, 1:]]))
+    with pytest.raises(ReferenceFileError, match="columns 'hip_deg' and 'hip_flexion_deg' both give hip"):
+        load_file(dup)
+    with pytest.raises(ValueError, match=r"signs: unknown joint\(s\) \['toe'\]"):
+        load_file(_write_csv(tmp_path / "j.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], _good_rows()),
+                  signs={"toe": -1})
+
+
+# ----------------------------------------------------------------------------------------------------
+# Processing
+
+
+def test_butterworth_removes_above_cutoff_keeps_below():
+    fs = 1000.0
+    t = np.arange(3001) / fs
+    slow, fast = np.sin(2 * np.pi * 1.0 * t), np.sin(2 * np.pi * 20.0 * t)
+    out = processing.lowpass(slow + fast, fs=fs)
+    core = slice(500, 2500)
+    np.testing.assert_allclose(out[core], slow[core], atol=2e-3)
+    # the cutoff is the -6 dB point of the forward-backward filter
+    tone = np.sin(2 * np.pi * 6.0 * t)
+    assert np.abs(processing.lowpass(tone, fs=fs)[core]).max() == pytest.approx(0.5, abs=0.02)
+
+
+def test_stretch_uses_velocities_scaled_by_time_factor():
+    t = np.linspace(0.0, 1.0, 11)
+    q = np.sin(t)[:, None]
+    t_out, q_out = processing.stretch_resample(t, q, np.cos(t)[:, None], duration=3.0)
+    assert t_out.size == 3001 and t_out[-1] == pytest.approx(3.0)
+    np.testing.assert_allclose(q_out[:, 0], np.sin(t_out / 3.0), atol=1e-5)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Figure
+
+
+def test_plot_reference(ref, tmp_path):
+    from sts_jax.plots import plot_reference
+
+    out = tmp_path / "figs" / "reference.png"
+    fig = plot_reference(ref, path=out)
+    assert isinstance(fig, Figure)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in out.parent.iterdir()] == ["reference.png"]  # no temp file left behind
+    ax = fig.axes[0]
+    assert len(ax.lines) == 3 + 2  # three joints, two phase lines
+    assert ax.get_xlim() == (0.0, 100.0)
+    np.testing.assert_allclose(ax.lines[1].get_ydata()[0], 98.0, atol=2.0)
+    fig2 = Figure()
+    ax2 = fig2.add_subplot()
+    assert plot_reference(ref, ax=ax2) is fig2
+
+
+# ----------------------------------------------------------------------------------------------------
+# The generator (needs OpenSim)
+
+HAS_OPENSIM = importlib.util.find_spec("opensim") is not None
+COARSE_TOL_RMS_DEG = 0.3
+"""Coarse (25-interval) versus shipped (100-interval) reference: RMS difference per joint, deg."""
+COARSE_TOL_MAX_DEG = 0.6
+
+
+@pytest.mark.skipif(not HAS_OPENSIM, reason="needs the opensim extra (pip install 'sts_jax[opensim]')")
+def test_generator_reproduces_shipped_file(tmp_path):
+    out = tmp_path / "coarse.csv"
+    proc = subprocess.run([sys.executable, "-m", "sts_jax.reference.generate", "--coarse", "--out", str(out)],
+                          cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert out.with_suffix(".json").exists() and (tmp_path / "coarse_moco_solution.sto").exists()
+    t_new, q_new, qd_new, _, meta = read_reference(out)
+    t_ref, q_ref, _, _, meta_ref = read_reference(SHIPPED)
+    np.testing.assert_allclose(t_new, t_ref, atol=1e-9)
+    diff = (q_new - q_ref) / DEG
+    assert np.all(np.sqrt(np.mean(diff**2, axis=0)) < COARSE_TOL_RMS_DEG), np.sqrt(np.mean(diff**2, axis=0))
+    assert np.all(np.abs(diff).max(axis=0) < COARSE_TOL_MAX_DEG), np.abs(diff).max(axis=0)
+    assert meta["solver"]["success"] and meta["solver"]["mesh_intervals"] == 25
+    # the same problem, apart from the mesh
+    assert meta["problem"] == meta_ref["problem"] and meta["model"] == meta_ref["model"]
+    json.dumps(meta)
+
+
+@pytest.mark.skipif(not HAS_OPENSIM, reason="needs the opensim extra (pip install 'sts_jax[opensim]')")
+def test_opensim_model_signs_and_masses():
+    import opensim as osim
+
+    from sts_jax.anthropometry import lumped_chain
+    from sts_jax.reference.generate import MocoSettings, build_model, static_torques
+
+    settings = MocoSettings()
+    model = build_model(settings)
+    state = model.initSystem()
+    assert model.getTotalMass(state) == pytest.approx(sum(b.mass for b in lumped_chain().values()))
+    model.getCoordinateSet().get("ankle_angle").setValue(state, 15 * DEG)
+    model.realizePosition(state)
+    knee_in_ground = model.getBodySet().get("thigh").getPositionInGround(state)
+    assert knee_in_ground.get(0) > 0.1  # dorsiflexion tilts the shank forward
+    model.getCoordinateSet().get("hip_flexion").setValue(state, 30 * DEG)
+    model.realizePosition(state)
+    trunk_top = model.getBodySet().get("pelvis").findStationLocationInGround(state, osim.Vec3(0, 0.5, 0))
+    hip = model.getBodySet().get("pelvis").getPositionInGround(state)
+    assert trunk_top.get(0) > hip.get(0)  # hip flexion leans the trunk forward
+    seated = static_torques(settings, np.radians([[88.0, 98.0, 15.0]]))[0]
+    assert seated[1] < -100.0 and seated[2] > 50.0  # knee extensors and ankle dorsiflexors hold the crouch
+    limits = np.array([settings.torque_limits_nm[j] for j in ("hip", "knee", "ankle")])
+    assert np.all(np.abs(seated) < limits)
