@@ -14,7 +14,8 @@ recompilation. The three laws share one saturation and anti-windup rule, so ``hy
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax.numpy as jnp
 from jax import Array

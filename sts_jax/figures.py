@@ -12,6 +12,7 @@ import io
 import os
 import warnings
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -21,8 +22,14 @@ from sts_jax.model import JOINT_TYPES, JOINTS
 from sts_jax.presets import PAPER_ALPHA
 from sts_jax.report import METRIC_LABELS, PAPER_RESULTS, joint_type_value, write_bytes
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from sts_jax.reference import Reference
+
 DPI = 120
 CONTROLLER_COLORS = {"PID": "tab:red", "LQR": "tab:blue", "Hybrid": "tab:green"}
+REFERENCE_COLORS = {"hip": "tab:blue", "knee": "tab:orange", "ankle": "tab:green"}
 JOINT_TITLES = {"hip": "Hip flexion", "knee": "Knee flexion", "ankle": "Ankle dorsiflexion"}
 
 
@@ -65,35 +72,43 @@ def _phase_labels(ax, phase_times, t_motion_end, t0: float) -> None:
                 ha="center", va="top", fontsize=8, color="0.35")
 
 
-def plot_reference(t, q_ref, phase_times=(0.99, 1.98), t_motion_end=3.0, qd_ref=None, side: str = "r",
-                   path=None) -> Figure:
-    """Reference trajectories (paper's Fig. 3): angle (deg) and, if given, velocity (deg/s) vs time (s).
+def plot_reference(ref: Reference, path: str | os.PathLike | None = None, ax: Axes | None = None) -> Figure:
+    """The reference hip, knee and ankle angles over 0-100 % of the motion, with the phase boundaries.
+
+    Like the paper's Fig. 3 (right). Only the motion is drawn (the final hold is not), right side (the
+    shipped reference is symmetric; a user reference with different sides shows the right one).
 
     Args:
-        t: Time, (N,) s.
-        q_ref: Reference angles, (N, 6) deg.
-        phase_times: Phase boundaries, s.
-        t_motion_end: End of the motion, s (hold after).
-        qd_ref: Optional reference velocities, (N, 6) deg/s.
-        side: ``"r"`` or ``"l"``.
-        path: Optional PNG path.
+        ref: A ``sts_jax.reference.Reference``.
+        path: If given, the figure is also written there (atomically; format from the suffix).
+        ax: Draw into these axes instead of a new figure.
+
+    Returns:
+        The figure drawn into.
     """
-    t, q_ref = np.asarray(t, float), np.asarray(q_ref, float)
-    rows = 1 if qd_ref is None else 2
-    fig = Figure(figsize=(7, 3 + 2.2 * (rows - 1)), layout="constrained")
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-    for series, ax, ylabel in zip((q_ref, qd_ref), axes, ("angle (deg)", "velocity (deg/s)")):
-        series = np.asarray(series, float)
-        for jt in JOINT_TYPES:
-            ax.plot(t, series[:, _col(jt, side)], label=JOINT_TITLES[jt])
-        ax.set_xlim(t[0], t[-1])
-        _time_marks(ax, phase_times, t_motion_end)
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-    _phase_labels(axes[0], phase_times, t_motion_end, t[0])
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[0].set_title("Sit-to-stand reference (phase boundaries dotted; hold shaded)")
-    axes[-1].set_xlabel("time (s)")
+    from sts_jax.reference import PHASE_FRACTIONS, PHASE_NAMES
+
+    if ax is None:
+        fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+        ax = fig.add_subplot()
+    else:
+        fig = ax.figure
+    motion = ref.motion
+    pct = ref.percent[motion]
+    for joint in ("hip", "knee", "ankle"):
+        q_deg = np.degrees(ref.q[motion, ref.index(f"{joint}_r")])
+        ax.plot(pct, q_deg, color=REFERENCE_COLORS[joint], lw=2.0, label=JOINT_TITLES[joint])
+    edges = [0.0, *(100.0 * f for f in PHASE_FRACTIONS), 100.0]
+    for x in edges[1:-1]:
+        ax.axvline(x, color="0.4", ls="--", lw=1.0)
+    for (lo, hi), label in zip(zip(edges[:-1], edges[1:]), PHASE_NAMES):
+        ax.text(0.5 * (lo + hi), 1.01, label.capitalize(), transform=ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=8.5)
+    ax.set_xlim(0.0, 100.0)
+    ax.set_xlabel("Sit-to-stand motion (%)")
+    ax.set_ylabel("Joint angle (deg, flexion +)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", frameon=False, fontsize=9)
     return _finish(fig, path)
 
 
@@ -365,9 +380,13 @@ def render_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Seque
     """Posture sequence rendered by MuJoCo (side view), or None on any failure (e.g. no GL backend).
 
     Only the given qpos indices move (pass both sides' indices to move both legs). Needs ``MUJOCO_GL``
-    (``egl``/``osmesa``) set before ``mujoco`` is first imported on a headless machine;
-    callers fall back to :func:`plot_posture_sequence` when this returns None.
+    (``egl``/``osmesa``) set before ``mujoco`` is first imported (``python -m sts_jax.tune`` does so when
+    libEGL is found); returns None otherwise, and callers fall back to :func:`plot_posture_sequence`.
     """
+    # Without an offscreen backend chosen at import (MUJOCO_GL=egl/osmesa), MuJoCo falls back to GLFW,
+    # which aborts the whole process on a machine without a display: don't even try.
+    if os.environ.get("MUJOCO_GL", "").strip().lower() not in ("egl", "osmesa"):
+        return None
     try:
         import mujoco
 

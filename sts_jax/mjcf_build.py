@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import tempfile
 from pathlib import Path
 
 from sts_jax import anthropometry as anth
+from sts_jax.fileio import write_text
 
 MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf"
 
@@ -260,7 +259,8 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
         _header("human_exo", doc)
         + "  <worldbody>\n"
         + '    <geom name="floor" type="plane" size="1 1 0.01" rgba="0.9 0.9 0.9 1" group="0"/>\n'
-        + '    <geom name="seat" type="box" pos="-0.35 0 0.25" size="0.2 0.25 0.25" rgba="0.5 0.4 0.3 0.4" group="0"/>\n'
+        + '    <geom name="seat" type="box" pos="-0.35 0 0.25" size="0.2 0.25 0.25" rgba="0.5 0.4 0.3 0.4"'
+        + ' group="0"/>\n'
         + _indent(chains, 4)
         + "  </worldbody>\n"
         + _actuators()
@@ -271,25 +271,12 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
 MODELS = {"exo": exo_xml, "human_exo": human_exo_xml}
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename, so readers never see half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=MJCF_DIR, help="output folder (default: the repo's mjcf/)")
     args = parser.parse_args(argv)
     for name, build in MODELS.items():
-        write_atomic(args.out / f"{name}.xml", build())
+        write_text(args.out / f"{name}.xml", build())
 
 
 if __name__ == "__main__":

@@ -166,10 +166,9 @@ def _rigid_parts(detailed: mujoco.MjModel, fused: mujoco.MjModel) -> RigidParts:
         name = mujoco.mj_id2name(detailed, mujoco.mjtObj.mjOBJ_BODY, b)
         fused_id = mujoco.mj_name2id(fused, mujoco.mjtObj.mjOBJ_BODY,
                                      mujoco.mj_id2name(detailed, mujoco.mjtObj.mjOBJ_BODY, carrier))
-        Rc = d.xmat[carrier].reshape(3, 3)
-        to_c = lambda v: Rc.T @ v  # noqa: E731  (world vector -> carrier frame)
-        pos = to_c(d.xpos[b] - d.xpos[carrier])
-        ipos = to_c(d.xipos[b] - d.xpos[b])
+        Rc = d.xmat[carrier].reshape(3, 3)  # carrier frame -> world
+        pos = Rc.T @ (d.xpos[b] - d.xpos[carrier])
+        ipos = Rc.T @ (d.xipos[b] - d.xpos[b])
         Ri = Rc.T @ d.ximat[b].reshape(3, 3)
         inertia = Ri @ np.diag(detailed.body_inertia[b]) @ Ri.T
         wearer = name.startswith("human_")
@@ -289,12 +288,12 @@ def apply_params(plant: Plant, params: PlantParams) -> mjx.Model:
     C = jnp.zeros((nb, 3)).at[p.fused_body].add(m[:, None] * com) / jnp.maximum(M, 1e-12)[:, None]
     d = com - C[p.fused_body]
     parallel = m[:, None, None] * (jnp.sum(d * d, -1)[:, None, None] * jnp.eye(3) - d[:, :, None] * d[:, None, :])
-    I = jnp.zeros((nb, 3, 3)).at[p.fused_body].add(inertia + parallel)
+    inertia_fused = jnp.zeros((nb, 3, 3)).at[p.fused_body].add(inertia + parallel)
     mv = p.moving
     updates["body_mass"] = mx.body_mass.at[mv].set(M[mv])
     updates["body_ipos"] = mx.body_ipos.at[mv].set(C[mv])
     updates["body_iquat"] = mx.body_iquat.at[mv].set(jnp.array([1.0, 0.0, 0.0, 0.0]))
-    updates["body_inertia"] = mx.body_inertia.at[mv].set(jnp.diagonal(I[mv], axis1=-2, axis2=-1))
+    updates["body_inertia"] = mx.body_inertia.at[mv].set(jnp.diagonal(inertia_fused[mv], axis1=-2, axis2=-1))
     if plant.has_wearer:
         # Joint positions (each moving body's origin in its parent) follow the wearer's segment lengths.
         updates["body_pos"] = mx.body_pos.at[p.on_joint].multiply(params.height_scale)

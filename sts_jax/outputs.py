@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,7 @@ FILES = {
     "fig6_rmse_mae.png": "RMSE and MAE bars",
     "fig7_transient.png": "overshoot, rise and settling time bars",
     "posture_sequence.png": "stick figure of the model at 0, 25, 50, 75, 100 % of the motion",
+    # posture_render.png: the same postures rendered by MuJoCo, where a GL backend (EGL) is available
     "cost_curve.png": "J(alpha) with grid and gradient-descent optima",
     "alpha_vs_weight_ratio.png": "alpha*(w2/w1)",
 }
@@ -85,7 +87,7 @@ def _figures(stage: Path, summary, rollouts, ref, plant, alphas, J_grid, paths, 
     t = np.asarray(rollouts[names[0]].t)
     q_ref = _deg(rollouts[names[0]].q_ref)
     phase, t_end = tuple(ref.phase_times), float(ref.t_motion_end)
-    figures.plot_reference(ref.t, _deg(ref.q), phase, t_end, qd_ref=_deg(ref.qd), path=stage / "fig3_reference.png")
+    figures.plot_reference(ref, path=stage / "fig3_reference.png")
     figures.plot_tracking(t, q_ref, {n: _deg(r.q) for n, r in rollouts.items()}, phase, t_end,
                           path=stage / "fig4_tracking.png")
     limits = np.asarray(plant.mj_model.actuator_ctrlrange[plant.joints.actuator, 1])
@@ -130,6 +132,8 @@ def write_all(out_dir: Path, summary, rollouts, ref, plant, alphas, J_grid, path
         out_dir.mkdir(parents=True, exist_ok=True)
         for f in sorted(stage.iterdir()):
             os.replace(f, out_dir / f.name)
+        if not summary["posture_render"]:
+            (out_dir / "posture_render.png").unlink(missing_ok=True)  # never leave a stale render behind
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 

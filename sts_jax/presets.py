@@ -6,7 +6,7 @@ own Simscape plant; on our plants they are reported as they are (SPEC §7), not 
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import jax.numpy as jnp
 from jax import Array

@@ -21,13 +21,13 @@ import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sts_jax.fileio import write_bytes, write_text  # noqa: F401  (re-exported)
 from sts_jax.model import JOINT_TYPES, JOINTS
 
 CONTROLLERS: tuple[str, ...] = ("PID", "LQR", "Hybrid")
@@ -86,36 +86,7 @@ SIDE_NOTE = ("sts_jax values per joint type are the mean of the right and left s
 
 
 # --------------------------------------------------------------------------------------------- writing
-def _atomic_write(path: str | os.PathLike, data: bytes) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
-
-
-def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (parent directories are created). Returns the path."""
-    return _atomic_write(path, bytes(data))
-
-
-def write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write UTF-8 ``text`` to ``path`` atomically. Returns the path."""
-    return _atomic_write(path, text.encode("utf-8"))
-
-
+# write_bytes / write_text are re-exported from sts_jax.fileio (atomic writes).
 def to_jsonable(obj: Any) -> Any:
     """Convert ``obj`` to JSON-ready Python: numpy/JAX scalars and arrays to numbers and lists,
     tuples to lists, paths to strings, NaN and +-inf to ``None``.
@@ -291,20 +262,20 @@ def paper_comparison(controllers: Mapping[str, Mapping]) -> list[dict]:
 
 def paper_comparison_markdown(rows: Sequence[Mapping], float_fmt: str = ".3g") -> str:
     """Side-by-side Markdown table of :func:`paper_comparison` rows: one line per metric and joint type,
-    a ``paper`` and an ``sts_jax`` column per controller (``—`` where the paper gives no number), and a
-    note on how the sides are combined."""
+    ``paper``, ``sts_jax`` and ``ratio`` (sts_jax / paper) columns per controller (``—`` where the paper
+    gives no number), and a note on how the sides are combined."""
     ctrls = [c for c in CONTROLLERS if any(r["controller"] == c for r in rows)]
     ctrls += sorted({r["controller"] for r in rows} - set(ctrls))
     cell = {(r["metric"], r["joint"], r["controller"]): r for r in rows}
     keys = list(dict.fromkeys((r["metric"], r["joint"]) for r in rows))
-    header = ["metric", "joint"] + [f"{c} {w}" for c in ctrls for w in ("paper", "sts_jax")]
+    header = ["metric", "joint"] + [f"{c} {w}" for c in ctrls for w in ("paper", "sts_jax", "ratio")]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     for metric, jt in keys:
         cells = [METRIC_LABELS.get(metric, metric), jt]
         for c in ctrls:
             r = cell.get((metric, jt, c))
-            cells += (["—", "—"] if r is None else
-                      [format_value(r["paper"], float_fmt), format_value(r["sts_jax"], float_fmt)])
+            cells += (["—", "—", "—"] if r is None else
+                      [format_value(r[k], float_fmt) for k in ("paper", "sts_jax", "ratio")])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n\n" + SIDE_NOTE + "\n"
 

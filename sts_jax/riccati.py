@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from jax import lax
 from jax.scipy.linalg import lu_factor, lu_solve, solve_triangular
 
-__all__ = ["solve_continuous_are", "lqr_gain", "is_hurwitz"]
+__all__ = ["is_hurwitz", "lqr_gain", "solve_continuous_are"]
 
 # Newton sign iteration converges quadratically after a scaling-driven initial phase;
 # 100 is a generous cap that is only reached when the preconditions are violated.

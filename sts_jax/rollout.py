@@ -43,7 +43,7 @@ class Trajectory(NamedTuple):
     qd: Array
 
     @classmethod
-    def from_reference(cls, ref: Any) -> "Trajectory":
+    def from_reference(cls, ref: Any) -> Trajectory:
         """From any object with ``t``, ``q``, ``qd`` arrays (e.g. ``reference.load()``)."""
         return cls(jnp.asarray(ref.t), jnp.asarray(ref.q), jnp.asarray(ref.qd))
 

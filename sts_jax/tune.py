@@ -9,12 +9,19 @@ The CLI only parses arguments; :func:`run` is the library entry point (callable 
 from __future__ import annotations
 
 import argparse
+import ctypes.util
 import logging
+import os
 import platform
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+# MuJoCo picks its GL backend when first imported: on a headless machine with EGL, ask for it so the
+# posture figure can also be rendered by MuJoCo itself (a stick figure is drawn either way).
+if "MUJOCO_GL" not in os.environ and "mujoco" not in sys.modules and ctypes.util.find_library("EGL"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 import jax
 import numpy as np
@@ -208,7 +215,8 @@ def run(cfg: config_mod.Config, out_dir: Path, progress: tuning.ProgressFn | Non
                     "q_scale_J": lqr_J.tolist()},
         },
         "alpha": {
-            "grid": {"alphas": alphas.tolist(), "J": J_grid.tolist(), "rmse_total_deg": np.rad2deg(grid.rmse_total).tolist(),
+            "grid": {"alphas": alphas.tolist(), "J": J_grid.tolist(),
+                     "rmse_total_deg": np.rad2deg(grid.rmse_total).tolist(),
                      "effort_N2m2s": grid.effort.tolist(), "diverged": grid.diverged.tolist(),
                      "alpha_star": alpha_grid},
             "gradient_descent": [{"start": float(s), "alpha": p.alpha.tolist(), "J": p.J.tolist(),
@@ -250,7 +258,8 @@ def _tqdm_progress():
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sts_jax.tune", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="TOML config (default: tuning/default.toml)")
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                        help="TOML config (default: tuning/default.toml)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results/)")
     parser.add_argument("--quick", action="store_true", help="coarse grids and few GD steps: a smoke run (~1 min)")
     parser.add_argument("--seed", type=int, default=None, help="override run.seed")

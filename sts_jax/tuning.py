@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -91,9 +92,9 @@ class Evaluator:
         n = jax.tree.leaves(batch)[0].shape[0]
         outs = []
         for start in range(0, n, self.chunk):
-            part = jax.tree.map(lambda x: x[start:start + self.chunk], batch)
-            m = jax.tree.leaves(part)[0].shape[0]
-            padded = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], self.chunk - m, 0)]), part)
+            idx = np.minimum(np.arange(start, start + self.chunk), n - 1)  # pad by repeating the last row
+            m = min(self.chunk, n - start)
+            padded = jax.tree.map(lambda x, i=idx: x[i], batch)
             r, e, d = self._costs(padded)
             outs.append((np.asarray(r)[:m], np.asarray(e)[:m], np.asarray(d)[:m]))
             progress(stage, min(start + self.chunk, n), n)

@@ -191,7 +191,8 @@ def test_divergent_lane_is_flagged_and_does_not_poison_the_batch(plant, params, 
     out = jax.jit(jax.vmap(lambda cp: rollout_closed_loop(plant, C.pid(), cp, params, ref)))(gains)
     assert not bool(out.diverged[0]) and bool(out.diverged[1])
     assert np.all(np.isfinite(np.asarray(out.q))) and np.isfinite(np.asarray(out.effort)).all()
-    single = jax.jit(lambda cp: rollout_closed_loop(plant, C.pid(), cp, params, ref))(jax.tree.map(lambda g: g[0], gains))
+    first = jax.tree.map(lambda g: g[0], gains)
+    single = jax.jit(lambda cp: rollout_closed_loop(plant, C.pid(), cp, params, ref))(first)
     np.testing.assert_allclose(np.asarray(out.q[0]), np.asarray(single.q), rtol=1e-10)
 
 

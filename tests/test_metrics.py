@@ -4,13 +4,13 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import control  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from scipy.optimize import brentq  # noqa: E402
+import control
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import brentq
 
-from sts_jax import metrics  # noqa: E402
+from sts_jax import metrics
 
 DT = 1e-3
 T_REC = np.arange(4000) * DT  # 0 .. 3.999 s, motion 0..3 s + 1 s hold
@@ -101,7 +101,8 @@ def test_settling_from_motion_end():
     y_settle = _tail(T_REC, 1.1, lambda x: 1 + 0.1 * np.exp(-x / tau))
     y_inside = _tail(T_REC, 1.01, lambda x: 1 + 0.01 * np.exp(-x))
     y_never = _tail(T_REC, 1.0, lambda x: 1 + 0.1 * np.sin(2 * np.pi * 1.7 * x))
-    bump = lambda x: 1 + np.where((x > 0.5) & (x < 0.6), 0.05, 0.0)  # noqa: E731
+    def bump(x):
+        return 1 + np.where((x > 0.5) & (x < 0.6), 0.05, 0.0)
     y_bump = _tail(T_REC, 1.0, bump)
     y = np.stack([y_settle, y_inside, y_never, y_bump], axis=1)
     st = np.asarray(metrics.step_info(T_REC, y, yf=1.0).settling_time)  # default t_from = 3.0

@@ -160,7 +160,7 @@ def test_mjx_inverse_matches_native(human):
     mx = apply_params(human, default_params(human))
     dx = mjx.make_data(mx)
     dx = dx.replace(qpos=dx.qpos.at[human.joints.qpos].set(_seated(human)))
-    out = jax.jit(mjx.inverse)(mx, mjx.forward(mx, dx).replace(qacc=jnp.zeros(6)))
+    out = jax.jit(mjx.inverse)(mx, jax.jit(mjx.forward)(mx, dx).replace(qacc=jnp.zeros(6)))
     np.testing.assert_allclose(np.asarray(out.qfrc_inverse)[human.joints.qvel], _holding_torques_native(human),
                                rtol=1e-9)
 

@@ -311,7 +311,7 @@ def test_stretch_uses_velocities_scaled_by_time_factor():
 
 
 def test_plot_reference(ref, tmp_path):
-    from sts_jax.plots import plot_reference
+    from sts_jax.figures import plot_reference
 
     out = tmp_path / "figs" / "reference.png"
     fig = plot_reference(ref, path=out)

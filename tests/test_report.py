@@ -137,7 +137,7 @@ def test_paper_comparison_missing_controller_and_nan_side(controllers):
     assert math.isnan(rows[("rmse_deg", "PID", "knee")]["ratio"])
     assert not math.isnan(rows[("rmse_deg", "PID", "hip")]["ratio"])
     md = report.paper_comparison_markdown(list(rows.values()))
-    assert "| metric | joint | PID paper | PID sts_jax | LQR paper | LQR sts_jax |" in md
+    assert "| metric | joint | PID paper | PID sts_jax | PID ratio | LQR paper | LQR sts_jax | LQR ratio |" in md
     assert "n/a" in md and "—" in md and "right and left" in md
     assert md.count("\n| ") == 15  # header + 15 (metric, joint) lines, first line has no leading newline
 
@@ -170,12 +170,9 @@ def test_line_figures_write_png(tmp_path, series):
     fig = figures.plot_tracking(t, q_ref, q, (0.99, 1.98), 3.0, path=tmp_path / "track.png")
     assert len(fig.axes) == 6 and fig.axes[0].get_ylabel() == "angle (deg)"
     assert _is_png(tmp_path / "track.png")
-    figures.plot_reference(t, q_ref, (0.99, 1.98), 3.0, qd_ref=np.gradient(q_ref, t, axis=0),
-                           path=tmp_path / "ref.png")
     fig = figures.plot_torques(t, tau, path=tmp_path / "tau.png", torque_limits=(150, 200, 150))
     assert fig.axes[1].get_ylim()[1] > 200  # limit lines drawn
-    for name in ("ref.png", "tau.png"):
-        assert _is_png(tmp_path / name)
+    assert _is_png(tmp_path / "tau.png")
     with pytest.raises(ValueError):
         figures.plot_tracking(t, q_ref[:, :3], q, (0.99, 1.98), 3.0)
 

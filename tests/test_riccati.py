@@ -4,12 +4,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import scipy.linalg as sla  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg as sla
 
-from sts_jax.riccati import is_hurwitz, lqr_gain, solve_continuous_are  # noqa: E402
+from sts_jax.riccati import is_hurwitz, lqr_gain, solve_continuous_are
 
 NJ = 6
 N = 2 * NJ

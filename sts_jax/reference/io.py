@@ -34,12 +34,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from sts_jax.fileio import write_text
 
 JOINTS = ("hip", "knee", "ankle")
 """Joint order of the three-column (one-side) arrays."""
@@ -291,22 +292,6 @@ def angles_from_table(
     return t, q
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same directory and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o644)  # mkstemp makes 0600; the shipped data and figures are ordinary files
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 _SHIPPED_ANGLES = ("hip_flexion", "knee_flexion", "ankle_dorsiflexion")
 SHIPPED_COLUMNS = (
     ("time_s", "t", None),
@@ -340,8 +325,8 @@ def write_reference(csv_path: str | os.PathLike, t: np.ndarray, q: np.ndarray, q
     lines.append(",".join(name for name, _, _ in SHIPPED_COLUMNS))
     fmt = ["%.3f"] + ["%.10g"] * (table.shape[1] - 1)
     lines += [",".join(f % v for f, v in zip(fmt, row)) for row in table]
-    atomic_write_text(csv_path.with_suffix(".json"), json.dumps(meta, indent=2, sort_keys=False) + "\n")
-    atomic_write_text(csv_path, "\n".join(lines) + "\n")
+    write_text(csv_path.with_suffix(".json"), json.dumps(meta, indent=2, sort_keys=False) + "\n")
+    write_text(csv_path, "\n".join(lines) + "\n")
 
 
 def read_reference(
