@@ -435,7 +435,8 @@ def plot_cost_curve(alphas, J, alpha_grid_opt: float, gd_paths=(), path=None,
         J: J_c on the grid, (G,).
         alpha_grid_opt: The grid's argmin alpha (star).
         gd_paths: Gradient-descent runs, each an array of alpha per iteration (J then read off the curve)
-            or an ``(alpha_path, J_path)`` pair; drawn from a hollow start marker to a filled final one.
+            or an ``(alpha_path, J_path)`` pair; drawn from a hollow start marker to a filled marker on
+            the lowest-J iterate (the run's answer).
         path: Optional PNG path.
         paper_alpha: The paper's alpha (vertical dotted line).
         ylabel: Y axis label.
@@ -453,8 +454,9 @@ def plot_cost_curve(alphas, J, alpha_grid_opt: float, gd_paths=(), path=None,
         c = f"C{i % 10}"
         ax.plot(a, j, ".-", color=c, lw=0.8, ms=4, alpha=0.7)
         ax.plot(a[:1], j[:1], "o", mfc="none", mec=c, ms=8)
-        ax.plot(a[-1:], j[-1:], "o", color=c, mec="k", ms=8, zorder=6,
-                label=rf"GD from $\alpha_0$ = {a[0]:.2f} $\to$ {a[-1]:.3f}")
+        b = int(np.argmin(j))  # a run's answer is its lowest-J iterate (sts_jax.tuning.GDPath.best_alpha)
+        ax.plot(a[b:b + 1], j[b:b + 1], "o", color=c, mec="k", ms=8, zorder=6,
+                label=rf"GD from $\alpha_0$ = {a[0]:.2f} $\to$ {a[b]:.3f}")
     ax.axvline(paper_alpha, color="0.3", ls=":", lw=1.5, label=rf"paper $\alpha$ = {paper_alpha:g}")
     ax.set_xlim(min(0.0, alphas[0]), max(1.0, alphas[-1]))
     ax.set_xlabel(r"blend weight $\alpha$ (0 = PID, 1 = LQR)")
