@@ -82,6 +82,7 @@ class WeightSweep:
 class Run:
     seed: int = 0
     batch_chunk: int = 64
+    paper_preset_plants: tuple[str, ...] = ("human_exo", "exo")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,9 +113,10 @@ QUICK = {
     "alpha_grid": {"step": 0.1},
     "gradient": {"steps": 4},
     "weight_sweep": {"points": 5},
-    "run": {"batch_chunk": 11},
+    "run": {"batch_chunk": 11, "paper_preset_plants": ("human_exo",)},
 }
-"""Overrides of ``--quick``: a smoke run of the whole job in about a minute (coarse grids, few GD steps)."""
+"""Overrides of ``--quick``: a smoke run of the whole job in about a minute (coarse grids, few GD steps,
+the paper's presets on the default plant only: the exo-alone plant would cost another compile)."""
 
 
 def _coerce(key: str, value: Any, typ: Any) -> Any:
@@ -134,6 +136,10 @@ def _coerce(key: str, value: Any, typ: Any) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{key} must be a string, got {value!r}")
         return value
+    if typ == tuple[str, ...]:
+        if not isinstance(value, (list, tuple)) or not value:
+            raise ConfigError(f"{key} must be a non-empty list of strings, got {value!r}")
+        return tuple(_coerce(f"{key}[{i}]", v, str) for i, v in enumerate(value))
     if typ == tuple[float, ...]:
         if not isinstance(value, (list, tuple)) or not value:
             raise ConfigError(f"{key} must be a non-empty list of numbers, got {value!r}")
@@ -195,6 +201,9 @@ def _validate(cfg: Config) -> None:
         raise ConfigError("weight_sweep.w2_over_w1_max must exceed weight_sweep.w2_over_w1_min")
     if ws.points < 2:
         raise ConfigError(f"weight_sweep.points must be >= 2, got {ws.points}")
+    for name in cfg.run.paper_preset_plants:
+        if name not in ("human_exo", "exo") and not name.endswith(".xml"):
+            raise ConfigError(f"run.paper_preset_plants: unknown model {name!r}; use human_exo, exo or an .xml path")
     if cfg.run.batch_chunk < 1:
         raise ConfigError(f"run.batch_chunk must be >= 1, got {cfg.run.batch_chunk}")
 

@@ -54,9 +54,13 @@ def load_reference(cfg: config_mod.Config):
     return reference.load(name, hold_s=cfg.scenario.hold_s)
 
 
+# Compiled once: op-by-op evaluation of the metrics is slower than the rollouts they describe.
+_tracking_metrics = jax.jit(metrics.tracking_metrics, static_argnums=4)
+
+
 def controller_summary(out, t_motion_end: float, w1: float, w2: float) -> dict[str, Any]:
     """Every SPEC §6 metric of one rollout, user-facing units (deg, s, N m), per joint."""
-    m = metrics.tracking_metrics(out.t, out.q, out.q_ref, out.tau, t_motion_end=t_motion_end)
+    m = _tracking_metrics(out.t, out.q, out.q_ref, out.tau, t_motion_end)
     m = {k: np.asarray(v) for k, v in m._asdict().items()}
     deg = np.rad2deg
     joints = {}
@@ -177,7 +181,7 @@ def run(cfg: config_mod.Config, out_dir: Path, progress: tuning.ProgressFn | Non
     rollouts, summaries = evaluate_three(ev, tuned, ref.t_motion_end, w1, w2)
     t0 = mark("evaluation_s", t0)
     preset_results = {}
-    for name in ("human_exo", "exo"):
+    for name in cfg.run.paper_preset_plants:
         r, s, extra = paper_presets(name, cfg, ref, cfg.run.batch_chunk, ev if name == sc.model else None)
         preset_results[name] = {"controllers": s, **extra}
     t0 = mark("paper_presets_s", t0)

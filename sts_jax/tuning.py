@@ -66,7 +66,7 @@ class Evaluator:
         plant: The plant.
         params: Plant parameters (traced into every rollout).
         ref: Reference trajectory.
-        chunk: Batch size every call is padded to (one compile per function).
+        chunk: Batch size every call is padded to (one compile serves every batch).
         checkpoint: Rematerialise steps in reverse mode.
     """
 
@@ -80,29 +80,28 @@ class Evaluator:
         return rollout_closed_loop(self.plant, hybrid(), hp, self.params, self.ref, checkpoint=self.checkpoint)
 
     def __post_init__(self):
-        def costs(hp):
-            out = self.rollout(hp)
-            return out.rmse_total, out.effort, out.diverged
+        # One compiled function serves every search and the final evaluation: each call is padded to
+        # ``chunk`` rollouts, and the records it returns are cheap next to the simulation itself.
+        object.__setattr__(self, "_batch", jax.jit(jax.vmap(self.rollout)))
 
-        object.__setattr__(self, "_costs", jax.jit(jax.vmap(costs)))
-        object.__setattr__(self, "_trajectories", jax.jit(jax.vmap(self.rollout)))
-
-    def costs(self, batch: HybridParams, progress: ProgressFn = _no_progress, stage: str = "rollouts") -> Costs:
-        """Scalar costs of a batch of any size (leading axis of every leaf), in padded chunks."""
+    def _chunks(self, batch: HybridParams, progress: ProgressFn, stage: str):
         n = jax.tree.leaves(batch)[0].shape[0]
-        outs = []
         for start in range(0, n, self.chunk):
             idx = np.minimum(np.arange(start, start + self.chunk), n - 1)  # pad by repeating the last row
-            m = min(self.chunk, n - start)
-            padded = jax.tree.map(lambda x, i=idx: x[i], batch)
-            r, e, d = self._costs(padded)
-            outs.append((np.asarray(r)[:m], np.asarray(e)[:m], np.asarray(d)[:m]))
+            out = self._batch(jax.tree.map(lambda x, i=idx: x[i], batch))
+            yield out, min(self.chunk, n - start)
             progress(stage, min(start + self.chunk, n), n)
+
+    def costs(self, batch: HybridParams, progress: ProgressFn = _no_progress, stage: str = "rollouts") -> Costs:
+        """Scalar costs of a batch of any size (leading axis of every leaf)."""
+        outs = [(np.asarray(o.rmse_total)[:m], np.asarray(o.effort)[:m], np.asarray(o.diverged)[:m])
+                for o, m in self._chunks(batch, progress, stage)]
         return Costs(*(np.concatenate(c) for c in zip(*outs)))
 
     def trajectories(self, batch: HybridParams) -> Rollout:
-        """Full rollouts (records of every step) of a small batch (no padding: compiles per size)."""
-        return jax.tree.map(np.asarray, self._trajectories(batch))
+        """Full rollouts (records of every step, numpy) of a batch of any size."""
+        outs = [jax.tree.map(lambda x, m=m: np.asarray(x)[:m], o) for o, m in self._chunks(batch, _no_progress, "")]
+        return jax.tree.map(lambda *xs: np.concatenate(xs), *outs)
 
 
 def stack(params: list) -> HybridParams:

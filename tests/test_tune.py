@@ -86,7 +86,7 @@ def test_quick_job_end_to_end(tmp_path):
     a = s["alpha"]
     assert 0.0 <= a["alpha_star_grid"] <= 1.0 and len(a["alpha_star_gd"]) == 3
     assert len(a["grid"]["alphas"]) == 11 and len(a["weight_sweep"]["alpha_star"]) == 5
-    assert set(s["paper_presets"]) == {"human_exo", "exo"}
+    assert set(s["paper_presets"]) == {"human_exo"}  # --quick skips the exo-alone plant
     assert s["wall_time_s"]["total_s"] > 0 and s["machine"]["jax"] == jax.__version__
     md = (out / "tables.md").read_text()
     assert "Paper vs sts_jax" in md and "Hybrid" in md
