@@ -26,11 +26,11 @@ if "MUJOCO_GL" not in os.environ and "mujoco" not in sys.modules and ctypes.util
 import jax
 import numpy as np
 
+from sts_jax import anthropometry, metrics, model, presets, reference, tuning
 from sts_jax import config as config_mod
 from sts_jax import linearize as L
-from sts_jax import metrics, model, presets, reference, tuning
 from sts_jax.controllers import HybridParams
-from sts_jax.rollout import Trajectory
+from sts_jax.rollout import Trajectory, composite_cost
 
 log = logging.getLogger("sts_jax.tune")
 
@@ -43,7 +43,7 @@ def plant_params(plant: model.Plant, cfg: config_mod.Config) -> model.PlantParam
     w = cfg.wearer
     p = model.default_params(plant)
     return p._replace(body_mass=jax.numpy.asarray(w.body_mass_kg),
-                      height_scale=jax.numpy.asarray(w.height_m / 1.75),
+                      height_scale=jax.numpy.asarray(w.height_m / anthropometry.SUBJECT_HEIGHT),
                       joint_damping=jax.numpy.full(6, w.joint_damping_Nms_per_rad))
 
 
@@ -78,7 +78,7 @@ def controller_summary(out, t_motion_end: float, w1: float, w2: float) -> dict[s
         "joints": joints,
         "rmse_total_deg": float(deg(out.rmse_total)),
         "effort_N2m2s": float(out.effort),
-        "J": float(w1 * out.rmse_total + w2 * out.effort),
+        "J": float(composite_cost(out, w1, w2)),
         "diverged": bool(out.diverged),
     }
 
@@ -105,8 +105,7 @@ def paper_presets(plant_name: str, cfg, ref, chunk: int, ev: tuning.Evaluator | 
     traj = Trajectory.from_reference(ref)
     if ev is None:
         plant = model.load(plant_name)
-        params = plant_params(plant, cfg) if plant.has_wearer else model.default_params(plant)
-        ev = tuning.Evaluator(plant, params, traj, chunk=chunk)
+        ev = tuning.Evaluator(plant, plant_params(plant, cfg), traj, chunk=chunk)
     lin = L.linearize(ev.plant, ev.params, _operating_pose(traj, cfg.scenario.operating_point))
     lqr = L.design_lqr(lin, *presets.paper_lqr_weights())
     ctrls = {

@@ -29,7 +29,7 @@ import optax
 from mujoco import mjx
 
 from sts_jax import linearize as L
-from sts_jax import presets
+from sts_jax import metrics, presets
 from sts_jax.controllers import HybridParams, LQRParams, PIDParams, hybrid
 from sts_jax.model import JOINT_TYPES, Plant, PlantParams, apply_params
 from sts_jax.rollout import Rollout, Trajectory, composite_cost, rollout_closed_loop
@@ -55,7 +55,8 @@ class Costs(NamedTuple):
 
     def J(self, w1: float, w2: float) -> np.ndarray:
         """Composite index per rollout; +inf for a diverged rollout so it is never chosen."""
-        return np.where(self.diverged, np.inf, w1 * self.rmse_total + w2 * self.effort)
+        J = np.asarray(metrics.composite_index(self.rmse_total, self.effort, w1, w2))
+        return np.where(self.diverged, np.inf, J)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -292,6 +293,5 @@ def alpha_star_vs_weight_ratio(alphas, costs: Costs, ratios) -> np.ndarray:
     alphas = np.asarray(alphas)
     out = []
     for rho in ratios:
-        J = np.where(costs.diverged, np.inf, costs.rmse_total + rho * costs.effort)
-        out.append(alphas[int(np.argmin(J))])
+        out.append(alphas[int(np.argmin(costs.J(1.0, rho)))])
     return np.array(out)
