@@ -13,7 +13,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from sts_jax.conventions import BACKENDS, MODELS
+from sts_jax.conventions import BACKENDS, EXPERIMENT_KINDS, MODELS
 
 
 class ConfigError(ValueError):
@@ -37,6 +37,7 @@ class Wearer:
     body_mass_kg: float = 75.0
     height_m: float = 1.75
     joint_damping_Nms_per_rad: float = 0.0
+    effort_fraction: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,6 +127,59 @@ class Realism:
 
 
 @dataclasses.dataclass(frozen=True)
+class Experiment:
+    kind: str = ""                # "": the alpha study; else one of EXPERIMENT_KINDS (sts_jax.experiments)
+    realistic_loop: str = ""      # a config file whose [loop], [sensing], [actuation] are the realistic preset
+
+
+@dataclasses.dataclass(frozen=True)
+class FullGain:
+    methods: tuple[str, ...] = ("gradient",)
+    groups: tuple[str, ...] = ("pid", "lqr", "alpha")
+    tie_sides: bool = True
+    log_bound: float = 3.0
+    budget_rollouts: int = 240
+    learning_rate: float = 0.05
+    population_size: int = 16
+    sigma_init: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Population:
+    size: int = 64
+    body_mass_kg: tuple[float, ...] = (50.0, 110.0)
+    height_m: tuple[float, ...] = (1.50, 1.95)
+    asymmetry: float = 0.20
+    effort_fraction: tuple[float, ...] = (0.0, 0.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class Robust:
+    risk: str = "cvar"
+    cvar_level: float = 0.8
+    groups: tuple[str, ...] = ("pid", "alpha")
+    steps: int = 30
+    learning_rate: float = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class TVLQR:
+    final_cost: str = "care"
+
+
+@dataclasses.dataclass(frozen=True)
+class PhaseAlpha:
+    blend_s: float = 0.05
+    steps: int = 40
+    learning_rate: float = 0.3
+
+
+@dataclasses.dataclass(frozen=True)
+class WearerEffort:
+    fractions: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 0.9)
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     scenario: Scenario = Scenario()
     wearer: Wearer = Wearer()
@@ -141,6 +195,13 @@ class Config:
     weight_sweep: WeightSweep = WeightSweep()
     run: Run = Run()
     realism: Realism = Realism()
+    experiment: Experiment = Experiment()
+    full_gain: FullGain = FullGain()
+    population: Population = Population()
+    robust: Robust = Robust()
+    tvlqr: TVLQR = TVLQR()
+    phase_alpha: PhaseAlpha = PhaseAlpha()
+    wearer_effort: WearerEffort = WearerEffort()
 
 
 CHOICES = {
@@ -152,6 +213,9 @@ CHOICES = {
     "lqr.rule": ("inertia_scaled", "paper"),
     "hybrid.pid_part": ("tuned_pid", "paper_ratio", "paper"),
     "gradient.optimizer": ("rprop", "adam"),
+    "experiment.kind": ("",) + EXPERIMENT_KINDS,
+    "robust.risk": ("mean", "cvar", "worst"),
+    "tvlqr.final_cost": ("care",),
 }
 
 QUICK: dict[str, dict[str, Any]] = {
@@ -235,6 +299,9 @@ def _validate(cfg: Config) -> None:
     positive("wearer.body_mass_kg", cfg.wearer.body_mass_kg)
     positive("wearer.height_m", cfg.wearer.height_m)
     positive("wearer.joint_damping_Nms_per_rad", cfg.wearer.joint_damping_Nms_per_rad, strict=False)
+    if not 0.0 <= cfg.wearer.effort_fraction <= 1.0:
+        raise ConfigError(f"wearer.effort_fraction must lie in [0, 1] (0: passive wearer), got "
+                          f"{cfg.wearer.effort_fraction}")
     positive("weights.w1_per_rad", cfg.weights.w1_per_rad, strict=False)
     positive("weights.w2_per_N2m2s", cfg.weights.w2_per_N2m2s, strict=False)
     if cfg.weights.w1_per_rad == 0 and cfg.weights.w2_per_N2m2s == 0:
@@ -343,7 +410,7 @@ def load(path: str | Path, quick: bool = False) -> Config:
 
 PATH_SUFFIXES = (".xml", ".csv", ".txt", ".sto", ".mot")
 """Values of ``scenario.model``, ``scenario.reference`` and ``run.paper_preset_plants`` ending so (any case)
-are file paths, resolved against the config file's folder."""
+are file paths, resolved against the config file's folder (as is ``experiment.realistic_loop``, always a file)."""
 
 
 def _is_path(value: str) -> bool:
@@ -358,7 +425,10 @@ def resolve_paths(cfg: Config, base: Path) -> Config:
 
     sc = dataclasses.replace(cfg.scenario, model=fix(cfg.scenario.model), reference=fix(cfg.scenario.reference))
     run = dataclasses.replace(cfg.run, paper_preset_plants=tuple(fix(v) for v in cfg.run.paper_preset_plants))
-    return dataclasses.replace(cfg, scenario=sc, run=run)
+    loop_file = cfg.experiment.realistic_loop
+    ex = dataclasses.replace(cfg.experiment, realistic_loop=str((base / loop_file).resolve()) if loop_file and not
+                             Path(loop_file).is_absolute() else loop_file)
+    return dataclasses.replace(cfg, scenario=sc, run=run, experiment=ex)
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:

@@ -83,3 +83,8 @@ def motion_mask(t: Any, t_motion_end: Any) -> Any:
 def phase_times(t_motion_end: float) -> tuple[float, float]:
     """Phase boundaries in s for a motion ending at ``t_motion_end``."""
     return (PHASE_FRACTIONS[0] * t_motion_end, PHASE_FRACTIONS[1] * t_motion_end)
+
+
+EXPERIMENT_KINDS: tuple[str, ...] = ("full_gain", "robust", "tvlqr", "phase_alpha", "wearer_effort")
+"""Research experiments a config can run instead of the alpha study (``[experiment] kind``; modules under
+:mod:`sts_jax.experiments`). ``tuning/cmaes.toml`` is a ``full_gain`` experiment with CMA-ES among its methods."""

@@ -5,6 +5,8 @@
   sub-folder, with the two side by side at the top level (one J(alpha) figure, one table).
 * :func:`run_realism`: a config with a ``[realism]`` section: its base studies ideal and realistic, and alpha*
   against noise and delay.
+* :func:`run_experiment`: a config with ``[experiment] kind``: one research experiment
+  (:mod:`sts_jax.experiments`).
 
 The tuning configs ship with the package (:func:`config_dir`), so an installed package finds them without a
 checkout.
@@ -84,6 +86,11 @@ def preflight(cfg: Config | None, config_path: Path | None, out_dir: Path, quick
             raise InputError(f"{config_path}: realism.studies: {e}") from None
     else:
         plan = [(config_path or Path("."), cfg)]
+        if cfg.experiment.realistic_loop:
+            try:
+                config_mod.load(cfg.experiment.realistic_loop)
+            except config_mod.ConfigError as e:
+                raise InputError(f"{config_path}: experiment.realistic_loop: {e}") from None
     for path, c in plan:
         _check_inputs(path, c)
     return plan
@@ -143,6 +150,18 @@ def run_default(out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
                              **{n: s["wall_time_s"]["total_with_outputs_s"] for n, s in summaries.items()}}}
     outputs.write_combined(out_dir, summaries, results, extra)
     return {"studies": summaries, **extra}
+
+
+def run_experiment(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
+                   quick: bool = False) -> dict[str, Any]:
+    """The research experiment of a config with ``[experiment] kind`` (:mod:`sts_jax.experiments`); returns its
+    summary (``"headline"``: lines for the CLI; ``"failures"``: why the run must not count as a success)."""
+    from sts_jax import experiments
+
+    t0 = time.perf_counter()
+    s = experiments.run(cfg, config_path, out_dir, progress, quick)
+    s.setdefault("wall_time_s", {})["total_s"] = round(time.perf_counter() - t0, 3)
+    return s
 
 
 def run_realism(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
+from jax.typing import ArrayLike
 
 from sts_jax.controllers import LQRParams
 from sts_jax.model import PlantParams
@@ -55,6 +56,23 @@ def continuous_dynamics(sim: Simulator, params: PlantParams):
 def holding_torque(sim: Simulator, params: PlantParams, q: Array) -> Array:
     """Motor torques (N m) that hold pose ``q`` (rad) at rest: inverse dynamics with q' = q'' = 0."""
     return sim.holding_torque(sim.prepare(params), q)
+
+
+def inverse_dynamics(sim: Simulator, params: PlantParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> Array:
+    """Joint torques (N m) that produce accelerations ``qdd`` (rad/s^2) at state (``q``, ``qd``):
+    tau = M(q) (qdd - q''(q, qd, 0)), i.e. M qdd plus the gravity, Coriolis and damping torques.
+
+    Shapes (..., 6): leading axes (samples of a trajectory) are vmapped. Traceable in ``params``.
+    """
+    model = sim.prepare(params)
+
+    def one(q, qd, qdd):
+        free = sim.forward_dynamics(model, q, qd, jnp.zeros_like(q))
+        return sim.mass_matrix(model, q) @ (qdd - free)
+
+    q, qd, qdd = (jnp.asarray(x) for x in (q, qd, qdd))
+    flat = [x.reshape(-1, q.shape[-1]) for x in (q, qd, qdd)]
+    return jax.vmap(one)(*flat).reshape(q.shape)
 
 
 @functools.partial(jax.jit, static_argnums=0)

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from sts_jax import anthropometry as anth
-from sts_jax.conventions import JOINT_TYPES, JOINTS, MODELS  # noqa: F401  (re-exported)
+from sts_jax.conventions import JOINT_TYPES, JOINTS, MODELS, SIDES  # noqa: F401  (re-exported)
 
 SEGMENTS: tuple[str, ...] = tuple(anth.DE_LEVA_MALE)
 """de Leva segments, the order of ``PlantParams.segment_mass_scale``."""
@@ -113,6 +113,9 @@ class PlantParams(NamedTuple):
         height_scale: Wearer stature / 1.75 m (scales wearer segment lengths and CoM offsets, and the
             joint positions the exo links sit on; inertias scale with mass x length^2).
         segment_mass_scale: Extra factor per de Leva segment (:data:`SEGMENTS`), shape (8,).
+        side_mass_scale: Extra factor on every wearer part of each side (:data:`~sts_jax.conventions.SIDES`
+            order: right, left), shape (2,): left/right asymmetry (each chain carries half the upper body, so
+            a side's factor applies to its half too).
         joint_damping: Viscous damping per joint in N m s/rad, canonical order, shape (6,).
         torque_limit: Motor torque limit per joint in N m, canonical order, shape (6,).
         armature: Extra joint inertia (reflected rotor inertia, MuJoCo's armature) in kg m^2, shape (6,).
@@ -124,6 +127,7 @@ class PlantParams(NamedTuple):
     joint_damping: jnp.ndarray
     torque_limit: jnp.ndarray
     armature: jnp.ndarray
+    side_mass_scale: jnp.ndarray
 
 
 class RigidParts(NamedTuple):
@@ -141,6 +145,7 @@ class RigidParts(NamedTuple):
         inertia: Part inertia about its CoM in the rigid body's frame, kg m^2, (P, 3, 3).
         wearer: 1.0 for wearer segments (scaled by mass and stature), 0.0 for exo links, (P,).
         segment: Index into :data:`SEGMENTS` for wearer parts (0 for exo parts), (P,).
+        side: Index into :data:`~sts_jax.conventions.SIDES` for wearer parts (0 for exo parts), (P,).
         moving: Fused ids of the bodies to rewrite (those carrying a joint).
         on_joint: Fused ids of moving bodies whose origin sits on a wearer joint above another moving
             body (their offset in the parent scales with stature; the ankle's place on the floor does not).
@@ -153,6 +158,7 @@ class RigidParts(NamedTuple):
     inertia: np.ndarray
     wearer: np.ndarray
     segment: np.ndarray
+    side: np.ndarray
     moving: np.ndarray
     on_joint: np.ndarray
 
@@ -174,13 +180,13 @@ def _rigid_parts(detailed: mujoco.MjModel, fused: mujoco.MjModel) -> RigidParts:
         Ri = Rc.T @ d.ximat[b].reshape(3, 3)
         inertia = Ri @ np.diag(detailed.body_inertia[b]) @ Ri.T
         wearer = name.startswith("human_")
-        seg = SEGMENTS.index(_segment_of(name)) if wearer else 0
-        rows.append((fused_id, detailed.body_mass[b], pos, ipos, inertia, float(wearer), seg))
+        seg, side_i = (SEGMENTS.index(_segment_of(name)), _side_of(name)) if wearer else (0, 0)
+        rows.append((fused_id, detailed.body_mass[b], pos, ipos, inertia, float(wearer), seg, side_i))
     cols = list(zip(*rows))
     moving = np.unique(np.array(cols[0]))
     on_joint = np.array([b for b in moving if fused.body_parentid[b] != 0], dtype=int)
-    fused_body, mass, pos, ipos, inertia, wearer, segment = (np.array(c) for c in cols)
-    return RigidParts(fused_body, mass, pos, ipos, inertia, wearer, segment, moving=moving, on_joint=on_joint)
+    fused_body, mass, pos, ipos, inertia, wearer, segment, side = (np.array(c) for c in cols)
+    return RigidParts(fused_body, mass, pos, ipos, inertia, wearer, segment, side, moving=moving, on_joint=on_joint)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -195,7 +201,8 @@ class Plant:
         sim_model: Native model with welded bodies fused: what the simulators integrate (same dynamics).
         joints: The joint map (valid for both native models).
         parts: Data to rebuild fused bodies from scaled parts.
-        all_parts: Every body with mass, fixed ones included, as (mass kg, is-wearer, segment index) arrays:
+        all_parts: Every body with mass, fixed ones included, as (mass kg, is-wearer, segment index, side
+            index) arrays:
             what :func:`plant_mass` sums.
         nominal_mass: Wearer body mass (kg) the MJCF was built for.
     """
@@ -205,7 +212,7 @@ class Plant:
     sim_model: mujoco.MjModel
     joints: JointMap
     parts: RigidParts
-    all_parts: tuple[np.ndarray, np.ndarray, np.ndarray]
+    all_parts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     nominal_mass: float = anth.SUBJECT_MASS
 
     @property
@@ -257,20 +264,28 @@ def _load(name: str, path: str, mtime_ns: int) -> Plant:
     return Plant(name, detailed, fused, joints, _rigid_parts(detailed, fused), _all_parts(detailed))
 
 
-def _all_parts(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _all_parts(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     rows = []
     for b in range(1, m.nbody):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
         wearer = name.startswith("human_")
-        seg = SEGMENTS.index(_segment_of(name)) if wearer else 0
-        rows.append((m.body_mass[b], float(wearer), seg))
-    mass, is_wearer, segment = (np.array(c) for c in zip(*rows))
-    return mass, is_wearer, segment.astype(int)
+        seg, side_i = (SEGMENTS.index(_segment_of(name)), _side_of(name)) if wearer else (0, 0)
+        rows.append((m.body_mass[b], float(wearer), seg, side_i))
+    mass, is_wearer, segment, side = (np.array(c) for c in zip(*rows))
+    return mass, is_wearer, segment.astype(int), side.astype(int)
 
 
 def _segment_of(body_name: str) -> str:
     """de Leva segment of a wearer body ``human_<segment>_<side>``."""
     return body_name[len("human_"):].rsplit("_", 1)[0]
+
+
+def _side_of(body_name: str) -> int:
+    """Index in :data:`~sts_jax.conventions.SIDES` of a wearer body ``human_<segment>_<side>``."""
+    side = body_name.rsplit("_", 1)[1]
+    if side not in SIDES:
+        raise ValueError(f"wearer body {body_name!r} does not end in a side ({', '.join(SIDES)})")
+    return SIDES.index(side)
 
 
 def _same_map(a: JointMap, b: JointMap) -> bool:
@@ -280,6 +295,7 @@ def _same_map(a: JointMap, b: JointMap) -> bool:
 PARAM_RULES: dict[str, str] = {
     "body_mass": "> 0 kg", "height_scale": "> 0", "segment_mass_scale": "> 0", "joint_damping": ">= 0 N m s/rad",
     "torque_limit": "> 0 N m", "armature": ">= 0 kg m^2",
+    "side_mass_scale": "> 0",
 }
 """What each :class:`PlantParams` field must be (besides finite)."""
 
@@ -323,6 +339,7 @@ def default_params(plant: Plant) -> PlantParams:
         joint_damping=jnp.asarray(m.dof_damping[j.qvel]),
         torque_limit=jnp.asarray(m.actuator_ctrlrange[j.actuator, 1]),
         armature=jnp.asarray(m.dof_armature[j.qvel]),
+        side_mass_scale=jnp.ones(len(SIDES)),
     )
 
 
@@ -350,15 +367,15 @@ class BodyProperties(NamedTuple):
 def body_properties(plant: Plant, params: PlantParams) -> BodyProperties:
     """Mass, CoM and inertia of every fused body from the scaled parts (traceable; use inside jit/vmap/grad).
 
-    Wearer parts scale their mass by ``body_mass / 75 kg x segment_mass_scale``, their offsets by
+    Wearer parts scale their mass by ``body_mass / 75 kg x segment_mass_scale x side_mass_scale``, their offsets by
     ``height_scale`` and their inertia by mass x height^2; exo parts keep their own mass and CoM but move
     with the joints they sit on. Each fused body gets the parts' total mass, CoM and inertia about that CoM.
     """
     p = plant.parts
     nb = plant.sim_model.nbody
     h = jnp.where(p.wearer > 0, params.height_scale, 1.0) if plant.has_wearer else jnp.ones(len(p.mass))
-    mass_scale = jnp.where(p.wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[p.segment],
-                           1.0)
+    mass_scale = jnp.where(p.wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[p.segment]
+                           * params.side_mass_scale[p.side], 1.0)
     hp = params.height_scale if plant.has_wearer else 1.0
     m = p.mass * mass_scale
     com = p.pos * hp + p.ipos * h[:, None]
@@ -377,6 +394,7 @@ def body_properties(plant: Plant, params: PlantParams) -> BodyProperties:
 
 def plant_mass(plant: Plant, params: PlantParams) -> jnp.ndarray:
     """Total mass of the plant (wearer + exoskeleton, fixed bodies included), kg, for these parameters."""
-    mass, wearer, seg = plant.all_parts
-    scale = jnp.where(wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[seg], 1.0)
+    mass, wearer, seg, side = plant.all_parts
+    scale = jnp.where(wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[seg]
+                      * params.side_mass_scale[side], 1.0)
     return jnp.sum(mass * scale)

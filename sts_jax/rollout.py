@@ -58,12 +58,16 @@ class Trajectory(NamedTuple):
         q: Reference angles, rad, (T, 6) canonical order.
         qd: Reference velocities, rad/s, (T, 6).
         t_motion_end: End of the reference motion, s (scalar): the scoring window is ``t <= t_motion_end``.
+        tau_wearer: Torque the wearer's own muscles apply at every physics step, N m, (T, 6), added to the
+            exoskeleton's at the plant and not counted in its effort; ``None`` (the default): a passive wearer
+            (see :func:`sts_jax.wearer.wearer_torque`).
     """
 
     t: Array
     q: Array
     qd: Array
     t_motion_end: Array
+    tau_wearer: Array | None = None
 
     @classmethod
     def from_reference(cls, ref: Any) -> Trajectory:
@@ -240,12 +244,14 @@ def rollout_closed_loop(
     key = jax.random.key(0) if key is None else key
     ring = loop.max_delay + 1
 
+    wearer = ref.tau_wearer is not None
+
     def physics_step(state, inputs):
         d, a_state, ok, sq_err, eff, tau_cmd = state
-        q_ref, counts = inputs
+        q_ref, counts, tau_w = inputs
         q, qd = sim.joint_state(d)
         tau, a_next = loop.actuation.apply(lp.actuator, a_state, tau_cmd, tau_limit, dt)
-        d_next = sim.step(model, d, tau)
+        d_next = sim.step(model, d, tau + tau_w if wearer else tau)
         q_next, qd_next = sim.joint_state(d_next)
         ok_next = ok & jnp.all(jnp.isfinite(q_next) & jnp.isfinite(qd_next))
         ok_next &= jnp.all((q_next > q_lo) & (q_next < q_hi)) & jnp.all(jnp.abs(qd_next) < qd_bound)
@@ -258,7 +264,7 @@ def rollout_closed_loop(
         return (d_next, a_next, ok_next, sq_err, eff, tau_cmd), (q, qd, tau)
 
     def control_step(c: LoopCarry, inputs):
-        k, t_k, q_ref, qd_ref, counts = inputs  # q_ref, qd_ref, counts: (n_sub, ...) blocks
+        k, t_k, q_ref, qd_ref, counts, tau_w = inputs  # q_ref, qd_ref, counts, tau_w: (n_sub, ...) blocks
         q, qd = sim.joint_state(c.sim)
         key, sample_key = jax.random.split(c.key) if loop.sensing.stochastic else (c.key, c.key)
         q_m, qd_m, s_next = loop.sensing.measure(lp.sensor, c.sensor, q, qd, sample_key, dt_c)
@@ -270,9 +276,9 @@ def rollout_closed_loop(
             tau_cmd = buf[(k - lp.delay_steps) % ring]
         state = (c.sim, c.actuator, c.ok, c.sq_error, c.effort, tau_cmd)
         if n_sub == 1:
-            state, (q0, qd0, tau0) = physics_step(state, (q_ref[0], counts[0]))
+            state, (q0, qd0, tau0) = physics_step(state, (q_ref[0], counts[0], tau_w[0] if wearer else None))
         else:
-            state, (qs, qds, taus) = jax.lax.scan(physics_step, state, (q_ref, counts))
+            state, (qs, qds, taus) = jax.lax.scan(physics_step, state, (q_ref, counts, tau_w))
             q0, qd0, tau0 = qs[0], qds[0], taus[0]
         d_next, a_next, ok_next, sq_err, eff, _ = state
         c_next = _where_tree(ok_next, c_next, c.controller)
@@ -303,7 +309,8 @@ def rollout_closed_loop(
         sq_error=zero, effort=zero,
     )
     blocks = (ref.q.reshape(n_ctrl, n_sub, n_joints), ref.qd.reshape(n_ctrl, n_sub, n_joints),
-              in_motion.astype(dtype).reshape(n_ctrl, n_sub))
+              in_motion.astype(dtype).reshape(n_ctrl, n_sub),
+              None if ref.tau_wearer is None else ref.tau_wearer.reshape(n_ctrl, n_sub, n_joints))
     carry, (q, qd, tau) = jax.lax.scan(control_step, carry0, (jnp.arange(n_ctrl), t_ctrl, *blocks))
     n_err = jnp.sum(in_motion) * n_joints
     s = slice(None, None, decimation)

@@ -24,6 +24,8 @@ import numpy as np
 from jax import Array
 
 from sts_jax import actuation, anthropometry, model, presets, reference, sensing, simulator
+from sts_jax import linearize as L
+from sts_jax import wearer as wearer_effort
 from sts_jax.config import Config, Wearer
 from sts_jax.controllers import PIDParams
 from sts_jax.conventions import MOTION_DURATION_S
@@ -112,6 +114,14 @@ class Scenario:
     def t_motion_end(self) -> float:
         """End of the reference motion, s (the scoring window)."""
         return float(self.reference.t_motion_end)
+
+    def linearization(self) -> L.Linearization:
+        """The plant linearised at ``q_op`` as the exoskeleton designs with it: the equilibrium input is the
+        exoskeleton's share of the holding torque when the wearer supplies part of it
+        (:func:`sts_jax.wearer.exo_linearization`)."""
+        lin = L.linearize(self.sim, self.plant_params, self.q_op)
+        f = self.config.wearer.effort_fraction
+        return wearer_effort.exo_linearization(lin, f) if f > 0 else lin
 
     def with_model(self, name: str) -> Scenario:
         """The same scenario on another plant (same wearer, reference, weights and loop)."""
@@ -205,6 +215,9 @@ def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
     reference.check_ranges(loaded, plant.joint_range)
     ref = physics_reference(loaded, physics_hz, lc.physics_substeps)
     traj = Trajectory.from_reference(ref)
+    if cfg.wearer.effort_fraction > 0:  # 0 keeps the passive wearer's loop exactly (no torque added)
+        traj = traj._replace(tau_wearer=wearer_effort.wearer_torque(sim, params, traj.q, traj.qd, jnp.asarray(ref.qdd),
+                                                             cfg.wearer.effort_fraction))
     q_op = traj.q[-1] if sc.operating_point == "end" else traj.q[0]
     loop, loop_params = loop_from_config(cfg, plant.joints.n)
     scn = Scenario(

@@ -112,7 +112,7 @@ def paper_presets(scn: Scenario, ev: tuning.Evaluator | None = None) -> PresetRe
     evaluator of the same scenario."""
     ev = evaluator(scn) if ev is None else ev
     p = scn.presets
-    lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
+    lin = scn.linearization()
     lqr = L.design_lqr(lin, *p.lqr_weights)
     ctrls = {
         "PID": tuning.as_hybrid(0.0, p.pid, lqr),
@@ -136,7 +136,7 @@ def run(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> Stud
         timings[name] = round(now - t_last, 3)
         t_last = now
 
-    lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
+    lin = scn.linearization()
     ev = evaluator(scn)
     mark("setup_s")
 

@@ -1,15 +1,18 @@
 """The main job: ``python -m sts_jax.tune [--config FILE] [--out DIR] [--quick] [--seed N]``.
 
 Without ``--config`` it runs the default job: the ``paper`` protocol and the ``retuned`` study side by side
-(:func:`sts_jax.job.run_default`); with ``--config`` one study, or the realism study for a config with a
-``[realism]`` section. The CLI only parses arguments, checks everything it can before the first rollout
+(:func:`sts_jax.job.run_default`); with ``--config`` one study, the realism study for a config with a
+``[realism]`` section, or a research experiment for a config with ``[experiment] kind``
+(:mod:`sts_jax.experiments`: ``tuning/full_gain.toml``, ``cmaes.toml``, ``robust.toml``, ``tvlqr.toml``,
+``phase_alpha.toml``, ``wearer_effort.toml``). The CLI only parses arguments, checks everything it can before the first rollout
 (configs, model files, references, the output folder: :func:`sts_jax.job.preflight`), calls the library,
 shows progress and prints the headline numbers.
 
 JAX's persistent compilation cache is on (``~/.cache/sts_jax/jax``; ``STS_JAX_CACHE=0`` switches it off:
 :mod:`sts_jax.compile_cache`).
 
-Exit status: 0 done; 1 the run finished but a tuned controller diverged (results are written and say so);
+Exit status: 0 done; 1 the run finished but a tuned controller diverged, or an experiment reports a failure
+(results are written and say so);
 2 bad input (one line naming the file, key or line); 130 interrupted (previous results are untouched).
 """
 
@@ -90,6 +93,16 @@ def _run(args: argparse.Namespace) -> int:
         studies = s["studies"]
         for name, st in studies.items():
             _print_study(name, st, CONTROLLER_NAMES)
+    elif cfg.experiment.kind:
+        s = job.run_experiment(cfg, args.config, out, progress, quick=args.quick)
+        for line in s.get("headline", []):
+            print(f"[{cfg.scenario.name}] {line}")
+        studies = {}
+        for line in s.get("failures", []):
+            print(f"failed: {line}", file=sys.stderr)
+        if s.get("failures"):
+            print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
+            return 1
     elif cfg.realism.studies:
         s = job.run_realism(cfg, args.config, out, progress, quick=args.quick, plan=plan)
         studies = {}

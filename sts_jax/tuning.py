@@ -87,16 +87,47 @@ class _Static(NamedTuple):
     checkpoint: bool
 
 
+class Case(NamedTuple):
+    """One batch element that varies more than the controller: fields left ``None`` are the scenario's.
+
+    A batch of cases (every non-``None`` field stacked along a leading axis) sweeps controllers, loops and
+    wearers together in one compile: e.g. one controller over a population of wearers
+    (:mod:`sts_jax.population`).
+
+    Attributes:
+        ctrl: Controller parameters.
+        loop: Loop parameters (:class:`~sts_jax.rollout.LoopParams`).
+        plant: Plant parameters (:class:`~sts_jax.model.PlantParams`): a wearer.
+        tau_wearer: The wearer's own torque along the reference, N m, (T, 6) (see :mod:`sts_jax.wearer`).
+    """
+
+    ctrl: Any
+    loop: Any = None
+    plant: Any = None
+    tau_wearer: Any = None
+
+
 def _rollout(static: _Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any,
              key: Any) -> Rollout:
     return rollout_closed_loop(static.sim, static.controller, ctrl_params, plant_params, trajectory,
                                loop=static.loop, loop_params=loop_params, key=key, checkpoint=static.checkpoint)
 
 
+def rollout_case(static: _Static, case: Case, loop_params: Any, plant_params: Any, trajectory: Any,
+                 key: Any) -> Rollout:
+    """One rollout of a :class:`Case`, the scenario's values where the case leaves a field ``None``."""
+    lp = loop_params if case.loop is None else case.loop
+    pp = plant_params if case.plant is None else case.plant
+    traj = trajectory if case.tau_wearer is None else trajectory._replace(tau_wearer=case.tau_wearer)
+    return _rollout(static, case.ctrl, lp, pp, traj, key)
+
+
 @functools.partial(jax.jit, static_argnames=("static", "vary_loop"))
 def _batch_rollouts(batch: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any, *,
                     static: _Static, vary_loop: bool) -> Rollout:
     def one(element):
+        if isinstance(element, Case):
+            return rollout_case(static, element, loop_params, plant_params, trajectory, key)
         cp, lp = element if vary_loop else (element, loop_params)
         return _rollout(static, cp, lp, plant_params, trajectory, key)
 
@@ -114,7 +145,8 @@ class Evaluator:
             the same simulator, controller, loop and chunk).
         checkpoint: Rematerialise steps in reverse mode.
         vary_loop: Batch elements are ``(ctrl_params, loop_params)`` pairs, so a batch also sweeps the loop's
-            traced parameters (noise level, delay, motor lag, ...) in the one compile.
+            traced parameters (noise level, delay, motor lag, ...) in the one compile. (A batch of
+            :class:`Case` varies any of controller, loop, wearer and wearer torque, whatever this flag.)
     """
 
     scenario: Scenario
