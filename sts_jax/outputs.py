@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sts_jax import figures, posture, report
+from sts_jax import figures, outcomes, posture, report
 from sts_jax.controllers import CONTROLLER_NAMES
 from sts_jax.conventions import JOINT_TYPES
 from sts_jax.study import StudyResult
@@ -35,6 +35,7 @@ FILES = {
     "posture_sequence.png": "stick figure of the model at 0, 25, 50, 75, 100 % of the motion",
     # posture_render.png: the same postures rendered by MuJoCo, where a GL backend (EGL) is available
     "cost_curve.png": "J(alpha) with grid and gradient-descent optima",
+    "com_path.png": "centre-of-mass path of each controller over the feet, with seat-off",
     "alpha_vs_weight_ratio.png": "alpha*(w2/w1)",
 }
 
@@ -80,6 +81,11 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         "## Controllers (as tuned by this study)",
         "",
         report.markdown_table(report.summary_table(ctrl)),
+        "",
+        "## Sit-to-stand outcomes (sts_jax.outcomes: seat-off = hip centre 10 mm above its seated height; CoM "
+        "margin = signed distance inside the feet, heel to toe; power = sum of tau q' over the joints)",
+        "",
+        report.markdown_table(outcomes.table_rows(summary["outcomes"])) if "outcomes" in summary else "n/a",
         "",
         "## Every metric per joint",
         "",
@@ -128,6 +134,7 @@ def _figures(stage: Path, summary: dict[str, Any], res: StudyResult) -> None:
     figures.plot_cost_curve(res.alphas, res.J_grid, res.alpha_grid, [(p.alpha, p.J) for p in res.gd_paths],
                             path=stage / "cost_curve.png")
     figures.plot_alpha_vs_weight_ratio(res.ratios, res.alpha_vs_ratio, path=stage / "alpha_vs_weight_ratio.png")
+    figures.plot_com_paths(summary["outcomes"], path=stage / "com_path.png")
 
 
 def clean_stale_staging(out_dir: Path) -> list[Path]:

@@ -17,6 +17,7 @@ import numpy as np
 from sts_jax import config as config_mod
 from sts_jax import metrics, paper, tuning
 from sts_jax.conventions import JOINT_TYPES, JOINTS
+from sts_jax import outcomes
 from sts_jax.rollout import Rollout, composite_cost
 from sts_jax.study import StudyResult
 
@@ -137,6 +138,7 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False)
                              **tuning.alpha_band(res.ratios, res.alpha_vs_ratio)},
         },
         "controllers": controller_summaries(res.rollouts, t_end, w1, w2),
+        "outcomes": {n: outcomes.from_rollout(scn.plant, scn.plant_params, r, t_end) for n, r in res.rollouts.items()},
         "sampled_pd_stability": {
             "note": "per joint type: a = Kp dt^2 / I, b = Kd dt / I at the operating pose; stable iff 0 < b < 2 "
                     "and 0 < a < 4 - 2 b (integral neglected)",
