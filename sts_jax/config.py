@@ -134,42 +134,58 @@ class Experiment:
 
 @dataclasses.dataclass(frozen=True)
 class FullGain:
-    methods: tuple[str, ...] = ("gradient",)
-    groups: tuple[str, ...] = ("pid", "lqr", "alpha")
+    methods: tuple[str, ...] = ("gradient",)      # of FULL_GAIN_METHODS
+    groups: tuple[str, ...] = ("pid", "lqr", "alpha")   # of FULL_GAIN_GROUPS (sts_jax.gain_space.GROUPS)
     tie_sides: bool = True
-    log_bound: float = 3.0
-    budget_rollouts: int = 240
-    learning_rate: float = 0.05
+    log_bound: float = 3.0                        # |log multiplier| bound b: gains within [e^-b, e^b] x base
+    budget_rollouts: int = 240                    # rollouts per method on the ideal loop
+    budget_rollouts_realistic: int = 48           # rollouts per method on experiment.realistic_loop
+    optimizer: str = "adam"
+    learning_rate: float = 0.05                   # gradient step in log-multiplier units
+    gradient_starts: int = 1                      # start 0 the base design, others base + sigma_init N(0, I)
     population_size: int = 16
-    sigma_init: float = 0.5
+    sigma_init: float = 0.5                       # CMA-ES initial std (log-multiplier units)
 
 
 @dataclasses.dataclass(frozen=True)
 class Population:
-    size: int = 64
-    body_mass_kg: tuple[float, ...] = (50.0, 110.0)
-    height_m: tuple[float, ...] = (1.50, 1.95)
-    asymmetry: float = 0.20
-    effort_fraction: tuple[float, ...] = (0.0, 0.5)
+    size: int = 64                                      # wearers per population (train and test alike)
+    body_mass_kg: tuple[float, ...] = (50.0, 110.0)     # [lo, hi], uniform
+    height_m: tuple[float, ...] = (1.50, 1.95)          # [lo, hi], uniform (independent of mass)
+    asymmetry: float = 0.20                             # A: a ~ U(-A, A), side mass scales (1 + a/2, 1 - a/2)
+    effort_fraction: tuple[float, ...] = (0.0, 0.5)     # [lo, hi], uniform: the wearer's share of the torque
 
 
 @dataclasses.dataclass(frozen=True)
 class Robust:
-    risk: str = "cvar"
-    cvar_level: float = 0.8
-    groups: tuple[str, ...] = ("pid", "alpha")
-    steps: int = 30
-    learning_rate: float = 0.05
+    risk: str = "cvar"                    # the tail measure tuned beside the mean: "cvar" or "worst"
+    cvar_level: float = 0.8               # beta: CVaR is the mean of the worst 1 - beta fraction
+    groups: tuple[str, ...] = ("pid", "alpha")          # of ROBUST_GROUPS (sts_jax.gain_space.GROUPS)
+    tie_sides: bool = True                # one gain per joint type (both sides equal)
+    log_bound: float = 3.0                # |log multiplier| bound b: gains within [e^-b, e^b] x base
+    steps: int = 30                       # gradient steps per tuner (nominal, mean and tail: the same budget)
+    optimizer: str = "rprop"
+    learning_rate: float = 0.05           # first step, log-multiplier (and logit-alpha) units
+    fall_penalty: float = 1.0             # P added to a fallen member's J in the objective, units of J
+    alpha_step: float = 0.02              # step of the per-member alpha grid (base gains)
 
 
 @dataclasses.dataclass(frozen=True)
 class TVLQR:
-    final_cost: str = "care"
+    final_cost: str = "care"              # P(T): "care", the CARE solution at the last sample (= the fixed LQR's)
+    rtol: float = 1.0e-10                 # Riccati ODE (diffrax Tsit5, PID step control): relative tolerance
+    atol: float = 1.0e-10                 # absolute tolerance, units of P
+    max_steps: int = 100000               # step cap of the Riccati solve (exhausted: NaN gains, an error)
+    lqr_rules: tuple[str, ...] = ("paper", "inertia_scaled")   # Q, R rules compared (tuning.lqr_weights_by_rule)
+    inertia_q_scale: float = 10.0         # common Q multiplier of the "inertia_scaled" rule
+    alpha_step: float = 0.02              # alpha grid of both Hybrids, [0, 1]
+    mismatch_body_mass_kg: tuple[float, ...] = (60.0, 90.0)    # wearers the nominal designs are also run on, kg
 
 
 @dataclasses.dataclass(frozen=True)
 class PhaseAlpha:
     blend_s: float = 0.05
+    grid_step: float = 0.1
     steps: int = 40
     learning_rate: float = 0.3
 
@@ -215,8 +231,14 @@ CHOICES = {
     "gradient.optimizer": ("rprop", "adam"),
     "experiment.kind": ("",) + EXPERIMENT_KINDS,
     "robust.risk": ("mean", "cvar", "worst"),
+    "robust.optimizer": ("rprop", "adam"),
     "tvlqr.final_cost": ("care",),
+    "full_gain.optimizer": ("adam", "rprop"),
 }
+
+FULL_GAIN_METHODS = ("gradient", "cmaes")
+FULL_GAIN_GROUPS = ("pid", "lqr", "alpha")
+ROBUST_GROUPS = ("pid", "lqr", "alpha")
 
 QUICK: dict[str, dict[str, Any]] = {
     "pid_tuning": {"kp_scale": (2.0, 8.0, 32.0), "kd_scale": (2.0, 8.0), "passes": 1},
@@ -225,7 +247,14 @@ QUICK: dict[str, dict[str, Any]] = {
     "gradient": {"steps": 4},
     "weight_sweep": {"points": 5},
     "run": {"batch_chunk": 11},
+    "full_gain": {"budget_rollouts": 16, "budget_rollouts_realistic": 4, "population_size": 4,
+                  "gradient_starts": 1},
     "realism": {"noise_std_deg": (0.0, 0.1), "delay_samples": (0.0, 5.0)},
+    "phase_alpha": {"grid_step": 0.25, "steps": 4},
+    "wearer_effort": {"fractions": (0.0, 0.5)},
+    "population": {"size": 8},
+    "robust": {"steps": 3, "alpha_step": 0.1},
+    "tvlqr": {"alpha_step": 0.25},
 }
 """The ``--quick`` overlay: a smoke run of the whole job (coarse grids, few GD steps). It is applied after
 the user's own values are validated, and only to the keys listed here; ``summary.json`` records
@@ -283,12 +312,89 @@ def _section(name: str, cls: type, data: dict[str, Any]) -> Any:
     return dataclasses.replace(cls(), **values)
 
 
+def _validate_full_gain(fg: FullGain) -> None:
+    for key, values, allowed in (("methods", fg.methods, FULL_GAIN_METHODS), ("groups", fg.groups, FULL_GAIN_GROUPS)):
+        for v in values:
+            if v not in allowed:
+                raise ConfigError(f"full_gain.{key}: unknown {key[:-1]} {v!r}; use {', '.join(map(repr, allowed))}")
+        if len(set(values)) != len(values):
+            raise ConfigError(f"full_gain.{key} lists a value twice: {list(values)}")
+    for key in ("log_bound", "learning_rate", "sigma_init"):
+        if not getattr(fg, key) > 0:
+            raise ConfigError(f"full_gain.{key} must be > 0, got {getattr(fg, key)}")
+    if fg.gradient_starts < 1:
+        raise ConfigError(f"full_gain.gradient_starts must be >= 1, got {fg.gradient_starts}")
+    if fg.population_size < 4:
+        raise ConfigError(f"full_gain.population_size must be >= 4 (CMA-ES recombines the better half), got "
+                          f"{fg.population_size}")
+    for key in ("budget_rollouts", "budget_rollouts_realistic"):
+        budget = getattr(fg, key)
+        if "gradient" in fg.methods and budget < fg.gradient_starts:
+            raise ConfigError(f"full_gain.{key} = {budget} is below full_gain.gradient_starts = "
+                              f"{fg.gradient_starts} (one rollout per start and gradient evaluation)")
+        if "cmaes" in fg.methods and budget < fg.population_size:
+            raise ConfigError(f"full_gain.{key} = {budget} is below full_gain.population_size = "
+                              f"{fg.population_size} (one generation)")
+
+
+def _validate_population_robust(pop: Population, rb: Robust) -> None:
+    if pop.size < 1:
+        raise ConfigError(f"population.size must be >= 1, got {pop.size}")
+    for key, lo_min, hi_max in (("body_mass_kg", 0.0, math.inf), ("height_m", 0.0, math.inf),
+                                ("effort_fraction", 0.0, 1.0)):
+        r = getattr(pop, key)
+        if len(r) != 2 or not (r[0] <= r[1]):
+            raise ConfigError(f"population.{key} must be [lo, hi] with lo <= hi, got {list(r)}")
+        if not (r[0] > lo_min if key != "effort_fraction" else r[0] >= lo_min) or r[1] > hi_max:
+            raise ConfigError(f"population.{key} = {list(r)} is out of range "
+                              f"({'[0, 1]' if key == 'effort_fraction' else '> 0'})")
+    if not 0.0 <= pop.asymmetry < 1.0:
+        raise ConfigError(f"population.asymmetry must lie in [0, 1) (side mass scales 1 +- a/2), got {pop.asymmetry}")
+    if not 0.0 <= rb.cvar_level < 1.0:
+        raise ConfigError(f"robust.cvar_level must lie in [0, 1) (the worst 1 - level fraction), got {rb.cvar_level}")
+    for g in rb.groups:
+        if g not in ROBUST_GROUPS:
+            raise ConfigError(f"robust.groups: unknown group {g!r}; use {', '.join(map(repr, ROBUST_GROUPS))}")
+    if len(set(rb.groups)) != len(rb.groups):
+        raise ConfigError(f"robust.groups lists a group twice: {list(rb.groups)}")
+    if rb.steps < 1:
+        raise ConfigError(f"robust.steps must be >= 1, got {rb.steps}")
+    for key in ("log_bound", "learning_rate"):
+        if not getattr(rb, key) > 0:
+            raise ConfigError(f"robust.{key} must be > 0, got {getattr(rb, key)}")
+    if not rb.fall_penalty >= 0:
+        raise ConfigError(f"robust.fall_penalty must be >= 0, got {rb.fall_penalty}")
+    if not 1e-3 <= rb.alpha_step <= 1 or abs(round(1.0 / rb.alpha_step) * rb.alpha_step - 1) > 1e-9:
+        raise ConfigError(f"robust.alpha_step must divide [0, 1] evenly and be >= 1e-3, got {rb.alpha_step}")
+
+
+def _validate_tvlqr(tv: TVLQR) -> None:
+    for key in ("rtol", "atol", "inertia_q_scale"):
+        if not getattr(tv, key) > 0:
+            raise ConfigError(f"tvlqr.{key} must be > 0, got {getattr(tv, key)}")
+    if tv.max_steps < 1:
+        raise ConfigError(f"tvlqr.max_steps must be >= 1, got {tv.max_steps}")
+    for rule in tv.lqr_rules:
+        if rule not in CHOICES["lqr.rule"]:
+            raise ConfigError(f"tvlqr.lqr_rules: unknown rule {rule!r}; use {', '.join(map(repr, CHOICES['lqr.rule']))}")
+    if len(set(tv.lqr_rules)) != len(tv.lqr_rules):
+        raise ConfigError(f"tvlqr.lqr_rules lists a rule twice: {list(tv.lqr_rules)}")
+    if not 1e-3 <= tv.alpha_step <= 1 or abs(round(1.0 / tv.alpha_step) * tv.alpha_step - 1) > 1e-9:
+        raise ConfigError(f"tvlqr.alpha_step must divide [0, 1] evenly and be >= 1e-3, got {tv.alpha_step}")
+    for m in tv.mismatch_body_mass_kg:
+        if not m > 0:
+            raise ConfigError(f"tvlqr.mismatch_body_mass_kg values must be > 0, got {m}")
+
+
 def _validate(cfg: Config) -> None:
     for key, allowed in CHOICES.items():
         sec, field = key.split(".")
         value = getattr(getattr(cfg, sec), field)
         if value not in allowed:
             raise ConfigError(f"{key} = {value!r} is not one of {', '.join(map(repr, allowed))}")
+    _validate_full_gain(cfg.full_gain)
+    _validate_population_robust(cfg.population, cfg.robust)
+    _validate_tvlqr(cfg.tvlqr)
 
     def positive(key: str, v: float, strict: bool = True) -> None:
         if not (v > 0 if strict else v >= 0):
@@ -361,6 +467,17 @@ def _validate(cfg: Config) -> None:
     a_step = cfg.realism.alpha_step
     if not 1e-4 <= a_step <= 1 or abs(round(1.0 / a_step) * a_step - 1) > 1e-9:
         raise ConfigError(f"realism.alpha_step must divide [0, 1] evenly, got {cfg.realism.alpha_step}")
+    ph = cfg.phase_alpha
+    positive("phase_alpha.blend_s", ph.blend_s)
+    positive("phase_alpha.learning_rate", ph.learning_rate)
+    if ph.steps < 1:
+        raise ConfigError(f"phase_alpha.steps must be >= 1, got {ph.steps}")
+    if not 0.02 <= ph.grid_step <= 1 or abs(round(1.0 / ph.grid_step) * ph.grid_step - 1) > 1e-9:
+        raise ConfigError(f"phase_alpha.grid_step must divide [0, 1] evenly and be >= 0.02 (the grid has "
+                          f"(1/step + 1)^3 points), got {ph.grid_step}")
+    for v in cfg.wearer_effort.fractions:
+        if not 0.0 <= v <= 1.0:
+            raise ConfigError(f"wearer_effort.fractions values must lie in [0, 1], got {v}")
     for v in cfg.realism.delay_samples:
         if not (v >= 0 and float(v).is_integer()):
             raise ConfigError(f"realism.delay_samples values must be whole numbers >= 0, got {v}")
