@@ -161,7 +161,8 @@ def from_rollout(plant: Plant, params: PlantParams, rollout: Any, t_motion_end: 
 
 OUTCOME_COLUMNS: dict[str, str] = {
     "seat_off_s": "seat-off (s)", "seat_off_delay_s": "seat-off delay (s)",
-    "com_margin_min_m": "min CoM margin after seat-off (m)", "com_margin_end_m": "CoM margin at end (m)",
+    "com_margin_min_m": "min CoM margin after seat-off (m)", "com_margin_min_ref_m": "same, reference (m)",
+    "com_margin_end_m": "CoM margin at end (m)",
     "peak_power_W": "peak power (W)", "rms_power_W": "RMS power (W)", "positive_work_J": "positive work (J)",
 }
 """The outcome metrics a table shows, with their column titles."""

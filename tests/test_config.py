@@ -61,11 +61,15 @@ def test_missing_file_is_a_clear_error(tmp_path):
         config.load(tmp_path / "nope.toml")
 
 
-@pytest.mark.parametrize("study", ["paper", "retuned"])
+@pytest.mark.parametrize("study", ["paper", "retuned", "full_gain", "cmaes", "robust", "tvlqr", "phase_alpha",
+                                   "wearer_effort"])
 def test_committed_results_were_made_with_the_shipped_configs(study):
     summary = json.loads((ROOT / "results" / study / "summary.json").read_text())
-    shipped = config.to_dict(config.load(ROOT / "tuning" / f"{study}.toml"))
-    assert summary["config"] == report.to_jsonable(shipped)  # as written: inf is null in strict JSON
+    shipped = report.to_jsonable(config.to_dict(config.load(ROOT / "tuning" / f"{study}.toml")))
+    # The realistic-loop file is stored as an absolute path of the machine that ran it: compare its name.
+    ran, ours = summary["config"]["experiment"], shipped["experiment"]
+    assert Path(ran.pop("realistic_loop") or ".").name == Path(ours.pop("realistic_loop") or ".").name
+    assert summary["config"] == shipped  # as written: inf is null in strict JSON
     assert summary["config_file"] == f"tuning/{study}.toml" and summary["quick"] is False
 
 
