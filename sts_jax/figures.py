@@ -386,13 +386,14 @@ def plot_com_paths(by_controller: Mapping[str, Mapping], path=None) -> Figure:
     feet's extent (base of support) shaded on the floor line, and each path's seat-off point."""
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")
     ax = fig.add_subplot()
-    heel = toe = None
+    heel: float | None = None
+    toe: float | None = None
     for i, (name, o) in enumerate(by_controller.items()):
         xz = np.asarray(o["com_path_m"])
         ax.plot(xz[:, 0], xz[:, 1], color=_color(name, i), label=name)
         ax.plot(xz[0, 0], xz[0, 1], "o", color=_color(name, i), ms=4)
         heel, toe = o["base_of_support_m"]
-    if heel is not None:
+    if heel is not None and toe is not None:
         ax.axvspan(heel, toe, color="0.85", zorder=0, label="feet (heel to toe)")
     ax.set_xlabel("CoM forward position x (m)")
     ax.set_ylabel("CoM height z (m)")

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from sts_jax import conventions
-from sts_jax.model import Plant, PlantParams
+from sts_jax.model import SEGMENTS, Plant, PlantParams
 from sts_jax.sim_mjx import apply_params, mjx  # mjx as sim_mjx imports it (quietly)
 
 SEAT_OFF_RISE_M = 0.01
@@ -43,8 +43,9 @@ def _hip_joint_ids(plant: Plant) -> np.ndarray:
     return np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"hip_{s}") for s in conventions.SIDES])
 
 
-def _fixed_parts(plant: Plant) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Bodies welded to the world in the detailed model (the feet): mass kg, world CoM m, is-wearer, side."""
+def _fixed_parts(plant: Plant) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bodies welded to the world in the detailed model (the feet): mass kg, world CoM m, is-wearer, de Leva
+    segment index, side index."""
     m = plant.mj_model
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
@@ -54,12 +55,14 @@ def _fixed_parts(plant: Plant) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
             continue
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
         wearer = name.startswith("human_")
-        side = conventions.SIDES.index(name.rsplit("_", 1)[1]) if wearer else 0
-        rows.append((m.body_mass[b], d.xipos[b].copy(), float(wearer), side))
+        segment, side_name = name[len("human_"):].rsplit("_", 1) if wearer else ("", "")
+        seg_i = SEGMENTS.index(segment) if wearer else 0
+        side_i = conventions.SIDES.index(side_name) if wearer else 0
+        rows.append((m.body_mass[b], d.xipos[b].copy(), float(wearer), seg_i, side_i))
     if not rows:
-        return np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros(0, int)
-    mass, pos, wearer, side = zip(*rows)
-    return np.array(mass), np.array(pos), np.array(wearer), np.array(side, int)
+        return np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros(0, int), np.zeros(0, int)
+    mass, pos, is_wearer, seg, side = zip(*rows)
+    return np.array(mass), np.array(pos), np.array(is_wearer), np.array(seg, int), np.array(side, int)
 
 
 def base_of_support(plant: Plant) -> tuple[float, float]:
@@ -92,9 +95,10 @@ def _com_and_hip(plant: Plant, params: PlantParams, q: jax.Array) -> tuple[jax.A
     mx = apply_params(plant, params)
     j = plant.joints
     hips = _hip_joint_ids(plant)
-    f_mass, f_pos, f_wearer, f_side = _fixed_parts(plant)
-    f_scale = jnp.where(f_wearer > 0, params.body_mass / plant.nominal_mass * params.side_mass_scale[f_side], 1.0)
-    f_mass = jnp.asarray(f_mass) * f_scale
+    f_mass0, f_pos, f_wearer, f_seg, f_side = _fixed_parts(plant)
+    f_scale = jnp.where(f_wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[f_seg]
+                        * params.side_mass_scale[f_side], 1.0)
+    f_mass = jnp.asarray(f_mass0) * f_scale
     moving_mass = jnp.sum(mx.body_mass)
 
     def one(qk):

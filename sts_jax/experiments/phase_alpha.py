@@ -61,7 +61,8 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
     single = study.run(scn, progress)
     clock.mark("single_alpha_study_s")
     base = single.controllers["Hybrid"]
-    phase_times = tuple(float(x) for x in scn.reference.phase_times)
+    t1, t2 = (float(x) for x in scn.reference.phase_times)
+    phase_times = (t1, t2)
     ph = cfg.phase_alpha
     p0 = pa.from_hybrid(base, base.alpha, phase_times, ph.blend_s)
     ev = tuning.Evaluator(scn, pa.phase_hybrid(), chunk=cfg.run.batch_chunk)

@@ -48,6 +48,12 @@ def plot(fractions: np.ndarray, alpha_grid: np.ndarray, alpha_gd: np.ndarray,
     return fig
 
 
+def _nearest(values: list[float], target: float) -> float:
+    """The value closest to ``target`` (the gradient start that agrees best with the grid); NaN if none."""
+    finite = [v for v in values if np.isfinite(v)]
+    return min(finite, key=lambda v: abs(v - target)) if finite else float("nan")
+
+
 def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
         quick: bool = False) -> dict[str, Any]:
     """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
@@ -70,8 +76,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
                                          for n, v in s["paper_presets"][cfg.scenario.model]["controllers"].items()}
                        if cfg.scenario.model in s["paper_presets"] else {},
                        "hybrid_outcomes": out})
-        row = {"f": float(f), "alpha* grid": res.alpha_grid,
-               "alpha* GD": min(res.alpha_gd, key=lambda a: abs(a - res.alpha_grid)) if res.alpha_gd else None}
+        row = {"f": float(f), "alpha* grid": res.alpha_grid, "alpha* GD": _nearest(res.alpha_gd, res.alpha_grid)}
         for n in CONTROLLER_NAMES:
             c_ = s["controllers"][n]
             row[f"{n} RMSE (deg)"] = c_["rmse_total_deg"]
@@ -84,8 +89,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
     def col(key: str, name: str | None = None) -> np.ndarray:
         return np.array([lv["controllers"][name][key] if name else lv[key] for lv in levels], dtype=float)
 
-    alpha_gd = np.array([min(lv["alpha_star_gd"], key=lambda a, g=lv["alpha_star_grid"]: abs(a - g))
-                         for lv in levels])
+    alpha_gd = np.array([_nearest(lv["alpha_star_gd"], lv["alpha_star_grid"]) for lv in levels])
     fig = plot(fractions, col("alpha_star_grid"), alpha_gd,
                {n: col("rmse_total_deg", n) for n in CONTROLLER_NAMES},
                {n: col("diverged", n).astype(bool) for n in CONTROLLER_NAMES})
