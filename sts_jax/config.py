@@ -167,6 +167,8 @@ class Robust:
     optimizer: str = "rprop"
     learning_rate: float = 0.05           # first step, log-multiplier (and logit-alpha) units
     fall_penalty: float = 1.0             # P added to a fallen member's J in the objective, units of J
+    gradient_mode: str = "auto"           # "forward", "reverse" or "auto" (tuning.gradient_mode)
+    reject_new_falls: bool = True         # roll back a step after which more training members fall
     alpha_step: float = 0.02              # step of the per-member alpha grid (base gains)
 
 
@@ -232,6 +234,7 @@ CHOICES = {
     "experiment.kind": ("",) + EXPERIMENT_KINDS,
     "robust.risk": ("mean", "cvar", "worst"),
     "robust.optimizer": ("rprop", "adam"),
+    "robust.gradient_mode": ("auto", "forward", "reverse"),
     "tvlqr.final_cost": ("care",),
     "full_gain.optimizer": ("adam", "rprop"),
 }
