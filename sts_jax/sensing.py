@@ -86,11 +86,29 @@ def ideal_params(n: int = 6) -> SensorParams:
                         estimate_velocity=jnp.asarray(0.0), velocity_cutoff_hz=jnp.full(n, jnp.inf))
 
 
+@jax.custom_jvp
+def _round_straight_through(x: Array) -> Array:
+    """``jnp.round(x)`` exactly; its derivative is taken as 1 (a straight-through estimator).
+
+    The true derivative of rounding is 0 almost everywhere, which would cut the feedback path out of every
+    gradient through a quantised loop (dJ/dgain would treat the measured angle as a constant and disagree with
+    J's finite-difference slope several-fold); treating the +-half-count rounding error as an additive
+    disturbance keeps the feedback in the gradient. Values are unchanged.
+    """
+    return jnp.round(x)
+
+
+@_round_straight_through.defjvp
+def _round_jvp(primals: tuple[Array], tangents: tuple[Array]) -> tuple[Array, Array]:
+    return _round_straight_through(primals[0]), tangents[0]
+
+
 def quantize(q: Array, counts_per_rev: Array) -> Array:
-    """Round an angle (rad) to the nearest encoder count; unchanged where ``counts_per_rev`` is 0."""
+    """Round an angle (rad) to the nearest encoder count; unchanged where ``counts_per_rev`` is 0. Derivatives
+    pass through the rounding as the identity (see :func:`_round_straight_through`)."""
     on = counts_per_rev > 0
     resolution = 2.0 * jnp.pi / jnp.where(on, counts_per_rev, 1.0)
-    return jnp.where(on, jnp.round(q / resolution) * resolution, q)
+    return jnp.where(on, _round_straight_through(q / resolution) * resolution, q)
 
 
 def encoder() -> Sensing:
