@@ -128,7 +128,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
             "alphas": np.asarray(phased.alphas).tolist(), "chosen_by": how,
         },
         "controllers": rows, "outcomes": outc, "J_reduction_pct": improvement,
-        "wall_time_s": dict(clock.marks),
+        "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()},
     })
     a = np.asarray(phased.alphas)
     summary["headline"] = [

@@ -281,7 +281,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
                   "quantiles are members' own values (inverted CDF); rmse_deg_* over members who stood",
                   "J_penalized_*: the tuner's objective terms, J_i + fall_penalty for a fall (finite RMSE and "
                   "effort of the rollout frozen at the fall)"],
-        "wall_time_s": dict(clock.marks),
+        "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()},
     })
     fmt = ", ".join
     out["headline"] = [

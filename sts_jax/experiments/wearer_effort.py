@@ -94,7 +94,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
                {n: col("rmse_total_deg", n) for n in CONTROLLER_NAMES},
                {n: col("diverged", n).astype(bool) for n in CONTROLLER_NAMES})
     out_summary = common.header(cfg, config_path, quick)
-    out_summary.update({"levels": levels, "wall_time_s": dict(clock.marks)})
+    out_summary.update({"levels": levels, "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()}})
     a = col("alpha_star_grid")
     out_summary["headline"] = [
         "alpha* (grid) vs wearer fraction: " + ", ".join(f"f={f:g}: {x:.2f}" for f, x in zip(fractions, a)),
