@@ -379,7 +379,8 @@ def _validate_tvlqr(tv: TVLQR) -> None:
         raise ConfigError(f"tvlqr.max_steps must be >= 1, got {tv.max_steps}")
     for rule in tv.lqr_rules:
         if rule not in CHOICES["lqr.rule"]:
-            raise ConfigError(f"tvlqr.lqr_rules: unknown rule {rule!r}; use {', '.join(map(repr, CHOICES['lqr.rule']))}")
+            allowed = ", ".join(map(repr, CHOICES["lqr.rule"]))
+            raise ConfigError(f"tvlqr.lqr_rules: unknown rule {rule!r}; use {allowed}")
     if len(set(tv.lqr_rules)) != len(tv.lqr_rules):
         raise ConfigError(f"tvlqr.lqr_rules lists a rule twice: {list(tv.lqr_rules)}")
     if not 1e-3 <= tv.alpha_step <= 1 or abs(round(1.0 / tv.alpha_step) * tv.alpha_step - 1) > 1e-9:

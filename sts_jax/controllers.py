@@ -180,11 +180,18 @@ def hybrid() -> Controller[HybridParams, PIDState]:
         return PIDState(jnp.zeros_like(params.pid.ki))
 
     def torque(params: HybridParams, state: PIDState, obs: Observation) -> tuple[Array, PIDState]:
-        a = params.alpha
-        tau = a * _lqr_torque(params.lqr, obs) + (1.0 - a) * _pid_torque(params.pid, state, obs)
-        return _saturate_and_integrate(tau, state, obs)
+        return blend(params.alpha, params.lqr, params.pid, state, obs)
 
     return Controller(init, torque)
+
+
+def blend(alpha: Array, lqr_params: LQRParams, pid_params: PIDParams, state: PIDState,
+          obs: Observation) -> tuple[Array, PIDState]:
+    """The Hybrid law at one sample: alpha tau_LQR + (1 - alpha) tau_PID, saturated, with PID's
+    conditional-integration anti-windup. Shared by every Hybrid variant (a scheduled alpha, a time-varying LQR
+    part), so each is bit for bit :func:`hybrid` when its alpha and LQR gains are constant."""
+    tau = alpha * _lqr_torque(lqr_params, obs) + (1.0 - alpha) * _pid_torque(pid_params, state, obs)
+    return _saturate_and_integrate(tau, state, obs)
 
 
 CONTROLLERS: Mapping[str, Callable[[], Controller[Any, Any]]] = {"PID": pid, "LQR": lqr, "Hybrid": hybrid}

@@ -65,6 +65,7 @@ def _fixed_parts(plant: Plant) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return np.array(mass), np.array(pos), np.array(is_wearer), np.array(seg, int), np.array(side, int)
 
 
+@functools.cache
 def base_of_support(plant: Plant) -> tuple[float, float]:
     """(heel, toe) forward coordinates of the feet, m: the ends of the wearer's foot capsule (both feet are
     level with each other; the exo-alone plant, without a human foot, uses its exo foot plates' extent)."""
@@ -127,7 +128,8 @@ def outcomes(plant: Plant, params: PlantParams, t: Any, q: Any, qd: Any, tau: An
 
     Returns:
         ``seat_off_s``, ``seat_off_ref_s``, ``seat_off_delay_s``; ``com_margin_min_m`` (seat-off to motion
-        end), ``com_margin_end_m`` (and both for the reference itself, ``..._ref_m``), ``com_forward_range_m`` and ``com_rise_m`` of the CoM path;
+        end), ``com_margin_end_m`` (and both for the reference itself, ``..._ref_m``), ``com_forward_range_m``
+        and ``com_rise_m`` of the CoM path;
         ``peak_power_W``, ``rms_power_W``, ``positive_work_J``; ``com_path_m``: the CoM path (x forward, z up)
         at every 10th record, for figures.
     """

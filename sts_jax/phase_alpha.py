@@ -22,17 +22,7 @@ import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
-from sts_jax.controllers import (
-    Controller,
-    HybridParams,
-    LQRParams,
-    Observation,
-    PIDParams,
-    PIDState,
-    _lqr_torque,
-    _pid_torque,
-    _saturate_and_integrate,
-)
+from sts_jax.controllers import Controller, HybridParams, LQRParams, Observation, PIDParams, PIDState, blend
 
 
 class PhaseHybridParams(NamedTuple):
@@ -78,9 +68,7 @@ def phase_hybrid() -> Controller[PhaseHybridParams, PIDState]:
         return PIDState(jnp.zeros_like(params.pid.ki))
 
     def torque(params: PhaseHybridParams, state: PIDState, obs: Observation) -> tuple[Array, PIDState]:
-        a = alpha_at(params, obs.t)
-        tau = a * _lqr_torque(params.lqr, obs) + (1.0 - a) * _pid_torque(params.pid, state, obs)
-        return _saturate_and_integrate(tau, state, obs)
+        return blend(alpha_at(params, obs.t), params.lqr, params.pid, state, obs)
 
     return Controller(init, torque)
 

@@ -15,9 +15,8 @@ import jax
 import numpy as np
 
 from sts_jax import config as config_mod
-from sts_jax import metrics, paper, tuning
+from sts_jax import metrics, outcomes, paper, tuning
 from sts_jax.conventions import JOINT_TYPES, JOINTS
-from sts_jax import outcomes
 from sts_jax.rollout import Rollout, composite_cost
 from sts_jax.study import StudyResult
 

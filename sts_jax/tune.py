@@ -4,9 +4,9 @@ Without ``--config`` it runs the default job: the ``paper`` protocol and the ``r
 (:func:`sts_jax.job.run_default`); with ``--config`` one study, the realism study for a config with a
 ``[realism]`` section, or a research experiment for a config with ``[experiment] kind``
 (:mod:`sts_jax.experiments`: ``tuning/full_gain.toml``, ``cmaes.toml``, ``robust.toml``, ``tvlqr.toml``,
-``phase_alpha.toml``, ``wearer_effort.toml``). The CLI only parses arguments, checks everything it can before the first rollout
-(configs, model files, references, the output folder: :func:`sts_jax.job.preflight`), calls the library,
-shows progress and prints the headline numbers.
+``phase_alpha.toml``, ``wearer_effort.toml``). The CLI only parses arguments, checks everything it can
+before the first rollout (configs, model files, references, the output folder: :func:`sts_jax.job.preflight`),
+calls the library, shows progress and prints the headline numbers.
 
 JAX's persistent compilation cache is on (``~/.cache/sts_jax/jax``; ``STS_JAX_CACHE=0`` switches it off:
 :mod:`sts_jax.compile_cache`).

@@ -125,7 +125,7 @@ def tvlqr() -> Controller[TVLQRParams, tuple[()]]:
         return ()
 
     def torque(params: TVLQRParams, state: tuple[()], obs: Observation) -> tuple[Array, tuple[()]]:
-        return C._saturate(C._lqr_torque(_at(params, obs.step), obs), obs), state
+        return C.lqr().torque(_at(params, obs.step), state, obs)
 
     return Controller(init, torque)
 
@@ -139,9 +139,7 @@ def tvlqr_hybrid() -> Controller[TVLQRHybridParams, PIDState]:
         return PIDState(jnp.zeros_like(params.pid.ki))
 
     def torque(params: TVLQRHybridParams, state: PIDState, obs: Observation) -> tuple[Array, PIDState]:
-        a = params.alpha
-        tau = a * C._lqr_torque(_at(params.tvlqr, obs.step), obs) + (1.0 - a) * C._pid_torque(params.pid, state, obs)
-        return C._saturate_and_integrate(tau, state, obs)
+        return C.blend(params.alpha, _at(params.tvlqr, obs.step), params.pid, state, obs)
 
     return Controller(init, torque)
 

@@ -16,6 +16,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
+from scipy.special import expit
 
 from sts_jax import conventions, outcomes, report, scenario, study, tuning
 from sts_jax import phase_alpha as pa
@@ -84,7 +85,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
                                     progress, extra=p0)
     clock.mark("phase_gradient_s")
     best_path = min(paths, key=lambda p: p.J[p.best_index])
-    alphas_gd = np.asarray(1.0 / (1.0 + np.exp(-best_path.theta[best_path.best_index])))
+    alphas_gd = expit(best_path.theta[best_path.best_index])
     candidates = {"GD": (alphas_gd, float(best_path.J[best_path.best_index]))}
     if best_grid >= 0:
         candidates["grid"] = (combos[best_grid], float(J_grid[best_grid]))
@@ -122,8 +123,8 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
             "grid": {"levels": levels.tolist(), "n": len(combos), "best": combos[best_grid].tolist()
                      if best_grid >= 0 else None, "J_best": float(J_grid[best_grid]) if best_grid >= 0 else None,
                      "diverged_fraction": float(np.mean(costs.diverged))},
-            "gradient_descent": [{"start": np.asarray(1 / (1 + np.exp(-p.theta[0]))).tolist(),
-                                  "alphas_best": np.asarray(1 / (1 + np.exp(-p.theta[p.best_index]))).tolist(),
+            "gradient_descent": [{"start": expit(p.theta[0]).tolist(),
+                                  "alphas_best": expit(p.theta[p.best_index]).tolist(),
                                   "J": p.J.tolist()} for p in paths],
             "alphas": np.asarray(phased.alphas).tolist(), "chosen_by": how,
         },
@@ -150,7 +151,8 @@ def outputs_line(summary: dict[str, Any]) -> str:
     """One line of what was compared, for the tables."""
     p = summary["phase_alpha"]
     return (f"Plant {summary['scenario']['model']} ({summary['scenario']['backend']}), weights w1 = "
-            f"{summary['scenario']['weights']['w1_per_rad']:g}, w2 = {summary['scenario']['weights']['w2_per_N2m2s']:g}; "
+            f"{summary['scenario']['weights']['w1_per_rad']:g}, w2 = "
+            f"{summary['scenario']['weights']['w2_per_N2m2s']:g}; "
             f"phases switch at {p['phase_times_s'][0]:.2f} s and {p['phase_times_s'][1]:.2f} s (blend "
             f"{p['blend_s']:g} s); grid of {p['grid']['n']} alpha triples, then gradient descent; single alpha* = "
             f"{summary['single_alpha']['alpha_star_grid']:.3f}.")
