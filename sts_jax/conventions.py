@@ -87,4 +87,4 @@ def phase_times(t_motion_end: float) -> tuple[float, float]:
 
 EXPERIMENT_KINDS: tuple[str, ...] = ("full_gain", "robust", "tvlqr", "phase_alpha", "wearer_effort")
 """Research experiments a config can run instead of the alpha study (``[experiment] kind``; modules under
-:mod:`sts_jax.experiments`). ``tuning/cmaes.toml`` is a ``full_gain`` experiment with CMA-ES among its methods."""
+:mod:`sts_jax.studies`). ``tuning/cmaes.toml`` is a ``full_gain`` experiment with CMA-ES among its methods."""

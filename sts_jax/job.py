@@ -6,7 +6,7 @@
 * :func:`run_realism`: a config with a ``[realism]`` section: its base studies ideal and realistic, and alpha*
   against noise and delay.
 * :func:`run_experiment`: a config with ``[experiment] kind``: one research experiment
-  (:mod:`sts_jax.experiments`).
+  (:mod:`sts_jax.studies`).
 
 The tuning configs ship with the package (:func:`config_dir`), so an installed package finds them without a
 checkout.
@@ -20,9 +20,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sts_jax import config as config_mod
-from sts_jax import outputs, realism, scenario, study, summary, tuning
-from sts_jax.config import Config
+from sts_jax import scenario
+from sts_jax.config import loader as config_mod
+from sts_jax.config.loader import Config
+from sts_jax.report import outputs
+from sts_jax.studies import alpha as study
+from sts_jax.studies import alpha_summary as summary
+from sts_jax.studies import realism
+from sts_jax.tuning import evaluator as tuning
 
 DEFAULT_STUDIES: tuple[str, ...] = ("paper.toml", "retuned.toml")
 """The default job's studies (files in :func:`config_dir`), in report order."""
@@ -99,7 +104,8 @@ def preflight(cfg: Config | None, config_path: Path | None, out_dir: Path, quick
 def _check_inputs(path: Path, cfg: Config) -> None:
     import mujoco
 
-    from sts_jax import model, reference
+    from sts_jax import reference
+    from sts_jax.plant import model
 
     plants = {}
     for key, name in [("scenario.model", cfg.scenario.model)] + [
@@ -154,9 +160,9 @@ def run_default(out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
 
 def run_experiment(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
                    quick: bool = False) -> dict[str, Any]:
-    """The research experiment of a config with ``[experiment] kind`` (:mod:`sts_jax.experiments`); returns its
+    """The research experiment of a config with ``[experiment] kind`` (:mod:`sts_jax.studies`); returns its
     summary (``"headline"``: lines for the CLI; ``"failures"``: why the run must not count as a success)."""
-    from sts_jax import experiments
+    from sts_jax import studies as experiments
 
     t0 = time.perf_counter()
     s = experiments.run(cfg, config_path, out_dir, progress, quick)

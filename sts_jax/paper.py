@@ -2,7 +2,8 @@
 
 Values per joint type are in hip / knee / ankle order (:data:`sts_jax.conventions.JOINT_TYPES`) and apply
 to both sides. Gains are SI (N m/rad, N m/(rad s), N m s/rad); results in deg, %, s as the paper gives them.
-:mod:`sts_jax.presets` turns the gains into controller parameters; :mod:`sts_jax.report` sets the results
+:mod:`sts_jax.controllers.presets` turns the gains into controller parameters; :mod:`sts_jax.report.tables`
+sets the results
 beside ours.
 """
 
@@ -49,7 +50,7 @@ PAPER_RESULTS: dict[str, dict[str, dict[str, float]]] = {
 }
 """Kumbhar et al. (2026) reported results, ``PAPER_RESULTS[metric][controller][joint_type]``.
 
-Units: deg, %, s. Gains, weights, alpha and the LQR "K" row live in :mod:`sts_jax.presets`.
+Units: deg, %, s. Gains, weights, alpha and the LQR "K" row live in :mod:`sts_jax.controllers.presets`.
 """
 
 PAPER_RMSE_REDUCTION_PCT: dict[str, float] = {"PID": 72.3, "LQR": 52.2}

@@ -23,15 +23,18 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from sts_jax import actuation, anthropometry, model, presets, reference, sensing, simulator
-from sts_jax import linearize as L
-from sts_jax import wearer as wearer_effort
-from sts_jax.config import Config, Wearer
-from sts_jax.controllers import PIDParams
+from sts_jax import reference
+from sts_jax.config.loader import Config, Wearer
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import presets
+from sts_jax.controllers.pid_lqr import PIDParams
 from sts_jax.conventions import MOTION_DURATION_S
-from sts_jax.model import Plant, PlantParams
-from sts_jax.rollout import Loop, LoopParams, Trajectory
-from sts_jax.simulator import Simulator
+from sts_jax.loop import actuation, sensing
+from sts_jax.loop import wearer as wearer_effort
+from sts_jax.loop.rollout import Loop, LoopParams, Trajectory
+from sts_jax.plant import anthropometry, model, simulator
+from sts_jax.plant.model import Plant, PlantParams
+from sts_jax.plant.simulator import Simulator
 
 
 class Weights(NamedTuple):
@@ -63,7 +66,7 @@ class Presets(NamedTuple):
 
 
 def paper_presets() -> Presets:
-    """The paper's presets (:mod:`sts_jax.presets`)."""
+    """The paper's presets (:mod:`sts_jax.controllers.presets`)."""
     return Presets(presets.paper_pid("pid"), presets.paper_pid("hybrid_pid"), presets.paper_lqr_weights(),
                    presets.PAPER_ALPHA)
 
@@ -118,7 +121,7 @@ class Scenario:
     def linearization(self) -> L.Linearization:
         """The plant linearised at ``q_op`` as the exoskeleton designs with it: the equilibrium input is the
         exoskeleton's share of the holding torque when the wearer supplies part of it
-        (:func:`sts_jax.wearer.exo_linearization`)."""
+        (:func:`sts_jax.loop.wearer.exo_linearization`)."""
         lin = L.linearize(self.sim, self.plant_params, self.q_op)
         f = self.config.wearer.effort_fraction
         return wearer_effort.exo_linearization(lin, f) if f > 0 else lin
@@ -200,7 +203,7 @@ def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
     """Build the scenario of a configuration (default: ``Config()``, the values of tuning/default.toml).
 
     Args:
-        cfg: A validated :class:`~sts_jax.config.Config`.
+        cfg: A validated :class:`~sts_jax.config.loader.Config`.
         **overrides: Replace fields of the built :class:`Scenario` (e.g. ``loop=...``).
     """
     cfg = Config() if cfg is None else cfg

@@ -3,7 +3,7 @@
 Without ``--config`` it runs the default job: the ``paper`` protocol and the ``retuned`` study side by side
 (:func:`sts_jax.job.run_default`); with ``--config`` one study, the realism study for a config with a
 ``[realism]`` section, or a research experiment for a config with ``[experiment] kind``
-(:mod:`sts_jax.experiments`: ``tuning/full_gain.toml``, ``cmaes.toml``, ``robust.toml``, ``tvlqr.toml``,
+(:mod:`sts_jax.studies`: ``tuning/full_gain.toml``, ``cmaes.toml``, ``robust.toml``, ``tvlqr.toml``,
 ``phase_alpha.toml``, ``wearer_effort.toml``). The CLI only parses arguments, checks everything it can
 before the first rollout (configs, model files, references, the output folder: :func:`sts_jax.job.preflight`),
 calls the library, shows progress and prints the headline numbers.
@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sts_jax import config as config_mod
+from sts_jax.config import loader as config_mod
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -74,7 +74,7 @@ def _run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", (cfg.scenario.precision if cfg else "float64") == "float64")
     compile_cache.enable()
     from sts_jax import job  # the heavy stages, after the argument checks
-    from sts_jax.controllers import CONTROLLER_NAMES
+    from sts_jax.controllers.pid_lqr import CONTROLLER_NAMES
 
     if cfg is None:
         out = args.out or Path("results")

@@ -9,11 +9,17 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from sts_jax import actuation, config, controllers, model, presets, reference, scenario, sensing, tuning
-from sts_jax import linearize as L
-from sts_jax.controllers import Controller, Observation
-from sts_jax.rollout import Loop, LoopParams, Trajectory, rollout_closed_loop
-from sts_jax.sim_mjx import apply_params
+from sts_jax import reference, scenario
+from sts_jax.config import loader as config
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import pid_lqr as controllers
+from sts_jax.controllers import presets
+from sts_jax.controllers.pid_lqr import Controller, Observation
+from sts_jax.loop import actuation, sensing
+from sts_jax.loop.rollout import Loop, LoopParams, Trajectory, rollout_closed_loop
+from sts_jax.plant import model
+from sts_jax.plant.mjx import apply_params
+from sts_jax.tuning import evaluator as tuning
 
 N = 600  # steps: enough for every stage to act, short enough to compile fast
 
@@ -122,7 +128,7 @@ def test_scoring_window_comes_from_the_reference(tmp_path, scn, hybrid_gains):
     traj = Trajectory.from_reference(short)
     out = jax.jit(lambda cp: rollout_closed_loop(scn.sim, controllers.hybrid(), cp, scn.plant_params, traj))(
         hybrid_gains)
-    from sts_jax import metrics
+    from sts_jax.loop import metrics
 
     window_2s = metrics.rmse_total(out.q, out.q_ref, t=out.t, t_motion_end=2.0)
     window_3s = metrics.rmse_total(out.q, out.q_ref, t=out.t, t_motion_end=3.0)
@@ -144,7 +150,8 @@ def test_plant_mass_follows_the_wearer():
 
 
 def test_one_registry_of_controller_names():
-    from sts_jax import figures, report
+    from sts_jax.report import figures
+    from sts_jax.report import tables as report
 
     assert controllers.CONTROLLER_NAMES == ("PID", "LQR", "Hybrid")
     assert report.CONTROLLERS == controllers.CONTROLLER_NAMES
@@ -161,7 +168,7 @@ def test_non_physical_plant_parameters_are_refused_or_flagged(scn, hybrid_gains)
 
     def J(mass):
         p = scn.plant_params._replace(body_mass=mass)
-        from sts_jax.rollout import composite_cost
+        from sts_jax.loop.rollout import composite_cost
 
         return composite_cost(rollout_closed_loop(scn.sim, controllers.hybrid(), hybrid_gains, p, scn.trajectory),
                               1.0, 1e-6)

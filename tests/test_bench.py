@@ -10,7 +10,7 @@ import math
 import jax
 import pytest
 
-from sts_jax import bench
+from sts_jax.bench import measure as bench
 
 
 @pytest.fixture(scope="module")

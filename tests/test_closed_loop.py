@@ -7,12 +7,15 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from sts_jax import controllers as C
-from sts_jax import linearize as L
-from sts_jax import metrics, presets, reference, simulator
-from sts_jax.model import default_params, load
-from sts_jax.riccati import is_hurwitz
-from sts_jax.rollout import Trajectory, composite_cost, rollout_closed_loop
+from sts_jax import reference
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import pid_lqr as C
+from sts_jax.controllers import presets
+from sts_jax.controllers.riccati import is_hurwitz
+from sts_jax.loop import metrics
+from sts_jax.loop.rollout import Trajectory, composite_cost, rollout_closed_loop
+from sts_jax.plant import simulator
+from sts_jax.plant.model import default_params, load
 
 W1, W2 = 1.0, 1e-6
 

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from sts_jax import config, report
+from sts_jax.config import loader as config
+from sts_jax.report import tables as report
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,4 +1,4 @@
-"""Full-gain tuning (sts_jax.full_gain, the full_gain experiment): CMA-ES and gradient agree on a convex toy,
+"""Full-gain tuning (sts_jax.tuning.search, the full_gain experiment): CMA-ES and gradient agree on a convex toy,
 tuning lowers J below the paper presets on the same plant, the gain space reproduces the base design and
 keeps every gain positive, and the configs are checked."""
 
@@ -10,12 +10,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sts_jax import config, gain_space, scenario, sensing, tuning
-from sts_jax import full_gain as fg
-from sts_jax import linearize as L
-from sts_jax.controllers import hybrid
-from sts_jax.experiments import full_gain as experiment
-from sts_jax.rollout import Trajectory
+from sts_jax import scenario
+from sts_jax.config import loader as config
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers.pid_lqr import hybrid
+from sts_jax.loop import sensing
+from sts_jax.loop.rollout import Trajectory
+from sts_jax.studies import full_gain as experiment
+from sts_jax.tuning import evaluator as tuning
+from sts_jax.tuning import gain_space
+from sts_jax.tuning import search as fg
 
 TUNING = Path(__file__).resolve().parents[1] / "tuning"
 N = 400  # physics steps of the short plant: 0.4 s of the rise, enough for the gains to matter

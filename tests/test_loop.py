@@ -7,10 +7,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sts_jax import actuation, config, linearize, presets, scenario, sensing, simulator
-from sts_jax.controllers import Controller, HybridParams
-from sts_jax.model import default_params, load
-from sts_jax.rollout import Loop, LoopParams, Trajectory, rollout_closed_loop
+from sts_jax import scenario
+from sts_jax.config import loader as config
+from sts_jax.controllers import linearize, presets
+from sts_jax.controllers.pid_lqr import Controller, HybridParams
+from sts_jax.loop import actuation, sensing
+from sts_jax.loop.rollout import Loop, LoopParams, Trajectory, rollout_closed_loop
+from sts_jax.plant import simulator
+from sts_jax.plant.model import default_params, load
 
 DT = 1e-3
 
@@ -62,7 +66,7 @@ def test_fine_physics_stays_close_to_the_1khz_loop(human):
     cfg10 = dataclasses.replace(scn.config, loop=dataclasses.replace(scn.config.loop, physics_substeps=10))
     scn10 = scenario.build(cfg10)
     assert scn10.sim.dt == pytest.approx(1e-4) and scn10.trajectory.q.shape == (40000, 6)
-    from sts_jax import controllers
+    from sts_jax.controllers import pid_lqr as controllers
 
     a = rollout_closed_loop(scn.sim, controllers.hybrid(), gains, params, scn.trajectory, decimation=1)
     b = rollout_closed_loop(scn10.sim, controllers.hybrid(), gains, params, scn10.trajectory, loop=scn10.loop)
@@ -83,7 +87,7 @@ def test_exo_alone_presets_are_stable_at_10khz_and_not_at_1khz():
                           scn.trajectory.t_motion_end)
         lin = linearize.linearize(scn.sim, scn.plant_params, scn.q_op)
         lqr = linearize.design_lqr(lin, *presets.paper_lqr_weights())
-        from sts_jax import controllers
+        from sts_jax.controllers import pid_lqr as controllers
 
         for gains in (HybridParams(jnp.asarray(0.0), presets.paper_pid("pid"), lqr),
                       HybridParams(jnp.asarray(1.0), presets.paper_pid("pid"), lqr),

@@ -1,4 +1,4 @@
-"""Tests for sts_jax.metrics (SPEC §6 tracking metrics)."""
+"""Tests for sts_jax.loop.metrics (SPEC §6 tracking metrics)."""
 
 import jax
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from sts_jax import metrics
+from sts_jax.loop import metrics
 
 DT = 1e-3
 T_REC = np.arange(4000) * DT  # 0 .. 3.999 s, motion 0..3 s + 1 s hold

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from sts_jax import anthropometry as anth
-from sts_jax import mjcf_build
-from sts_jax.model import JOINTS, SEGMENTS, default_params, load
-from sts_jax.sim_mjx import apply_params
+from sts_jax.plant import anthropometry as anth
+from sts_jax.plant import mjcf_build
+from sts_jax.plant.mjx import apply_params
+from sts_jax.plant.model import JOINTS, SEGMENTS, default_params, load
 
 SEATED_DEG = {"hip": 88.0, "knee": 98.0, "ankle": 15.0}
 
@@ -36,7 +36,7 @@ def test_committed_mjcf_equals_generator(tmp_path):
     repo = Path(mjcf_build.MJCF_DIR)
     for name in mjcf_build.MODELS:
         assert (tmp_path / f"{name}.xml").read_text() == (repo / f"{name}.xml").read_text(), (
-            f"mjcf/{name}.xml is stale: run `python -m sts_jax.mjcf_build`"
+            f"mjcf/{name}.xml is stale: run `python -m sts_jax.plant.mjcf_build`"
         )
 
 

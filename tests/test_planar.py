@@ -10,13 +10,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from sts_jax import controllers as C
-from sts_jax import linearize as L
-from sts_jax import presets, reference, simulator
-from sts_jax.model import default_params, load
-from sts_jax.rollout import Trajectory, composite_cost, rollout_closed_loop
-from sts_jax.sim_mjx import MjxSimulator
-from sts_jax.sim_planar import PlanarSimulator, PlanarState, check_model
+from sts_jax import reference
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import pid_lqr as C
+from sts_jax.controllers import presets
+from sts_jax.loop.rollout import Trajectory, composite_cost, rollout_closed_loop
+from sts_jax.plant import simulator
+from sts_jax.plant.mjx import MjxSimulator
+from sts_jax.plant.model import default_params, load
+from sts_jax.plant.planar import PlanarSimulator, PlanarState, check_model
 
 W1, W2 = 1.0, 1e-6
 N_STATES = 24

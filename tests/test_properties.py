@@ -20,7 +20,9 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from sts_jax import config, conventions, metrics
+from sts_jax import conventions
+from sts_jax.config import loader as config
+from sts_jax.loop import metrics
 from sts_jax.reference import ReferenceFileError, load_file
 from sts_jax.reference.io import ANGLE_NAMES, FILE_SUFFIXES, TIME_NAMES
 

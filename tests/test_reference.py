@@ -496,7 +496,7 @@ def test_stretch_uses_velocities_scaled_by_time_factor():
 
 
 def test_plot_reference(ref, tmp_path):
-    from sts_jax.figures import plot_reference
+    from sts_jax.report.figures import plot_reference
 
     out = tmp_path / "figs" / "reference.png"
     fig = plot_reference(ref, path=out)
@@ -544,7 +544,7 @@ def test_generator_reproduces_shipped_file(tmp_path):
 def test_opensim_model_signs_and_masses():
     import opensim as osim
 
-    from sts_jax.anthropometry import lumped_chain
+    from sts_jax.plant.anthropometry import lumped_chain
     from sts_jax.reference.generate import MocoSettings
     from sts_jax.reference.moco_model import build_model, static_torques
 

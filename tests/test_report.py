@@ -9,8 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from sts_jax import figures, posture, report
-from sts_jax.model import JOINT_TYPES, JOINTS, mjcf_path
+from sts_jax.plant.model import JOINT_TYPES, JOINTS, mjcf_path
+from sts_jax.report import figures, posture
+from sts_jax.report import tables as report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 NAN = float("nan")

@@ -13,9 +13,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from sts_jax import config, controllers, linearize, model, outcomes, phase_alpha, scenario, simulator, tuning
-from sts_jax import wearer as wearer_mod
-from sts_jax.rollout import Trajectory, rollout_closed_loop
+from sts_jax import scenario
+from sts_jax.config import loader as config
+from sts_jax.controllers import linearize
+from sts_jax.controllers import phase_hybrid as phase_alpha
+from sts_jax.controllers import pid_lqr as controllers
+from sts_jax.loop import outcomes
+from sts_jax.loop import wearer as wearer_mod
+from sts_jax.loop.rollout import Trajectory, rollout_closed_loop
+from sts_jax.plant import model, simulator
+from sts_jax.tuning import evaluator as tuning
 
 N = 400  # samples of the short rollouts (0.4 s)
 

@@ -1,4 +1,4 @@
-"""Tests for sts_jax.riccati: accuracy vs scipy, stability, derivatives, batching."""
+"""Tests for sts_jax.controllers.riccati: accuracy vs scipy, stability, derivatives, batching."""
 
 import jax
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from sts_jax.riccati import is_hurwitz, lqr_gain, solve_continuous_are
+from sts_jax.controllers.riccati import is_hurwitz, lqr_gain, solve_continuous_are
 
 NJ = 6
 N = 2 * NJ

@@ -8,9 +8,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sts_jax import config, gain_space, model, population, risk, robust_tuning, scenario, tuning
-from sts_jax.controllers import hybrid
-from sts_jax.rollout import Trajectory
+from sts_jax import scenario
+from sts_jax.config import loader as config
+from sts_jax.controllers.pid_lqr import hybrid
+from sts_jax.loop.rollout import Trajectory
+from sts_jax.plant import model
+from sts_jax.tuning import evaluator as tuning
+from sts_jax.tuning import gain_space, population, risk
+from sts_jax.tuning import robust_descent as robust_tuning
 
 W1, W2 = 1.0, 1.0e-6
 N_SHORT = 1200  # 1.2 s of the sit-to-stand: the wearer is lifted off the seat under full load

@@ -11,8 +11,10 @@ SCRIPT = textwrap.dedent("""
     import dataclasses, json
     import jax, numpy as np
     jax.config.update("jax_enable_x64", True)
-    from sts_jax import controllers, linearize, presets, scenario, tuning
-    from sts_jax.rollout import Trajectory
+    from sts_jax.controllers import pid_lqr as controllers, linearize, presets
+    from sts_jax import scenario
+    from sts_jax.tuning import evaluator as tuning
+    from sts_jax.loop.rollout import Trajectory
     scn = scenario.build()
     f = scn.trajectory
     scn = dataclasses.replace(scn, trajectory=Trajectory(f.t[:300], f.q[:300], f.qd[:300], f.t_motion_end))

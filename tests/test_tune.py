@@ -9,11 +9,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sts_jax import config, outputs, presets, scenario, tune, tuning
-from sts_jax import controllers as C
-from sts_jax import linearize as L
+from sts_jax import scenario, tune
+from sts_jax.config import loader as config
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import pid_lqr as C
+from sts_jax.controllers import presets
 from sts_jax.conventions import JOINTS
-from sts_jax.rollout import Trajectory
+from sts_jax.loop.rollout import Trajectory
+from sts_jax.report import outputs
+from sts_jax.tuning import evaluator as tuning
 
 
 @pytest.fixture(scope="module")
@@ -198,7 +202,7 @@ def test_gradient_modes_agree(small_problem):
     ev, base = small_problem
 
     def J(theta):
-        from sts_jax.rollout import composite_cost
+        from sts_jax.loop.rollout import composite_cost
 
         return composite_cost(ev.rollout(base._replace(alpha=jax.nn.sigmoid(theta))), 1.0, 1e-6)
 
@@ -208,7 +212,7 @@ def test_gradient_modes_agree(small_problem):
     ev_ck = tuning.Evaluator(ev.scenario, ev.controller, chunk=ev.chunk, checkpoint=True)
 
     def J_ck(theta):
-        from sts_jax.rollout import composite_cost
+        from sts_jax.loop.rollout import composite_cost
 
         return composite_cost(ev_ck.rollout(base._replace(alpha=jax.nn.sigmoid(theta))), 1.0, 1e-6)
 

@@ -12,11 +12,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from sts_jax import config, controllers, model, presets, scenario, simulator
-from sts_jax import linearize as L
-from sts_jax import tvlqr as TV
-from sts_jax.riccati import lqr_gain
-from sts_jax.rollout import Trajectory, rollout_closed_loop
+from sts_jax import scenario
+from sts_jax.config import loader as config
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import pid_lqr as controllers
+from sts_jax.controllers import presets
+from sts_jax.controllers import tvlqr as TV
+from sts_jax.controllers.riccati import lqr_gain
+from sts_jax.loop.rollout import Trajectory, rollout_closed_loop
+from sts_jax.plant import model, simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 400  # physics (= control) samples of the short scenario: 0.4 s of the rise

@@ -9,12 +9,12 @@ This module poses the problem, solves it and writes the result; the OpenSim mode
 inverse dynamics) is built by :mod:`sts_jax.reference.moco_model`.
 
 Model (``moco_model.build_model``): a torque-driven planar chain from
-``sts_jax.anthropometry.lumped_chain(75, 1.75, sides=2)``: ground -> foot (welded) -> shank (ankle pin) ->
+``sts_jax.plant.anthropometry.lumped_chain(75, 1.75, sides=2)``: ground -> foot (welded) -> shank (ankle pin) ->
 thigh (knee pin) -> pelvis with head, arms and trunk (hip pin). Both legs and the whole upper body are on the
 one chain, which is exact for symmetric motion, so its joint torques are the SUM of the two sides. Each
 coordinate has an ``ActivationCoordinateActuator`` (torque = activation x optimal force, activation a
 first-order lag of the control, both in [-1, 1]) whose optimal force is twice the exoskeleton's per-side limit
-(``sts_jax.anthropometry.TORQUE_LIMITS_NM``: hip 150, knee 200, ankle 150 N m per side), so the solution is
+(``sts_jax.plant.anthropometry.TORQUE_LIMITS_NM``: hip 150, knee 200, ankle 150 N m per side), so the solution is
 feasible for the exoskeleton by construction. Coordinates (``hip_flexion``, ``knee_angle``, ``ankle_angle``)
 are flexion / dorsiflexion positive, the project's convention; no sign mapping is needed anywhere downstream.
 
@@ -59,8 +59,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import anthropometry as anth
 from ..conventions import JOINT_TYPES, MOTION_DURATION_S, PHASE_FRACTIONS
+from ..plant import anthropometry as anth
 from . import processing
 from .io import write_reference
 from .loader import DATA_DIR
@@ -309,7 +309,7 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
         "date_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "units": "time s; angles deg, velocities deg/s, accelerations deg/s^2 in the CSV; flexion positive",
         "model": {
-            "source": "sts_jax.anthropometry.lumped_chain (de Leva 1996)",
+            "source": "sts_jax.plant.anthropometry.lumped_chain (de Leva 1996)",
             "body_mass_kg": settings.body_mass,
             "height_m": settings.height,
             "sides": settings.sides,

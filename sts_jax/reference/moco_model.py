@@ -1,6 +1,6 @@
 """The planar OpenSim model the shipped reference is solved on, and its inverse dynamics (``opensim`` extra).
 
-Model: a torque-driven planar chain built from ``sts_jax.anthropometry.lumped_chain(mass, height, sides)``:
+Model: a torque-driven planar chain built from ``sts_jax.plant.anthropometry.lumped_chain(mass, height, sides)``:
 ground -> foot (welded, ankle axis ``ANKLE_HEIGHT`` above the floor) -> shank (ankle pin) -> thigh (knee
 pin) -> pelvis with head, arms and trunk (hip pin). With ``sides=2`` both legs and the whole upper body are on
 the one chain, which is exact for symmetric motion, so its joint torques are the SUM of the two sides. Each
@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sts_jax import anthropometry as anth
 from sts_jax.conventions import JOINT_TYPES
+from sts_jax.plant import anthropometry as anth
 
 if TYPE_CHECKING:
     from .generate import MocoSettings

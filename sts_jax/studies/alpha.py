@@ -1,0 +1,200 @@
+"""The main job as a library: tune PID, LQR and the Hybrid blend on one scenario and evaluate them.
+
+:func:`run` takes a built :class:`~sts_jax.scenario.Scenario` and returns a :class:`StudyResult` with every
+number the reports need (rollouts as numpy arrays, the searches, alpha* by grid and by gradient descent,
+the paper's presets); :mod:`sts_jax.studies.alpha_summary` turns it into ``summary.json``
+and :mod:`sts_jax.report.outputs` writes
+``results/``. Steps (the tuning config's sections):
+
+1. ``[pid_tuning]``: PID gains on J (coordinate-wise grid of multipliers of the paper's gains);
+2. ``[lqr]``: Q, R by a stated rule at the scenario's operating pose, then a common Q scale on J;
+3. ``[hybrid]``, ``[alpha_grid]``, ``[gradient]``: alpha* by a vmapped grid and by gradient descent;
+4. ``[weight_sweep]``: alpha*(w2/w1) from the grid's cost terms;
+5. the tuned PID, LQR and Hybrid(alpha*_grid) evaluated in full, and the paper's Table 3 presets as they are
+   on every plant of ``run.paper_preset_plants``.
+
+Every controller runs through the Hybrid law (PID at alpha = 0, LQR at alpha = 1), so one compiled batch
+function per plant serves every search and evaluation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import pid_lqr as controllers
+from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, hybrid
+from sts_jax.conventions import JOINT_TYPES
+from sts_jax.loop.rollout import Rollout
+from sts_jax.scenario import Scenario
+from sts_jax.tuning import evaluator as tuning
+
+
+@dataclasses.dataclass
+class PresetResult:
+    """The paper's presets on one plant: the scenario, full rollouts per controller, the LQR position gains."""
+
+    scenario: Scenario
+    rollouts: dict[str, Rollout]
+    K_position_diag: np.ndarray
+
+
+@dataclasses.dataclass
+class StudyResult:
+    """Everything one run of the main job found (numpy; SI units).
+
+    Attributes:
+        scenario: The scenario it ran on.
+        lin: Linearisation at the operating pose.
+        pid_search: The PID search (gains, chosen scales, history).
+        lqr_weights: (Q11, Q22, R) by the configured rule, before the Q scale.
+        lqr_scale, lqr_gains, lqr_scale_J: The chosen Q scale, the LQR gains and J per scale.
+        hybrid_pid: The PID part of the Hybrid.
+        alphas, alpha_costs, alpha_grid: The alpha grid, its cost terms and its argmin.
+        gd_paths: One gradient-descent run per start.
+        ratios, alpha_vs_ratio: alpha*(w2/w1) from the grid's cost terms.
+        controllers: Parameters of the evaluated controllers (Hybrid-law parameters by name).
+        rollouts: Full rollouts of those controllers.
+        presets: The paper's presets per plant.
+        timings: Wall time of each stage, s.
+        pd_stability: Sampled-loop stability of the PID gains and of the Hybrid's PID part at the operating
+            pose (:func:`~sts_jax.controllers.linearize.sampled_pd_stability`).
+    """
+
+    scenario: Scenario
+    lin: L.Linearization
+    pid_search: tuning.PIDSearch
+    lqr_weights: tuple[Any, Any, Any]
+    lqr_scale: float
+    lqr_gains: LQRParams
+    lqr_scale_J: np.ndarray
+    hybrid_pid: Any
+    alphas: np.ndarray
+    alpha_costs: tuning.Costs
+    alpha_grid: float
+    gd_paths: list[tuning.GDPath]
+    ratios: np.ndarray
+    alpha_vs_ratio: np.ndarray
+    controllers: dict[str, HybridParams]
+    rollouts: dict[str, Rollout]
+    presets: dict[str, PresetResult]
+    timings: dict[str, float]
+    pd_stability: dict[str, L.SampledPDStability] = dataclasses.field(default_factory=dict)
+
+    @property
+    def J_grid(self) -> np.ndarray:
+        w = self.scenario.weights
+        return self.alpha_costs.J(w.w1, w.w2)
+
+    @property
+    def alpha_gd(self) -> list[float]:
+        return [p.best_alpha for p in self.gd_paths]
+
+
+def evaluator(scn: Scenario) -> tuning.Evaluator:
+    """The scenario's compiled batch evaluator of the Hybrid law (every controller of the study runs on it)."""
+    cfg = scn.config
+    return tuning.Evaluator(scn, hybrid(), chunk=cfg.run.batch_chunk, checkpoint=cfg.gradient.checkpoint)
+
+
+def evaluate(ev: tuning.Evaluator, controllers: dict[str, HybridParams]) -> dict[str, Rollout]:
+    """Full rollouts of the named controllers (one batch)."""
+    names = list(controllers)
+    outs = ev.trajectories(tuning.stack([controllers[n] for n in names]))
+    return {n: Rollout(*(x[i] for x in outs)) for i, n in enumerate(names)}
+
+
+def paper_presets(scn: Scenario, ev: tuning.Evaluator | None = None) -> PresetResult:
+    """The paper's Table 3 presets, as they are, on the scenario's plant; ``ev`` reuses a compiled
+    evaluator of the same scenario."""
+    ev = evaluator(scn) if ev is None else ev
+    p = scn.presets
+    lin = scn.linearization()
+    lqr = L.design_lqr(lin, *p.lqr_weights)
+    ctrls = {
+        "PID": tuning.as_hybrid(0.0, p.pid, lqr),
+        "LQR": tuning.as_hybrid(1.0, p.pid, lqr),
+        "Hybrid": tuning.as_hybrid(p.alpha, p.hybrid_pid, lqr),
+    }
+    diag = np.diag(np.asarray(lqr.K)[:, : scn.plant.joints.n])
+    return PresetResult(scn, evaluate(ev, ctrls), diag)
+
+
+def run(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> StudyResult:
+    """Run the whole study on a scenario (see the module docstring)."""
+    cfg = scn.config
+    w1, w2 = scn.weights
+    timings: dict[str, float] = {}
+    t_last = time.perf_counter()
+
+    def mark(name: str) -> None:
+        nonlocal t_last
+        now = time.perf_counter()
+        timings[name] = round(now - t_last, 3)
+        t_last = now
+
+    lin = scn.linearization()
+    ev = evaluator(scn)
+    mark("setup_s")
+
+    lqr_w = tuning.lqr_weights_by_rule(scn, cfg.lqr.rule)
+    lqr0 = L.design_lqr(lin, *lqr_w)
+    if cfg.pid_tuning.enabled:
+        pid_search = tuning.tune_pid(ev, lambda g: tuning.as_hybrid(0.0, g, lqr0), cfg.pid_tuning.kp_scale,
+                                     cfg.pid_tuning.kd_scale, cfg.pid_tuning.passes, w1, w2,
+                                     base=scn.presets.pid, progress=progress)
+    else:  # the paper protocol: Table 3's PID gains are the tuned gains
+        ones = np.ones(len(JOINT_TYPES))
+        pid_search = tuning.PIDSearch(scn.presets.pid, ones, ones, [])
+    mark("pid_tuning_s")
+    if len(cfg.lqr.q_scale) > 1:
+        q_scale, lqr_gains, lqr_J = tuning.tune_lqr_scale(
+            ev, lin, lqr_w, cfg.lqr.q_scale, lambda g: tuning.as_hybrid(1.0, pid_search.gains, g), w1, w2,
+            progress)
+    else:  # nothing to choose: no rollouts spent
+        q_scale = float(cfg.lqr.q_scale[0])
+        lqr_gains = L.design_lqr(lin, q_scale * lqr_w[0], q_scale * lqr_w[1], lqr_w[2])
+        lqr_J = np.full(1, np.nan)
+    mark("lqr_tuning_s")
+
+    pid_part = controllers.check_pid(tuning.hybrid_pid_part(pid_search.gains, cfg.hybrid.pid_part))
+    base = tuning.as_hybrid(0.5, pid_part, lqr_gains)
+    alphas = np.linspace(0.0, 1.0, int(round(1.0 / cfg.alpha_grid.step)) + 1)
+    grid = tuning.alpha_grid_search(ev, base, alphas, progress)
+    alpha_grid = float(alphas[int(np.argmin(grid.J(w1, w2)))])
+    mark("alpha_grid_s")
+
+    g = cfg.gradient
+    paths = tuning.alpha_gradient_descent(ev, base, g.starts, w1, w2, g.learning_rate, g.steps, g.optimizer,
+                                          progress)
+    mark("gradient_descent_s")
+
+    ws = cfg.weight_sweep
+    ratios = np.geomspace(ws.w2_over_w1_min, ws.w2_over_w1_max, ws.points)
+    alpha_vs_ratio = tuning.alpha_star_vs_weight_ratio(alphas, grid, ratios)
+
+    tuned = {
+        "PID": tuning.as_hybrid(0.0, pid_search.gains, lqr_gains),
+        "LQR": tuning.as_hybrid(1.0, pid_search.gains, lqr_gains),
+        "Hybrid": base._replace(alpha=jnp.asarray(alpha_grid, dtype=base.lqr.K.dtype)),
+    }
+    rollouts = evaluate(ev, tuned)
+    mark("evaluation_s")
+    preset_results = {}
+    for name in cfg.run.paper_preset_plants:
+        if name == scn.name:
+            preset_results[name] = paper_presets(scn, ev)
+        else:
+            preset_results[name] = paper_presets(scn.with_model(name))
+    mark("paper_presets_s")
+    dt_c = scn.sim.dt * scn.loop.physics_substeps
+    stability = {name: L.sampled_pd_stability(scn.sim, scn.plant_params, scn.q_op, g.kp, g.kd, dt_c)
+                 for name, g in (("PID", pid_search.gains), ("Hybrid PID part", pid_part))}
+    return StudyResult(scn, lin, pid_search, lqr_w, q_scale, lqr_gains, lqr_J, pid_part, alphas, grid,
+                       alpha_grid, paths, ratios, alpha_vs_ratio, tuned, rollouts, preset_results, timings,
+                       stability)

@@ -1,0 +1,237 @@
+"""Full-gain tuning (``[experiment] kind = "full_gain"``): every Hybrid parameter tuned jointly on J.
+
+From the paper's presets on the configured plant (the Hybrid's PID part of Table 3, the LQR from the paper's
+Q and R through the linearisation at the operating pose, alpha = 0.65), the gain space of
+:mod:`sts_jax.tuning.gain_space` (``[full_gain] groups``, log multipliers bounded by ``log_bound``) is searched by
+each method of ``[full_gain] methods`` (:mod:`sts_jax.tuning.search`: ``"gradient"``, ``"cmaes"``) on the same
+objective and the same budget of rollouts. Rows of the result: the paper presets, alpha alone tuned by
+gradient (``[gradient]``, the other gains at the presets) and each full-gain method, with J, RMSE_total,
+effort, rollouts, wall time, whether it diverged and whether a multiplier sits at the log bound.
+
+With ``experiment.realistic_loop`` set, all of it is repeated on that loop (tuned there too, with
+``budget_rollouts_realistic``), and the gains tuned on the ideal loop are evaluated on the realistic one.
+Writes ``summary.json`` (every number and trace), ``tables.md``, ``full_gain.csv`` and ``convergence.png``
+(best J against rollouts and against wall time).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from sts_jax import scenario
+from sts_jax.config.loader import Config
+from sts_jax.controllers.pid_lqr import hybrid
+from sts_jax.conventions import JOINT_TYPES, JOINTS
+from sts_jax.report import tables as report
+from sts_jax.scenario import Scenario
+from sts_jax.studies import common
+from sts_jax.tuning import evaluator as tuning
+from sts_jax.tuning import gain_space
+from sts_jax.tuning import search as fg
+from sts_jax.tuning.gain_space import GainBase
+
+LABELS = {"preset": "paper presets (alpha 0.65)", "alpha": "alpha-only (gradient)",
+          "gradient": "full-gain gradient", "cmaes": "full-gain CMA-ES"}
+COLORS = {"gradient": "tab:blue", "cmaes": "tab:orange", "alpha": "0.45"}
+
+
+@dataclasses.dataclass
+class LoopResult:
+    """What one loop (ideal or realistic) produced: its scenario, base design, evaluator and searches."""
+
+    scn: Scenario
+    base: GainBase
+    ev: tuning.Evaluator
+    budget: int
+    searches: dict[str, fg.Search]
+    rows: list[dict[str, Any]]
+
+
+def base_design(scn: Scenario, log_bound: float) -> GainBase:
+    """The paper's presets on the scenario's plant as the gain space's base (Table 3's Hybrid PID part, the
+    LQR from Table 3's Q, R at ``scn.linearization()``, alpha 0.65)."""
+    p = scn.presets
+    return gain_space.make_base(p.hybrid_pid, p.lqr_weights, p.alpha, scn.linearization(), log_bound)
+
+
+def _evaluate(ev: tuning.Evaluator, base: GainBase, thetas: dict[str, dict[str, Any]]) -> dict[str, dict]:
+    """RMSE_total (deg), effort, J and divergence of each named point, one batch."""
+    names = list(thetas)
+    batch = tuning.stack([gain_space.to_params(thetas[n], base) for n in names])
+    c = ev.costs(batch)
+    J = c.J(*ev.scenario.weights)
+    return {n: {"J": float(J[i]), "rmse_total_deg": float(np.rad2deg(c.rmse_total[i])),
+                "effort_N2m2s": float(c.effort[i]), "diverged": bool(c.diverged[i])} for i, n in enumerate(names)}
+
+
+def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn) -> LoopResult:
+    fc, gc = cfg.full_gain, cfg.gradient
+    scn = scenario.build(cfg)
+    w1, w2 = scn.weights
+    base = base_design(scn, fc.log_bound)
+    theta0 = gain_space.initial_theta(fc.groups, base, fc.tie_sides)
+    ev = tuning.Evaluator(scn, hybrid(), chunk=fc.population_size)
+
+    def prog(stage: str, done: int, total: int) -> None:
+        progress(f"{label}: {stage}", done, total)
+
+    searches = {"alpha": fg.tune_alpha(ev, base, gc.starts, w1, w2, gc.learning_rate, gc.steps, gc.optimizer, prog)}
+    for method in fc.methods:
+        if method == "gradient":
+            ev_grad = tuning.Evaluator(scn, hybrid(), chunk=fc.population_size, checkpoint=True)
+            searches[method] = fg.tune_gradient(ev_grad, base, theta0, w1, w2, budget, fc.learning_rate,
+                                                fc.optimizer, fc.gradient_starts, fc.sigma_init, cfg.run.seed, prog)
+        else:
+            searches[method] = fg.tune_cmaes(ev, base, theta0, w1, w2, budget, fc.population_size, fc.sigma_init,
+                                             cfg.run.seed, prog)
+    points = {"preset": {}, **{m: s.theta for m, s in searches.items()}}
+    evals = _evaluate(ev, base, points)
+    rows = []
+    for name, theta in points.items():
+        s = searches.get(name)
+        rows.append({"loop": label, "controller": LABELS[name], "method": name, "tuned_on": label if s else "-",
+                     **evals[name], "alpha": float(gain_space.to_params(theta, base).alpha),
+                     "rollouts": int(s.rollouts[-1]) if s else 0,
+                     "wall_s": float(s.wall_s[-1]) if s else 0.0, "compile_s": s.compile_s if s else 0.0,
+                     "bound_use": fg.bound_use(theta, base), "at_log_bound": ", ".join(fg.at_log_bound(theta, base))})
+    return LoopResult(scn, base, ev, budget, searches, rows)
+
+
+def _transfer_rows(ideal: LoopResult, real: LoopResult) -> list[dict[str, Any]]:
+    """The gains tuned on the ideal loop (their own HybridParams, LQR from the ideal design) on the realistic
+    loop: do they survive it?"""
+    names = [m for m in ideal.searches]
+    params = [gain_space.to_params(ideal.searches[m].theta, ideal.base) for m in names]
+    c = real.ev.costs(tuning.stack(params))
+    J = c.J(*real.scn.weights)
+    return [{"loop": "realistic", "controller": f"{LABELS[m]}, tuned on ideal", "method": m, "tuned_on": "ideal",
+             "J": float(J[i]), "rmse_total_deg": float(np.rad2deg(c.rmse_total[i])),
+             "effort_N2m2s": float(c.effort[i]), "diverged": bool(c.diverged[i]),
+             "alpha": float(params[i].alpha), "rollouts": None,
+             "wall_s": None, "compile_s": None, "bound_use": fg.bound_use(ideal.searches[m].theta, ideal.base),
+             "at_log_bound": ", ".join(fg.at_log_bound(ideal.searches[m].theta, ideal.base))}
+            for i, m in enumerate(names)]
+
+
+def plot_convergence(loops: dict[str, LoopResult]) -> Figure:
+    """Best J so far against rollouts spent and against wall time (compile excluded), one row per loop, with
+    the paper presets' J and the alpha-only J as horizontal lines."""
+    fig = Figure(figsize=(11, 3.6 * len(loops)), constrained_layout=True)
+    axes = fig.subplots(len(loops), 2, squeeze=False)
+    for row, (label, lr) in zip(axes, loops.items()):
+        preset = next(r["J"] for r in lr.rows if r["method"] == "preset")
+        alpha = next(r["J"] for r in lr.rows if r["method"] == "alpha")
+        for ax, key, xlabel in ((row[0], "rollouts", "rollouts spent"), (row[1], "wall_s", "wall time, s")):
+            for m, s in lr.searches.items():
+                if m == "alpha":
+                    continue
+                ax.step(getattr(s, key), s.best_J, where="post", color=COLORS[m], label=LABELS[m])
+            ax.axhline(preset, color="k", ls="--", lw=1, label=f"{LABELS['preset']}: {preset:.4f}")
+            ax.axhline(alpha, color=COLORS["alpha"], ls=":", lw=1.5, label=f"{LABELS['alpha']}: {alpha:.4f}")
+            ax.set_xlabel(xlabel + (" (log)" if key == "wall_s" else ""))
+            if key == "wall_s":
+                ax.set_xscale("log")
+            ax.set_ylabel("best J so far")
+            ax.set_title(f"{label} loop: budget {lr.budget} rollouts per method")
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=8)
+    return fig
+
+
+def _gain_rows(loops: dict[str, LoopResult]) -> list[dict[str, Any]]:
+    """Tuned gains per loop and method in physical units (per joint type when sides are tied)."""
+    rows = []
+    for label, lr in loops.items():
+        for m, s in {"preset": None, **lr.searches}.items():
+            d = gain_space.describe({} if s is None else s.theta, lr.base)
+            tied = lr.scn.config.full_gain.tie_sides
+            names = JOINT_TYPES if tied else JOINTS
+            for key in ("kp", "ki", "kd", "q11", "q22", "r"):
+                vals = np.asarray(d[key], float)[: len(names)]
+                rows.append({"loop": label, "controller": LABELS[m], "gain": key,
+                             **{n: float(v) for n, v in zip(names, vals)}})
+    return rows
+
+
+def _headline(loops: dict[str, LoopResult], transfer: list[dict[str, Any]]) -> list[str]:
+    out = []
+    for label, lr in loops.items():
+        parts = []
+        for r in lr.rows:
+            extra = "" if r["method"] == "preset" else f" ({r['rollouts']} rollouts, {r['wall_s']:.1f} s)"
+            parts.append(f"{r['method']} {r['J']:.4f}{extra}")
+        out.append(f"{label} loop, J: " + "; ".join(parts))
+    for r in transfer:
+        out.append(f"{r['controller']} on the realistic loop: J {r['J']:.4f}"
+                   + (" (diverged)" if r["diverged"] else ""))
+    return out
+
+
+BOUNDS_NOTE = (
+    "With ideal actuation J keeps falling as the gains grow, until the 1 kHz sampling or the torque limits "
+    "stop it: with w2 = 0 only those limits and the log bound b (every gain within [e^-b, e^b] of the preset) "
+    "stop the search. Here w2 = {w2:g} prices the torque, and the log bound b = {b:g} caps each multiplier at "
+    "e^{b:g} = {eb:.1f}; a multiplier within 1 % of b is listed under at_log_bound (bound_use = max |log m| / b)."
+)
+
+
+def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False) -> dict[str, Any]:
+    """Run the experiment (see the module docstring); returns its summary."""
+    clock = common.Clock()
+    fc = cfg.full_gain
+    loops = {"ideal": _tune_loop(cfg, "ideal", fc.budget_rollouts, progress)}
+    clock.mark("ideal_s")
+    transfer: list[dict[str, Any]] = []
+    if cfg.experiment.realistic_loop:
+        loops["realistic"] = _tune_loop(common.realistic(cfg), "realistic", fc.budget_rollouts_realistic, progress)
+        transfer = _transfer_rows(loops["ideal"], loops["realistic"])
+        clock.mark("realistic_s")
+    rows = [r for lr in loops.values() for r in lr.rows] + transfer
+    gains = _gain_rows(loops)
+    w2 = cfg.weights.w2_per_N2m2s
+    note = BOUNDS_NOTE.format(w2=w2, b=fc.log_bound, eb=float(np.exp(fc.log_bound)))
+    failures = [f"{r['loop']} loop: {r['controller']} diverged" for r in rows
+                if r["diverged"] and r["tuned_on"] == r["loop"]]
+    summary = {
+        **common.header(cfg, config_path, quick),
+        "headline": _headline(loops, transfer),
+        "failures": failures,
+        "rows": rows,
+        "gains": {label: {"preset": gain_space.describe({}, lr.base),
+                          **{m: gain_space.describe(s.theta, lr.base) for m, s in lr.searches.items()}}
+                  for label, lr in loops.items()},
+        "theta": {label: {m: s.theta for m, s in lr.searches.items()} for label, lr in loops.items()},
+        "traces": {label: {m: s.trace() for m, s in lr.searches.items()} for label, lr in loops.items()},
+        "budgets": {label: lr.budget for label, lr in loops.items()},
+        "what_bounds_the_gains": note,
+        "notes": [
+            "One rollout is counted per gradient evaluation (a reverse-mode pass costs several forward rollouts' "
+            "wall time: compare wall_s); CMA-ES spends generations x population_size rollouts.",
+            "Wall time excludes compilation (compile_s: the compile and one warm-up evaluation or generation, "
+            "not counted in the budget).",
+            "CMA-ES ranks a diverged member (J = +inf) behind every held one: its fitness is the generation's "
+            "worst finite J + 1 + its squared distance from the mean (full_gain.ranking_fitness).",
+            "The CMA-ES answer is its best evaluated member; the gradient's its lowest-J iterate; J, RMSE and "
+            "effort in rows are from one re-evaluation of each answer.",
+        ],
+    }
+    columns = ["loop", "controller", "tuned_on", "J", "rmse_total_deg", "effort_N2m2s", "alpha", "rollouts",
+               "wall_s",
+               "compile_s", "diverged", "bound_use", "at_log_bound"]
+    fmt = {"J": ".4f", "rmse_total_deg": ".3f", "effort_N2m2s": ".4g", "wall_s": ".1f", "compile_s": ".1f",
+           "bound_use": ".2f"}
+    tables = (f"# Full-gain tuning ({cfg.scenario.name})\n\nJ = {cfg.weights.w1_per_rad:g} RMSE_total + {w2:g} "
+              f"effort; budgets (rollouts per method): {summary['budgets']}.\n\n"
+              + report.markdown_table(rows, columns, fmt) + f"\n{note}\n\n## Tuned gains\n\n"
+              "kp N m/rad, ki N m/(rad s), kd N m s/rad; q11, q22, r the LQR weights.\n\n"
+              + report.markdown_table(gains, float_fmt=".4g"))
+    summary["wall_time_s"] = {**clock.marks, "total_s": clock.total()}
+    common.write(out_dir, summary, tables, {"convergence.png": plot_convergence(loops)},
+                 {"full_gain.csv": rows, "gains.csv": gains})
+    return summary

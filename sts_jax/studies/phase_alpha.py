@@ -1,0 +1,162 @@
+"""Experiment ``phase_alpha``: one alpha per sit-to-stand phase against the single alpha of the paper.
+
+1. The config's alpha study (:func:`sts_jax.studies.alpha.run`): gains, the single alpha* by grid and gradient.
+2. The same gains with a phase-scheduled alpha (:mod:`sts_jax.controllers.phase_hybrid`): a coarse grid over the three
+   alphas (``phase_alpha.grid_step``; (1/step + 1)^3 rollouts in one vmapped batch) and gradient descent on
+   the three logits (forward mode: three parameters) from the single alpha* and from the grid's best point.
+3. Both controllers' full rollouts: J, RMSE per phase, outcome metrics; a figure of alpha(t) and the error.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+from matplotlib.figure import Figure
+from scipy.special import expit
+
+from sts_jax import conventions, scenario
+from sts_jax.config.loader import Config
+from sts_jax.controllers import phase_hybrid as pa
+from sts_jax.loop import outcomes
+from sts_jax.loop.rollout import Rollout, composite_cost
+from sts_jax.report import tables as report
+from sts_jax.studies import alpha as study
+from sts_jax.studies import common
+from sts_jax.tuning import evaluator as tuning
+
+
+def phase_rmse_deg(r: Rollout, phase_times: tuple[float, float], t_motion_end: float) -> list[float]:
+    """Pooled RMS tracking error (deg, all joints) in each of the three phases of the motion."""
+    t, e = np.asarray(r.t), np.asarray(r.q_ref) - np.asarray(r.q)
+    t1, t2 = phase_times
+    masks = [t < t1, (t >= t1) & (t < t2), (t >= t2) & np.asarray(conventions.motion_mask(t, t_motion_end))]
+    return [float(np.rad2deg(np.sqrt(np.mean(e[m] ** 2)))) for m in masks]
+
+
+def plot(t: np.ndarray, schedules: dict[str, np.ndarray], errors: dict[str, np.ndarray],
+         phase_times: tuple[float, float], t_motion_end: float) -> Figure:
+    """alpha(t) of each controller (top) and its RMS error over the joints, deg (bottom)."""
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for i, (name, a) in enumerate(schedules.items()):
+        ax1.plot(t, a, label=name, color=f"C{i}")
+        ax2.plot(t, errors[name], label=name, color=f"C{i}")
+    for ax in (ax1, ax2):
+        for tb in (*phase_times, t_motion_end):
+            ax.axvline(tb, color="0.6", lw=0.8, ls="--")
+    ax1.set_ylabel("alpha(t)")
+    ax1.set_ylim(-0.02, 1.02)
+    ax1.legend(fontsize=8)
+    ax1.set_title("Single alpha vs one alpha per phase (dashed: phase boundaries, motion end)")
+    ax2.set_ylabel("RMS error over joints (deg)")
+    ax2.set_xlabel("t (s)")
+    return fig
+
+
+def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False) -> dict[str, Any]:
+    """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
+    clock = common.Clock()
+    scn = scenario.build(cfg)
+    w1, w2 = scn.weights
+    single = study.run(scn, progress)
+    clock.mark("single_alpha_study_s")
+    base = single.controllers["Hybrid"]
+    t1, t2 = (float(x) for x in scn.reference.phase_times)
+    phase_times = (t1, t2)
+    ph = cfg.phase_alpha
+    p0 = pa.from_hybrid(base, base.alpha, phase_times, ph.blend_s)
+    ev = tuning.Evaluator(scn, pa.phase_hybrid(), chunk=cfg.run.batch_chunk)
+
+    levels = np.linspace(0.0, 1.0, int(round(1.0 / ph.grid_step)) + 1)
+    combos = np.array(list(itertools.product(levels, repeat=3)))
+    batch = tuning.broadcast(p0, len(combos))._replace(alphas=jnp.asarray(combos, base.lqr.K.dtype))
+    costs, best_grid = tuning.grid_search(ev, batch, w1, w2, progress, "phase alpha grid")
+    J_grid = costs.J(w1, w2)
+    clock.mark("phase_grid_s")
+
+    starts = [np.full(3, float(single.alpha_grid))]
+    if best_grid >= 0:
+        starts.append(combos[best_grid])
+    s = np.clip(np.array(starts), 1e-3, 1 - 1e-3)
+    theta0 = jnp.asarray(np.log(s) - np.log1p(-s), base.lqr.K.dtype)
+    g = cfg.gradient
+    paths = tuning.gradient_descent(ev, pa.with_logits, theta0, w1, w2, ph.learning_rate, ph.steps, g.optimizer,
+                                    progress, extra=p0)
+    clock.mark("phase_gradient_s")
+    best_path = min(paths, key=lambda p: p.J[p.best_index])
+    alphas_gd = expit(best_path.theta[best_path.best_index])
+    candidates = {"GD": (alphas_gd, float(best_path.J[best_path.best_index]))}
+    if best_grid >= 0:
+        candidates["grid"] = (combos[best_grid], float(J_grid[best_grid]))
+    how, (alphas_best, _) = min(candidates.items(), key=lambda kv: kv[1][1])
+    phased = p0._replace(alphas=jnp.asarray(alphas_best, base.lqr.K.dtype))
+    single_p = p0  # all three alphas at the single alpha*: the single-alpha Hybrid, bit for bit
+    outs = ev.trajectories(tuning.stack([single_p, phased]))
+    rolls = {name: Rollout(*(x[i] for x in outs)) for i, name in enumerate(("single alpha", "phase alpha"))}
+    clock.mark("evaluation_s")
+
+    t_end = scn.t_motion_end
+    rows, outc = [], {}
+    for name, r in rolls.items():
+        rmse_ph = phase_rmse_deg(r, phase_times, t_end)
+        alphas = np.asarray(p0.alphas if name == "single alpha" else phased.alphas)
+        rows.append({"controller": name, "alpha_1": alphas[0], "alpha_2": alphas[1], "alpha_3": alphas[2],
+                     "J": float(composite_cost(r, w1, w2)), "RMSE_total (deg)": float(np.rad2deg(r.rmse_total)),
+                     "RMSE phase 1 (deg)": rmse_ph[0], "RMSE phase 2 (deg)": rmse_ph[1],
+                     "RMSE phase 3 (deg)": rmse_ph[2], "effort (N^2 m^2 s)": float(r.effort),
+                     "diverged": bool(r.diverged)})
+        outc[name] = outcomes.from_rollout(scn.plant, scn.plant_params, r, t_end)
+    J_single, J_phase = rows[0]["J"], rows[1]["J"]
+    improvement = 100.0 * (1.0 - J_phase / J_single) if np.isfinite(J_single) and J_single > 0 else float("nan")
+    t = np.asarray(rolls["single alpha"].t)
+    schedules = {"single alpha": np.asarray(pa.alpha_at(p0, t)), "phase alpha": np.asarray(pa.alpha_at(phased, t))}
+    errors = {n: np.rad2deg(np.sqrt(np.mean((np.asarray(r.q_ref) - np.asarray(r.q)) ** 2, axis=1)))
+              for n, r in rolls.items()}
+    fig = plot(t, schedules, errors, phase_times, t_end)
+
+    summary = common.header(cfg, config_path, quick)
+    summary.update({
+        "single_alpha": {"alpha_star_grid": single.alpha_grid, "alpha_star_gd": single.alpha_gd},
+        "phase_alpha": {
+            "phase_times_s": list(phase_times), "blend_s": ph.blend_s,
+            "grid": {"levels": levels.tolist(), "n": len(combos), "best": combos[best_grid].tolist()
+                     if best_grid >= 0 else None, "J_best": float(J_grid[best_grid]) if best_grid >= 0 else None,
+                     "diverged_fraction": float(np.mean(costs.diverged))},
+            "gradient_descent": [{"start": expit(p.theta[0]).tolist(),
+                                  "alphas_best": expit(p.theta[p.best_index]).tolist(),
+                                  "J": p.J.tolist()} for p in paths],
+            "alphas": np.asarray(phased.alphas).tolist(), "chosen_by": how,
+        },
+        "controllers": rows, "outcomes": outc, "J_reduction_pct": improvement,
+        "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()},
+    })
+    a = np.asarray(phased.alphas)
+    summary["headline"] = [
+        f"single alpha* = {single.alpha_grid:.3f}: J = {J_single:.5g}",
+        f"phase alphas = {a[0]:.3f} / {a[1]:.3f} / {a[2]:.3f} (by {how}): J = {J_phase:.5g} "
+        f"({improvement:+.1f} % vs single)",
+    ]
+    summary["failures"] = [f"the {r['controller']} Hybrid diverged" for r in rows if r["diverged"]]
+    md = "\n".join([
+        "# Phase-scheduled alpha", "", outputs_line(summary), "",
+        report.markdown_table(rows, float_fmt=".4g"), "",
+        "## Sit-to-stand outcomes", "", report.markdown_table(outcomes.table_rows(outc), float_fmt=".3g"), "",
+    ]) + "\n"
+    common.write(out_dir, summary, md, {"phase_alpha.png": fig}, {"controllers.csv": rows})
+    return summary
+
+
+def outputs_line(summary: dict[str, Any]) -> str:
+    """One line of what was compared, for the tables."""
+    p = summary["phase_alpha"]
+    return (f"Plant {summary['scenario']['model']} ({summary['scenario']['backend']}), weights w1 = "
+            f"{summary['scenario']['weights']['w1_per_rad']:g}, w2 = "
+            f"{summary['scenario']['weights']['w2_per_N2m2s']:g}; "
+            f"phases switch at {p['phase_times_s'][0]:.2f} s and {p['phase_times_s'][1]:.2f} s (blend "
+            f"{p['blend_s']:g} s); grid of {p['grid']['n']} alpha triples, then gradient descent; single alpha* = "
+            f"{summary['single_alpha']['alpha_star_grid']:.3f}.")

@@ -1,0 +1,133 @@
+"""The realism study: does the blend pay off once sensing, delay and the motors are not ideal?
+
+For each base study (the paper protocol and the retuned one, each its own config file):
+
+1. the study as configured (ideal loop);
+2. the same study with the realism config's loop, sensing and actuation (every gain re-tuned as the study's
+   protocol says: the paper protocol keeps Table 3's gains, the retuned one retunes them under realism);
+3. alpha* against the angle-noise level (the encoder's velocity estimate on, no quantisation, actuation ideal)
+   and against the command delay (sensing and actuation ideal), with the gains of step 1 and alpha re-tuned
+   on a grid at every level. Each sweep is one compiled batch over (level x alpha): the noise level and the
+   delay are traced loop parameters, and every level sees the same seeded noise sequence (common random
+   numbers), so the curves are smooth in the level.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sts_jax import scenario
+from sts_jax.config import loader as config_mod
+from sts_jax.config.loader import Config
+from sts_jax.controllers import pid_lqr as controllers
+from sts_jax.loop.rollout import LoopParams
+from sts_jax.studies import alpha as study
+from sts_jax.tuning import evaluator as tuning
+
+
+@dataclasses.dataclass
+class Sweep:
+    """alpha* against one swept loop parameter.
+
+    Attributes:
+        parameter: ``"noise_std_deg"`` or ``"delay_samples"``.
+        levels: The swept values, (L,).
+        alphas: The alpha grid, (A,).
+        costs: Cost terms per (level, alpha), each (L, A).
+        alpha_star: argmin over alpha of J per level (NaN where every alpha diverged), (L,).
+        J_star: J at alpha* per level, (L,).
+        J_pid, J_lqr: J at alpha = 0 and 1 per level, (L,).
+    """
+
+    parameter: str
+    levels: np.ndarray
+    alphas: np.ndarray
+    costs: tuning.Costs
+    alpha_star: np.ndarray
+    J_star: np.ndarray
+    J_pid: np.ndarray
+    J_lqr: np.ndarray
+
+
+@dataclasses.dataclass
+class RealismStudy:
+    """One base study: its ideal run, its realistic run, and the two sweeps."""
+
+    name: str
+    ideal: study.StudyResult
+    realistic: study.StudyResult
+    noise: Sweep
+    delay: Sweep
+
+
+def with_loop(base: Config, realism: Config) -> Config:
+    """The base study's config with the realism config's ``[loop]``, ``[sensing]`` and ``[actuation]``."""
+    return dataclasses.replace(base, loop=realism.loop, sensing=realism.sensing, actuation=realism.actuation,
+                               scenario=dataclasses.replace(base.scenario, name=f"{base.scenario.name}_realistic"))
+
+
+def _sweep(scn: scenario.Scenario, base: Any, parameter: str, levels, loop_params: list[LoopParams],
+           alpha_step: float, progress: tuning.ProgressFn) -> Sweep:
+    alphas = np.linspace(0.0, 1.0, int(round(1.0 / alpha_step)) + 1)
+    L, A = len(levels), len(alphas)
+    ev = tuning.Evaluator(scn, controllers.hybrid(), chunk=scn.config.run.batch_chunk, vary_loop=True)
+    ctrl = tuning.broadcast(base, L * A)._replace(alpha=jnp.tile(jnp.asarray(alphas, base.lqr.K.dtype), L))
+    lps = jax.tree.map(lambda *xs: jnp.repeat(jnp.stack([jnp.asarray(x) for x in xs]), A, axis=0), *loop_params)
+    costs = ev.costs((ctrl, lps), progress, f"{scn.config.scenario.name}: alpha vs {parameter}")
+    costs = tuning.Costs(*(np.asarray(c).reshape(L, A) for c in costs))
+    J = costs.J(*scn.weights)
+    finite = np.isfinite(J).any(axis=1)
+    best = np.argmin(J, axis=1)
+    a_star = np.where(finite, alphas[best], np.nan)
+    J_star = np.where(finite, J[np.arange(L), best], np.inf)
+    return Sweep(parameter, np.asarray(levels, float), alphas, costs, a_star, J_star, J[:, 0], J[:, -1])
+
+
+def noise_sweep(base_cfg: Config, realism: Config, gains: Any, progress: tuning.ProgressFn) -> Sweep:
+    """alpha* against angle noise (rad = deg2rad(level)) with the realism config's velocity estimator."""
+    se = dataclasses.replace(realism.sensing, model="encoder", counts_per_rev=0.0, noise_std_deg=0.0)
+    cfg = dataclasses.replace(base_cfg, sensing=se)
+    scn = scenario.build(cfg)
+    levels = realism.realism.noise_std_deg
+    lp0 = scn.loop_params
+    lps = [lp0._replace(sensor=lp0.sensor._replace(noise_std_rad=jnp.full_like(lp0.sensor.noise_std_rad,
+                                                                                 np.deg2rad(v))))
+           for v in levels]
+    return _sweep(scn, gains, "noise_std_deg", levels, lps, realism.realism.alpha_step, progress)
+
+
+def delay_sweep(base_cfg: Config, realism: Config, gains: Any, progress: tuning.ProgressFn) -> Sweep:
+    """alpha* against the command delay in control samples (sensing and actuation ideal)."""
+    levels = realism.realism.delay_samples
+    cfg = dataclasses.replace(base_cfg, loop=dataclasses.replace(base_cfg.loop, delay_samples=int(max(levels))))
+    scn = scenario.build(cfg)
+    lps = [scn.loop_params._replace(delay_steps=jnp.asarray(int(v))) for v in levels]
+    return _sweep(scn, gains, "delay_samples", levels, lps, realism.realism.alpha_step, progress)
+
+
+def study_configs(realism: Config, realism_path: str | Path) -> list[tuple[Path, Config]]:
+    """The base studies' configs, paths relative to the realism config's folder; ``--quick`` applies to them
+    when it applied to the realism config."""
+    folder = Path(realism_path).resolve().parent
+    return [(folder / name, config_mod.load(folder / name)) for name in realism.realism.studies]
+
+
+def run(realism: Config, bases: list[Config], progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False) -> dict[str, RealismStudy]:
+    """Run the realism study over the base study configs (see the module docstring)."""
+    out = {}
+    for base in bases:
+        base = config_mod.apply_quick(base) if quick else base
+        name = base.scenario.name
+        ideal = study.run(scenario.build(base), progress)
+        realistic = study.run(scenario.build(with_loop(base, realism)), progress)
+        gains = ideal.controllers["Hybrid"]
+        out[name] = RealismStudy(name, ideal, realistic, noise_sweep(base, realism, gains, progress),
+                                 delay_sweep(base, realism, gains, progress))
+    return out

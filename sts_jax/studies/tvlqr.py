@@ -1,0 +1,371 @@
+"""Experiment ``tvlqr``: time-varying LQR along the reference against the fixed-point LQR and the Hybrid.
+
+For each Q, R rule of ``tvlqr.lqr_rules`` (``"paper"``: Table 3's Q, R as they are; ``"inertia_scaled"``: the
+retuned study's rule, times ``tvlqr.inertia_q_scale``), on the config's scenario:
+
+* **LQR**: the fixed-point design at the standing pose, u = u_op - K (x - x_ref) (as every other study);
+* **TVLQR**: the same Q, R, linearised at every control sample, Riccati ODE backwards from the CARE at the
+  end, u = u_ff(t) - K(t) (x - x_ref) with the inverse-dynamics feed-forward (:mod:`sts_jax.controllers.tvlqr`);
+* **Hybrid**: alpha LQR + (1 - alpha) PID, with the config's Hybrid PID part and alpha tuned on J by a grid
+  (``tvlqr.alpha_step``);
+* **TVLQR-Hybrid**: alpha TVLQR + (1 - alpha) PID, the same PID part, alpha tuned by the same grid.
+
+Reported: RMSE per joint type (deg, mean of both sides), RMSE_total, effort, J, peak torque, whether the wearer
+fell; the design's wall time (linearisation + Riccati ODE, cold and warm) and its accuracy against a solve at a
+hundredth of the tolerances; an ablation, the fixed K with TVLQR's feed-forward (``LQR+u_ff``); the
+controllers designed for the nominal wearer run on wearers of ``tvlqr.mismatch_body_mass_kg`` (the
+feed-forward is then model-mismatched: an honest bound on what the exact-model feed-forward buys); and, when
+``experiment.realistic_loop`` names a preset, the whole comparison again on that loop (designs redone, alpha
+re-tuned by the same grid).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from matplotlib.figure import Figure
+
+from sts_jax import scenario
+from sts_jax.config.loader import Config
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import pid_lqr as controllers
+from sts_jax.controllers import tvlqr as TV
+from sts_jax.conventions import JOINT_TYPES, joint_index
+from sts_jax.loop.rollout import Rollout
+from sts_jax.report import tables as report
+from sts_jax.scenario import Scenario
+from sts_jax.studies import alpha_summary as summary
+from sts_jax.studies import common
+from sts_jax.tuning import evaluator as tuning
+
+NAMES = ("LQR", "TVLQR", "Hybrid", "TVLQR-Hybrid")
+ABLATION = "LQR+u_ff"
+"""The fixed LQR gain K with TVLQR's feed-forward u_ff(t): separates what the feed-forward buys from what the
+time-varying gain buys."""
+COLORS = {"LQR": "tab:blue", "TVLQR": "tab:purple", "Hybrid": "tab:green", "TVLQR-Hybrid": "tab:orange"}
+STYLES = {"LQR": "-", "TVLQR": "-", "Hybrid": "--", "TVLQR-Hybrid": "--"}  # a Hybrid at alpha* = 1 overlays its LQR
+
+
+def lqr_weights(scn: Scenario, rule: str, inertia_q_scale: float) -> tuple[Any, Any, Any]:
+    """(Q11, Q22, R) of a rule: ``"paper"`` as Table 3; ``"inertia_scaled"`` with Q x ``inertia_q_scale``."""
+    q11, q22, r = tuning.lqr_weights_by_rule(scn, rule)
+    s = 1.0 if rule == "paper" else inertia_q_scale
+    return s * q11, s * q22, r
+
+
+def _best_of(f, repeats: int = 3) -> tuple[Any, float]:
+    """``f()`` (blocked until ready) and its shortest wall time over ``repeats`` calls, s: on a shared machine
+    the minimum is the least disturbed measurement."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(f())
+        times.append(time.perf_counter() - t0)
+    return out, min(times)
+
+
+def timed_design(scn: Scenario, weights, tv) -> tuple[TV.TVLQRDesign, dict[str, Any]]:
+    """The TVLQR design with its wall times (s): the first call (compiles, or loads from the persistent cache),
+    then warm (best of 3) the whole design, its linearisation part (feed-forward + jacfwd) and its Riccati part
+    (terminal CARE + ODE + gains). Also K's relative deviation from a solve at a hundredth of the tolerances."""
+    opts = dict(final=tv.final_cost, rtol=tv.rtol, atol=tv.atol, max_steps=tv.max_steps)
+    t0 = time.perf_counter()
+    jax.block_until_ready(TV.design_full(scn, *weights, **opts))
+    cold = time.perf_counter() - t0
+    d, warm = _best_of(lambda: TV.design_full(scn, *weights, **opts))
+    n_sub = scn.loop.physics_substeps
+    q, qd = scn.trajectory.q[::n_sub], scn.trajectory.qd[::n_sub]
+    qdd = jnp.asarray(scn.reference.qdd[: scn.trajectory.q.shape[0]])[::n_sub]
+
+    def linearisation():
+        u = TV.feedforward(scn.sim, scn.plant_params, q, qd, qdd)
+        return TV.linearize_along(scn.sim, scn.plant_params, q, qd, u)
+
+    _, lin = _best_of(linearisation)
+    _, ric = _best_of(lambda: TV.design_from(d.t, d.A, d.B, d.params.u_ff, *weights, **opts))
+    fine = TV.design_full(scn, *weights, **{**opts, "rtol": tv.rtol / 100, "atol": tv.atol / 100})
+    K, K_fine = np.asarray(d.params.K), np.asarray(fine.params.K)
+    timing = {"samples": int(K.shape[0]), "design_first_call_s": round(cold, 3), "design_warm_s": round(warm, 4),
+              "linearisation_warm_s": round(lin, 4), "riccati_warm_s": round(ric, 4),
+              "ode_steps": int(d.ode_steps), "ode_steps_at_tol_over_100": int(fine.ode_steps),
+              "K_rel_dev_vs_tol_over_100": float(np.abs(K - K_fine).max() / np.abs(K_fine).max()),
+              "K_finite": bool(np.all(np.isfinite(K)))}
+    return d, timing
+
+
+def grid_rollouts(ev: tuning.Evaluator, base: Any, alphas: np.ndarray, progress: tuning.ProgressFn,
+                  stage: str) -> Rollout:
+    """Full rollouts (numpy records) of ``base`` at every alpha, in chunks of the evaluator's size: the grid's
+    costs and the chosen controllers' records come from the same rollouts."""
+    a = jnp.asarray(alphas, jnp.asarray(base.alpha).dtype)
+    parts, n, c = [], alphas.size, ev.chunk
+    progress(stage, 0, n)
+    for start in range(0, n, c):
+        sub = a[start:start + c]
+        parts.append(ev.trajectories(tuning.broadcast(base, sub.size)._replace(alpha=sub)))
+        progress(stage, min(start + c, n), n)
+    return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
+
+
+def _pick(batch: Rollout, i: int) -> Rollout:
+    return Rollout(*(x[i] for x in batch))
+
+
+def controller_row(name: str, alpha: float | None, s: dict[str, Any]) -> dict[str, Any]:
+    """One table row from :func:`~sts_jax.studies.alpha_summary.controller_summary`
+    (per joint type: mean of both sides)."""
+    row: dict[str, Any] = {"controller": name, "alpha": alpha}
+    for jt in JOINT_TYPES:
+        row[f"RMSE {jt} (deg)"] = report.joint_type_value(s, "rmse_deg", jt)
+    row["RMSE_total (deg)"] = s["rmse_total_deg"]
+    row["effort (N^2 m^2 s)"] = s["effort_N2m2s"]
+    row["J"] = s["J"]
+    row["peak torque (N m)"] = max(j["peak_torque_Nm"] for j in s["joints"].values())
+    row["diverged"] = s["diverged"]
+    return row
+
+
+def plot(rule: str, rollouts: dict[str, Rollout], design: TV.TVLQRDesign, lqr: controllers.LQRParams,
+         t_motion_end: float, side: str = "r") -> Figure:
+    """Top: tracking error q_ref - q (deg, symmetric-log axis) per joint of one side for the four controllers;
+    middle: TVLQR's position-gain diagonal K_jj(t) against the fixed LQR's; bottom: u_ff(t) against u_op."""
+    fig = Figure(figsize=(13, 9.5), layout="constrained")
+    axes = fig.subplots(3, len(JOINT_TYPES), sharex=True)
+    t = np.asarray(design.t)
+    K, u_ff = np.asarray(design.params.K), np.asarray(design.params.u_ff)
+    for k, jt in enumerate(JOINT_TYPES):
+        j = joint_index(jt, side)
+        ax_e, ax_k, ax_u = axes[:, k]
+        for name, r in rollouts.items():
+            e = np.rad2deg(np.asarray(r.q_ref)[:, j] - np.asarray(r.q)[:, j])
+            ax_e.plot(np.asarray(r.t), e, STYLES[name], color=COLORS[name], lw=1.6 if STYLES[name] == "-" else 1.1,
+                      label=name)
+        ax_e.set_yscale("symlog", linthresh=1e-2)
+        ax_e.set_title(f"{jt} ({side}): error q_ref - q")
+        ax_k.plot(t, K[:, j, j], color=COLORS["TVLQR"], lw=1.3, label="TVLQR K(t)")
+        ax_k.axhline(float(np.asarray(lqr.K)[j, j]), color=COLORS["LQR"], ls="--", lw=1.2, label="fixed LQR K")
+        ax_k.set_title(f"{jt}: position gain K_jj")
+        ax_u.plot(t, u_ff[:, j], color=COLORS["TVLQR"], lw=1.3, label="u_ff(t) (inverse dynamics)")
+        ax_u.axhline(float(np.asarray(lqr.u_op)[j]), color=COLORS["LQR"], ls="--", lw=1.2, label="u_op (standing)")
+        ax_u.set_title(f"{jt}: feed-forward torque")
+        ax_u.set_xlabel("time (s)")
+        for ax in (ax_e, ax_k, ax_u):
+            ax.axvline(t_motion_end, color="0.3", ls="-.", lw=0.9)
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("error (deg, symlog)")
+    axes[1, 0].set_ylabel("N m/rad")
+    axes[2, 0].set_ylabel("N m")
+    axes[0, 0].legend(fontsize=8)
+    axes[1, 0].legend(fontsize=8)
+    axes[2, 0].legend(fontsize=8)
+    fig.suptitle(f"TVLQR vs fixed LQR, Q/R rule '{rule}' (dash-dot: end of motion; hold after)")
+    return fig
+
+
+def plot_alpha(curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> Figure:
+    """J(alpha) of both Hybrids for every rule (log axis; missing points: the wearer fell)."""
+    fig = Figure(figsize=(7, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for i, (label, (alphas, J)) in enumerate(curves.items()):
+        ok = np.isfinite(J)
+        ax.plot(alphas[ok], J[ok], "o-" if "TVLQR" in label else "s--", ms=3, color=f"C{i}", label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("alpha (0 = PID part alone, 1 = (TV)LQR alone)")
+    ax.set_ylabel("J")
+    ax.set_title("J(alpha) of the Hybrid and the TVLQR-Hybrid (gaps: the wearer falls)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def study_rule(scn: Scenario, rule: str, cfg: Config, evs: dict[str, tuning.Evaluator],
+               progress: tuning.ProgressFn) -> dict[str, Any]:
+    """The four controllers for one Q, R rule: designs, alpha grids, full rollouts, summaries."""
+    tv = cfg.tvlqr
+    w1, w2 = scn.weights
+    weights = lqr_weights(scn, rule, tv.inertia_q_scale)
+    lqr = L.design_lqr(scn.linearization(), *weights)
+    design, timing = timed_design(scn, weights, tv)
+    pid = controllers.check_pid(tuning.hybrid_pid_part(scn.presets.pid, cfg.hybrid.pid_part))
+    alphas = np.linspace(0.0, 1.0, int(round(1.0 / tv.alpha_step)) + 1)
+    dtype = lqr.K.dtype
+    bases: dict[str, Any] = {"Hybrid": tuning.as_hybrid(1.0, pid, lqr),
+                             "TVLQR-Hybrid": TV.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid, design.params)}
+    grids, best, rollouts, params = {}, {}, {}, {}
+    for name, fixed in (("Hybrid", "LQR"), ("TVLQR-Hybrid", "TVLQR")):
+        batch = grid_rollouts(evs[name], bases[name], alphas, progress, f"{rule} Q,R: {name} alpha grid")
+        J = tuning.Costs(*(np.asarray(x) for x in (batch.rmse_total, batch.effort, batch.diverged))).J(w1, w2)
+        grids[name] = J
+        i = int(np.argmin(J)) if np.isfinite(J).any() else alphas.size - 1
+        best[name] = float(alphas[i]) if np.isfinite(J).any() else float("nan")
+        # alpha = 1 is the (TV)LQR alone, bit for bit (the blend multiplies the PID part by exactly 0).
+        rollouts[fixed], rollouts[name] = _pick(batch, alphas.size - 1), _pick(batch, i)
+        params[fixed] = bases[name]
+        params[name] = bases[name]._replace(alpha=jnp.asarray(alphas[i], dtype))
+    rollouts = {n: rollouts[n] for n in NAMES}
+    n_ctrl = design.params.K.shape[0]
+    params[ABLATION] = TV.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid,
+                                            TV.TVLQRParams(TV.constant(lqr, n_ctrl).K, design.params.u_ff))
+    t_end = scn.t_motion_end
+    sums = {n: summary.controller_summary(r, t_end, w1, w2) for n, r in rollouts.items()}
+    alpha_of = {"LQR": 1.0, "TVLQR": 1.0, "Hybrid": best["Hybrid"], "TVLQR-Hybrid": best["TVLQR-Hybrid"]}
+    return {"rule": rule, "weights": weights, "lqr": lqr, "design": design, "timing": timing, "alphas": alphas,
+            "J_grid": grids, "alpha_star": best, "alpha_of": alpha_of, "rollouts": rollouts, "summaries": sums,
+            "params": params}
+
+
+ON_EVALUATOR = {"Hybrid": ("LQR", "Hybrid"), "TVLQR-Hybrid": ("TVLQR", "TVLQR-Hybrid", ABLATION)}
+"""Which controllers run through which compiled law (the fixed-gain ablation is a TVLQR with K(t) = K)."""
+
+
+def wearer_cases(scn: Scenario, res: dict[str, Any], evs: dict[str, tuning.Evaluator],
+                 masses: tuple[float, ...]) -> list[dict[str, Any]]:
+    """The nominal designs (gains, feed-forward and alpha of the nominal wearer's design) on wearers of these
+    body masses (kg; stature and the rest of the wearer as configured): one batch of (controller, wearer)
+    cases per evaluator. Rows per mass: RMSE_total (deg), J and whether the wearer falls, per controller."""
+    w1, w2 = scn.weights
+    wearers = [scenario.wearer_params(scn.plant, dataclasses.replace(scn.config.wearer, body_mass_kg=float(m)))
+               for m in masses]
+    rows: list[dict[str, Any]] = [{"rule": res["rule"], "body_mass_kg": float(m)} for m in masses]
+    for ev_name, names in ON_EVALUATOR.items():
+        cases = [tuning.Case(ctrl=res["params"][n], plant=p) for n in names for p in wearers]
+        c = evs[ev_name].costs(tuning.stack(cases))
+        J = c.J(w1, w2)
+        for k, (n, i) in enumerate((n, i) for n in names for i in range(len(masses))):
+            rows[i][f"{n} RMSE_total (deg)"] = float(np.rad2deg(c.rmse_total[k]))
+            rows[i][f"{n} J"] = float(J[k])
+            rows[i][f"{n} falls"] = bool(c.diverged[k])
+    return rows
+
+
+def ablation_row(label: str, nominal: dict[str, Any]) -> dict[str, Any]:
+    """LQR, the fixed K with u_ff(t) and TVLQR side by side, from a :func:`wearer_cases` row."""
+    return {"rule": label, **{f"{n} {k}": nominal[f"{n} {k}"] for n in ("LQR", ABLATION, "TVLQR")
+                              for k in ("RMSE_total (deg)", "falls")}}
+
+
+def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False) -> dict[str, Any]:
+    """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
+    clock = common.Clock()
+    scn = scenario.build(cfg)
+    chunk = cfg.run.batch_chunk
+    evs = {"Hybrid": tuning.Evaluator(scn, controllers.hybrid(), chunk=chunk),
+           "TVLQR-Hybrid": tuning.Evaluator(scn, TV.tvlqr_hybrid(), chunk=chunk)}
+    masses = (cfg.wearer.body_mass_kg, *cfg.tvlqr.mismatch_body_mass_kg)  # the nominal wearer first
+    n_cases = max(len(v) for v in ON_EVALUATOR.values()) * len(masses)  # (controller, wearer) pairs per batch
+    case_evs = {k: dataclasses.replace(ev, chunk=n_cases) for k, ev in evs.items()}
+    clock.mark("setup_s")
+    results: dict[str, dict[str, Any]] = {}
+    ablation, mism = [], []
+    for rule in cfg.tvlqr.lqr_rules:
+        results[rule] = study_rule(scn, rule, cfg, evs, progress)
+        clock.mark(f"{rule}_s")
+        nominal, *others = wearer_cases(scn, results[rule], case_evs, masses)
+        ablation.append(ablation_row(rule, nominal))
+        mism += others
+        clock.mark(f"{rule}_mismatch_s")
+
+    realistic: dict[str, dict[str, Any]] = {}
+    if cfg.experiment.realistic_loop:
+        scn_r = scenario.build(common.realistic(cfg))
+        evs_r = {k: dataclasses.replace(ev, scenario=scn_r) for k, ev in evs.items()}
+        for rule in cfg.tvlqr.lqr_rules:
+            realistic[rule] = study_rule(scn_r, rule, cfg, evs_r, lambda st, d, n: progress(f"realistic {st}", d, n))
+            clock.mark(f"{rule}_realistic_s")
+        n_ff = max(len(v) for v in ON_EVALUATOR.values())
+        case_evs_r = {k: dataclasses.replace(ev, chunk=n_ff) for k, ev in evs_r.items()}
+        for rule, res in realistic.items():
+            (nominal,) = wearer_cases(scn_r, res, case_evs_r, (cfg.wearer.body_mass_kg,))
+            ablation.append(ablation_row(f"{rule} (realistic loop)", nominal))
+        clock.mark("realistic_ablation_s")
+
+    out = common.header(cfg, config_path, quick)
+    rows, studies, figs = [], {}, {}
+    for rule, res in results.items():
+        for n in NAMES:
+            rows.append({"rule": rule, **controller_row(n, res["alpha_of"][n], res["summaries"][n])})
+        d = res["design"]
+        studies[rule] = {
+            "lqr_weights": {"Q11": res["weights"][0], "Q22": res["weights"][1], "R": res["weights"][2]},
+            "alpha_grid": {"alphas": res["alphas"], "J_Hybrid": res["J_grid"]["Hybrid"],
+                           "J_TVLQR_Hybrid": res["J_grid"]["TVLQR-Hybrid"]},
+            "alpha_star": res["alpha_star"], "design": res["timing"],
+            "K_position_diag_Nm_per_rad": {"fixed_LQR": np.diag(np.asarray(res["lqr"].K)[:, :6]),
+                                           "TVLQR_start": np.diag(np.asarray(d.params.K[0])[:, :6]),
+                                           "TVLQR_end": np.diag(np.asarray(d.params.K[-1])[:, :6])},
+            "u_op_Nm": res["lqr"].u_op, "u_ff_peak_abs_Nm": np.abs(np.asarray(d.params.u_ff)).max(0),
+            "controllers": res["summaries"]}
+        figs[f"tvlqr_{rule}.png"] = plot(rule, res["rollouts"], d, res["lqr"], scn.t_motion_end)
+    figs["alpha_curves.png"] = plot_alpha({f"{n} ({rule})": (res["alphas"], res["J_grid"][n])
+                                           for rule, res in results.items() for n in ("Hybrid", "TVLQR-Hybrid")})
+    rows_r = [{"rule": rule, **controller_row(n, res["alpha_of"][n], res["summaries"][n])}
+              for rule, res in realistic.items() for n in NAMES]
+    out["realistic_loop"] = {"config": cfg.experiment.realistic_loop or None,
+                             "studies": {rule: {"alpha_star": res["alpha_star"], "controllers": res["summaries"]}
+                                         for rule, res in realistic.items()}}
+    out.update({"studies": studies, "feedforward_only_ablation": ablation, "model_mismatch": mism,
+                "wall_time_s": {**clock.marks, "total_s": clock.total()}})
+    def rmse(s: dict[str, Any], name: str) -> str:
+        return f"{s[name]['rmse_total_deg']:.4g} deg" + (" (falls)" if s[name]["diverged"] else "")
+
+    headline, failures = [], []
+    for rule, res in results.items():
+        s = res["summaries"]
+        lq, tv_ = s["LQR"]["rmse_total_deg"], s["TVLQR"]["rmse_total_deg"]
+        headline.append(f"[{rule} Q,R] RMSE_total: TVLQR {rmse(s, 'TVLQR')} vs fixed LQR {rmse(s, 'LQR')} "
+                        f"({100 * (tv_ - lq) / lq:+.1f} %); Hybrid {rmse(s, 'Hybrid')} (alpha* "
+                        f"{res['alpha_star']['Hybrid']:.2f}), TVLQR-Hybrid {rmse(s, 'TVLQR-Hybrid')} (alpha* "
+                        f"{res['alpha_star']['TVLQR-Hybrid']:.2f})")
+        tm = res["timing"]
+        headline.append(f"[{rule} Q,R] design of {tm['samples']} samples: {tm['design_warm_s']:.3f} s warm "
+                        f"(linearisation {tm['linearisation_warm_s']:.3f} s, Riccati ODE {tm['riccati_warm_s']:.3f} s, "
+                        f"{tm['ode_steps']} steps), {tm['design_first_call_s']:.1f} s first call")
+        failures += [f"[{rule}] {n} diverged on the nominal wearer" for n in NAMES if s[n]["diverged"]]
+        if not tm["K_finite"]:
+            failures.append(f"[{rule}] the TVLQR design is not finite")
+        if tm["K_rel_dev_vs_tol_over_100"] > 1e-4:
+            failures.append(f"[{rule}] K(t) moves by {tm['K_rel_dev_vs_tol_over_100']:.2g} (relative) when the "
+                            "Riccati tolerances are divided by 100: loosely converged")
+    for row in ablation:
+        def cell(n: str, r: dict[str, Any] = row) -> str:
+            return f"{r[f'{n} RMSE_total (deg)']:.4g} deg" + (" (falls)" if r[f"{n} falls"] else "")
+
+        headline.append(f"[{row['rule']} Q,R] fixed K with u_ff(t): RMSE_total {cell(ABLATION)} (LQR {cell('LQR')}, "
+                        f"TVLQR {cell('TVLQR')})")
+    for rule, res in realistic.items():
+        s = res["summaries"]
+        headline.append(f"[{rule} Q,R, realistic loop] RMSE_total: TVLQR {rmse(s, 'TVLQR')} vs fixed LQR "
+                        f"{rmse(s, 'LQR')}; Hybrid {rmse(s, 'Hybrid')} (alpha* {res['alpha_star']['Hybrid']:.2f}), "
+                        f"TVLQR-Hybrid {rmse(s, 'TVLQR-Hybrid')} (alpha* {res['alpha_star']['TVLQR-Hybrid']:.2f})")
+    out["headline"], out["failures"] = headline, failures
+    sc = out["scenario"]
+    md = [f"# Time-varying LQR along the reference{' (quick run)' if quick else ''}", "",
+          f"Plant {sc['model']} ({sc['backend']} backend), wearer {sc['wearer_mass_kg']:g} kg / "
+          f"{sc['wearer_height_m']:g} m, control {cfg.loop.control_hz:g} Hz x {cfg.loop.physics_substeps} "
+          f"physics substeps, J weights w1 = {sc['weights']['w1_per_rad']:g}, w2 = {sc['weights']['w2_per_N2m2s']:g}; "
+          f"Hybrid PID part `{cfg.hybrid.pid_part}`; alpha grid step {cfg.tvlqr.alpha_step:g}. RMSE per joint "
+          "type: mean of both sides over the motion window; effort and peak torque over motion + hold.", "",
+          "## Controllers", "", report.markdown_table(rows, float_fmt=".4g"), "",
+          "## Design (linearisation at every control sample + Riccati ODE)", "",
+          report.markdown_table([{"rule": r, **res["timing"]} for r, res in results.items()], float_fmt=".4g"), "",
+          f"## Feed-forward or time-varying gain? ({ABLATION}: the fixed K with TVLQR's u_ff(t), nominal wearer)",
+          "", report.markdown_table(ablation, float_fmt=".4g"), "",
+          f"## Model mismatch: the designs for {sc['wearer_mass_kg']:g} kg run on other wearers", "",
+          report.markdown_table(mism, float_fmt=".4g"), ""]
+    if realistic:
+        lc = scn_r.config
+        md += [f"## Realistic loop ({Path(cfg.experiment.realistic_loop).name}: {lc.loop.physics_substeps} physics "
+               f"substeps, {lc.loop.delay_samples}-sample delay, sensing {lc.sensing.model}, actuation "
+               f"{lc.actuation.model}; designs redone, alpha re-tuned by the same grid)", "",
+               report.markdown_table(rows_r, float_fmt=".4g"), ""]
+    csvs = {"controllers.csv": [{"loop": "ideal", **r} for r in rows] + [{"loop": "realistic", **r} for r in rows_r],
+            "model_mismatch.csv": mism}
+    common.write(out_dir, out, "\n".join(md) + "\n", figs, csvs)
+    return out

@@ -1,0 +1,119 @@
+"""Experiment ``wearer_effort``: alpha* and the metrics against the wearer's share of the torque.
+
+For each fraction f of ``wearer_effort.fractions`` the config's whole alpha study (:func:`sts_jax.studies.alpha.run`)
+runs with ``wearer.effort_fraction = f``: the wearer supplies f x the inverse-dynamics torque along the
+reference (:mod:`sts_jax.loop.wearer`), the exoskeleton the rest (its LQR feed-forward holds (1 - f) of the
+operating pose's gravity torque); f = 0 is the passive wearer of every other study, exactly. Reported per f:
+alpha* (grid and gradient), each controller's J, RMSE and effort, whether it falls, and the Hybrid's
+sit-to-stand outcomes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from sts_jax import scenario
+from sts_jax.config.loader import Config
+from sts_jax.controllers.pid_lqr import CONTROLLER_NAMES
+from sts_jax.paper import PAPER_ALPHA
+from sts_jax.report import tables as report
+from sts_jax.studies import alpha as study
+from sts_jax.studies import alpha_summary as summary
+from sts_jax.studies import common
+from sts_jax.tuning import evaluator as tuning
+
+
+def plot(fractions: np.ndarray, alpha_grid: np.ndarray, alpha_gd: np.ndarray,
+         rmse: dict[str, np.ndarray], diverged: dict[str, np.ndarray]) -> Figure:
+    """alpha* against the wearer's fraction (left) and each controller's RMSE_total (right; x: it falls)."""
+    fig = Figure(figsize=(9.0, 3.8), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    ax1.plot(fractions, alpha_grid, "o-", label="alpha* (grid)")
+    ax1.plot(fractions, alpha_gd, "x", ms=8, label="alpha* (gradient, best start)")
+    ax1.axhline(PAPER_ALPHA, color="0.5", ls="--", lw=0.8, label=f"paper {PAPER_ALPHA}")
+    ax1.set_xlabel("wearer's fraction of the inverse-dynamics torque f")
+    ax1.set_ylabel("alpha*")
+    ax1.set_ylim(-0.02, 1.02)
+    ax1.legend(fontsize=8)
+    for i, (name, r) in enumerate(rmse.items()):
+        ok = ~diverged[name]
+        ax2.plot(fractions[ok], r[ok], "o-", color=f"C{i}", label=name)
+        ax2.plot(fractions[~ok], r[~ok], "x", color=f"C{i}", ms=9)
+    ax2.set_yscale("log")
+    ax2.set_xlabel("wearer's fraction f")
+    ax2.set_ylabel("RMSE_total (deg)")
+    ax2.set_title("x: the wearer falls", fontsize=9)
+    ax2.legend(fontsize=8)
+    return fig
+
+
+def _nearest(values: list[float], target: float) -> float:
+    """The value closest to ``target`` (the gradient start that agrees best with the grid); NaN if none."""
+    finite = [v for v in values if np.isfinite(v)]
+    return min(finite, key=lambda v: abs(v - target)) if finite else float("nan")
+
+
+def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False) -> dict[str, Any]:
+    """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
+    clock = common.Clock()
+    fractions = np.asarray(cfg.wearer_effort.fractions, float)
+    rows, levels = [], []
+    for f in fractions:
+        c = dataclasses.replace(cfg, wearer=dataclasses.replace(cfg.wearer, effort_fraction=float(f)))
+        res = study.run(scenario.build(c), progress)
+        s = summary.build(res, quick=quick)
+        clock.mark(f"f_{f:g}_s")
+        hyb = s["controllers"]["Hybrid"]
+        out = {k: v for k, v in s["outcomes"]["Hybrid"].items() if k != "com_path_m"}
+        levels.append({"effort_fraction": float(f), "alpha_star_grid": res.alpha_grid,
+                       "alpha_star_gd": res.alpha_gd, "u_op_Nm": s["scenario"]["u_op_Nm"],
+                       "controllers": {n: {k: s["controllers"][n][k] for k in ("J", "rmse_total_deg",
+                                                                              "effort_N2m2s", "diverged")}
+                                       for n in CONTROLLER_NAMES},
+                       "paper_presets": {n: {k: v[k] for k in ("J", "rmse_total_deg", "diverged")}
+                                         for n, v in s["paper_presets"][cfg.scenario.model]["controllers"].items()}
+                       if cfg.scenario.model in s["paper_presets"] else {},
+                       "hybrid_outcomes": out})
+        row = {"f": float(f), "alpha* grid": res.alpha_grid, "alpha* GD": _nearest(res.alpha_gd, res.alpha_grid)}
+        for n in CONTROLLER_NAMES:
+            c_ = s["controllers"][n]
+            row[f"{n} RMSE (deg)"] = c_["rmse_total_deg"]
+            row[f"{n} falls"] = c_["diverged"]
+        row["Hybrid J"] = hyb["J"]
+        row["Hybrid peak power (W)"] = out["peak_power_W"]
+        row["Hybrid seat-off (s)"] = out["seat_off_s"]
+        rows.append(row)
+
+    def col(key: str, name: str | None = None) -> np.ndarray:
+        return np.array([lv["controllers"][name][key] if name else lv[key] for lv in levels], dtype=float)
+
+    alpha_gd = np.array([_nearest(lv["alpha_star_gd"], lv["alpha_star_grid"]) for lv in levels])
+    fig = plot(fractions, col("alpha_star_grid"), alpha_gd,
+               {n: col("rmse_total_deg", n) for n in CONTROLLER_NAMES},
+               {n: col("diverged", n).astype(bool) for n in CONTROLLER_NAMES})
+    out_summary = common.header(cfg, config_path, quick)
+    out_summary.update({"levels": levels, "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()}})
+    a = col("alpha_star_grid")
+    out_summary["headline"] = [
+        "alpha* (grid) vs wearer fraction: " + ", ".join(f"f={f:g}: {x:.2f}" for f, x in zip(fractions, a)),
+        "Hybrid RMSE_total (deg): " + ", ".join(f"f={f:g}: {x:.3f}" for f, x in
+                                                zip(fractions, col("rmse_total_deg", "Hybrid"))),
+    ]
+    out_summary["failures"] = [f"the tuned Hybrid diverged at wearer fraction {lv['effort_fraction']:g}"
+                               for lv in levels if lv["controllers"]["Hybrid"]["diverged"]]
+    sc = out_summary["scenario"]
+    md = "\n".join([
+        "# Partial wearer effort", "",
+        f"Plant {sc['model']} ({sc['backend']}); the wearer supplies f x the inverse-dynamics torque along the "
+        "reference, the exoskeleton the rest; each row is the whole alpha study at that f (gains of the "
+        f"config's protocol; weights w1 = {sc['weights']['w1_per_rad']:g}, w2 = {sc['weights']['w2_per_N2m2s']:g}).",
+        "", report.markdown_table(rows, float_fmt=".4g"), "",
+    ]) + "\n"
+    common.write(out_dir, out_summary, md, {"wearer_effort.png": fig}, {"levels.csv": rows})
+    return out_summary

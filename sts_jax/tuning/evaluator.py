@@ -1,0 +1,540 @@
+"""Tuning on the composite index J (paper Eq. 5): any controller's parameters, by grid and by gradient.
+
+An :class:`Evaluator` is one compiled, vmapped closed-loop batch function for one scenario and one
+controller (any :class:`~sts_jax.controllers.pid_lqr.Controller`). Batches are padded to a fixed chunk size, so it
+compiles once whatever the grid sizes. The main job evaluates PID, LQR and Hybrid all through the Hybrid
+law (PID is ``alpha = 0``, LQR ``alpha = 1``, which reproduce :func:`~sts_jax.controllers.pid_lqr.pid` and
+:func:`~sts_jax.controllers.pid_lqr.lqr` bit for bit), so one compile serves every search.
+
+Generic tools: :func:`grid_search` (costs of a batch of parameter pytrees) and :func:`gradient_descent`
+(optax on ``jax.grad`` of J through the full rollout, over any parameterisation ``theta -> params``).
+The paper's steps, in the order the main job runs them:
+
+1. :func:`tune_pid`: per joint type, a vmapped grid over multipliers of the paper's PID gains, repeated
+   (coordinate-wise "iterative simulation").
+2. :func:`lqr_weights_by_rule` and :func:`tune_lqr_scale`: Q, R from a stated rule, then a common
+   Q multiplier chosen on J.
+3. :func:`alpha_grid_search` and :func:`alpha_gradient_descent`: alpha* by a vmapped grid and by optax
+   (rprop by default, or Adam) on ``jax.grad`` of J, alpha = sigmoid(theta).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jax import Array
+
+from sts_jax.controllers import linearize as L
+from sts_jax.controllers import presets
+from sts_jax.controllers.pid_lqr import Controller, HybridParams, LQRParams, PIDParams
+from sts_jax.conventions import JOINT_TYPES, SIDES
+from sts_jax.loop import metrics
+from sts_jax.loop.rollout import Rollout, composite_cost, rollout_closed_loop
+from sts_jax.scenario import Scenario
+
+ProgressFn = Callable[[str, int, int], None]
+"""``progress(stage, done, total)``: called as long steps advance."""
+
+
+def no_progress(stage: str, done: int, total: int) -> None:
+    """A :data:`ProgressFn` that reports nothing."""
+    del stage, done, total
+
+
+class Costs(NamedTuple):
+    """Scalar outcome of each rollout of a batch (numpy, shape (B,)).
+
+    Attributes:
+        rmse_total: rad. effort: N^2 m^2 s. diverged: bool.
+    """
+
+    rmse_total: np.ndarray
+    effort: np.ndarray
+    diverged: np.ndarray
+
+    def J(self, w1: float, w2: float) -> np.ndarray:
+        """Composite index per rollout; +inf for a diverged rollout so it is never chosen."""
+        J = np.asarray(metrics.composite_index(self.rmse_total, self.effort, w1, w2))
+        return np.where(self.diverged, np.inf, J)
+
+
+@functools.lru_cache(maxsize=1)
+def batch_sharding() -> jax.sharding.NamedSharding:
+    """How batches are laid out: their leading axis split over every device of the process's JAX runtime.
+
+    One CPU, a machine with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``, one GPU or eight: the same
+    code; ``jax.jit`` partitions the vmapped rollouts along the batch axis and results come back in order.
+    Multi-process runs (``jax.distributed.initialize``) are not supported yet: the mesh is this process's
+    own devices (README, "Scale-out", says what failed).
+    """
+    mesh = jax.sharding.Mesh(np.asarray(jax.local_devices()), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+class _Static(NamedTuple):
+    """The static part of a batch evaluation: compiled functions are shared by every evaluator with equal
+    statics (simulators and controllers are cached, so two studies of one plant share their compiles)."""
+
+    sim: Any
+    controller: Any
+    loop: Any
+    checkpoint: bool
+
+
+class Case(NamedTuple):
+    """One batch element that varies more than the controller: fields left ``None`` are the scenario's.
+
+    A batch of cases (every non-``None`` field stacked along a leading axis) sweeps controllers, loops and
+    wearers together in one compile: e.g. one controller over a population of wearers
+    (:mod:`sts_jax.tuning.population`).
+
+    Attributes:
+        ctrl: Controller parameters.
+        loop: Loop parameters (:class:`~sts_jax.loop.rollout.LoopParams`).
+        plant: Plant parameters (:class:`~sts_jax.plant.model.PlantParams`): a wearer.
+        tau_wearer: The wearer's own torque along the reference, N m, (T, 6) (see :mod:`sts_jax.loop.wearer`).
+    """
+
+    ctrl: Any
+    loop: Any = None
+    plant: Any = None
+    tau_wearer: Any = None
+
+
+def _rollout(static: _Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any,
+             key: Any) -> Rollout:
+    return rollout_closed_loop(static.sim, static.controller, ctrl_params, plant_params, trajectory,
+                               loop=static.loop, loop_params=loop_params, key=key, checkpoint=static.checkpoint)
+
+
+def rollout_case(static: _Static, case: Case, loop_params: Any, plant_params: Any, trajectory: Any,
+                 key: Any) -> Rollout:
+    """One rollout of a :class:`Case`, the scenario's values where the case leaves a field ``None``."""
+    lp = loop_params if case.loop is None else case.loop
+    pp = plant_params if case.plant is None else case.plant
+    traj = trajectory if case.tau_wearer is None else trajectory._replace(tau_wearer=case.tau_wearer)
+    return _rollout(static, case.ctrl, lp, pp, traj, key)
+
+
+@functools.partial(jax.jit, static_argnames=("static", "vary_loop"))
+def _batch_rollouts(batch: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any, *,
+                    static: _Static, vary_loop: bool) -> Rollout:
+    def one(element):
+        if isinstance(element, Case):
+            return rollout_case(static, element, loop_params, plant_params, trajectory, key)
+        cp, lp = element if vary_loop else (element, loop_params)
+        return _rollout(static, cp, lp, plant_params, trajectory, key)
+
+    return jax.vmap(one)(batch)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Evaluator:
+    """Compiled, vmapped closed-loop evaluation of parameter batches of one controller on one scenario.
+
+    Attributes:
+        scenario: The problem: simulator, plant parameters, reference, loop and its parameters, PRNG key.
+        controller: Any controller; batches are stacks of its parameter pytree (leading axis).
+        chunk: Batch size every call is padded to (one compile serves every batch of every evaluator with
+            the same simulator, controller, loop and chunk).
+        checkpoint: Rematerialise steps in reverse mode.
+        vary_loop: Batch elements are ``(ctrl_params, loop_params)`` pairs, so a batch also sweeps the loop's
+            traced parameters (noise level, delay, motor lag, ...) in the one compile. (A batch of
+            :class:`Case` varies any of controller, loop, wearer and wearer torque, whatever this flag.)
+    """
+
+    scenario: Scenario
+    controller: Controller[Any, Any]
+    chunk: int = 64
+    checkpoint: bool = False
+    vary_loop: bool = False
+
+    def rollout(self, ctrl_params: Any, loop_params: Any = None) -> Rollout:
+        """One closed-loop rollout of the scenario with these controller (and loop) parameters (traceable)."""
+        sc = self.scenario
+        lp = sc.loop_params if loop_params is None else loop_params
+        return _rollout(self.static, ctrl_params, lp, sc.plant_params, sc.trajectory, sc.key)
+
+    @property
+    def static(self) -> _Static:
+        """What the compiled functions specialise on (hashable)."""
+        return _Static(self.scenario.sim, self.controller, self.scenario.loop, self.checkpoint)
+
+    def _batch(self, batch: Any) -> Rollout:
+        sc = self.scenario
+        return _batch_rollouts(batch, sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=self.static,
+                               vary_loop=self.vary_loop)
+
+    @property
+    def padded_chunk(self) -> int:
+        """The chunk rounded up to a multiple of the devices it is sharded over."""
+        n_dev = batch_sharding().mesh.size
+        return -(-self.chunk // n_dev) * n_dev
+
+    def _chunks(self, batch: Any, progress: ProgressFn, stage: str) -> Iterator[tuple[Rollout, int]]:
+        n = jax.tree.leaves(batch)[0].shape[0]
+        chunk, sharding = self.padded_chunk, batch_sharding()
+        progress(stage, 0, n)  # the clock starts here, so the first chunk's rate includes its compile
+        for start in range(0, n, chunk):
+            idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad by repeating the last row
+            part = jax.tree.map(lambda x, i=idx: x[i], batch)
+            if sharding.mesh.size > 1:
+                part = jax.device_put(part, sharding)
+            # Wait for the chunk before reporting it: JAX dispatches asynchronously, and a bar that advances
+            # at dispatch shows nothing but the compile of the first chunk.
+            out = jax.block_until_ready(self._batch(part))
+            progress(stage, min(start + chunk, n), n)
+            yield out, min(chunk, n - start)
+
+    def costs(self, batch: Any, progress: ProgressFn = no_progress, stage: str = "rollouts") -> Costs:
+        """Scalar costs of a batch of any size (leading axis of every leaf), in batch order."""
+        outs = [(np.asarray(o.rmse_total)[:m], np.asarray(o.effort)[:m], np.asarray(o.diverged)[:m])
+                for o, m in self._chunks(batch, progress, stage)]
+        return Costs(*(np.concatenate(c) for c in zip(*outs)))
+
+    def trajectories(self, batch: Any) -> Rollout:
+        """Full rollouts (records of every step, numpy) of a batch of any size."""
+        outs = [jax.tree.map(lambda x, m=m: np.asarray(x)[:m], o) for o, m in self._chunks(batch, no_progress, "")]
+        return jax.tree.map(lambda *xs: np.concatenate(xs), *outs)
+
+
+def stack(params: Sequence[Any]) -> Any:
+    """Stack a list of parameter pytrees along a new leading (batch) axis."""
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *params)
+
+
+def as_hybrid(alpha: float, pid: PIDParams, lqr: LQRParams) -> HybridParams:
+    """Hybrid parameters with a scalar alpha in the LQR gain's dtype."""
+    return HybridParams(jnp.asarray(alpha, dtype=lqr.K.dtype), pid, lqr)
+
+
+def broadcast(params: Any, n: int) -> Any:
+    """A batch of ``n`` copies of a parameter pytree (leading axis)."""
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), params)
+
+
+def grid_search(ev: Evaluator, batch: Any, w1: float, w2: float, progress: ProgressFn = no_progress,
+                stage: str = "grid") -> tuple[Costs, int]:
+    """Costs of every candidate of a batch and the index of the lowest finite J (-1 if every one diverged)."""
+    costs = ev.costs(batch, progress, stage)
+    J = costs.J(w1, w2)
+    return costs, int(np.argmin(J)) if np.isfinite(J).any() else -1
+
+
+# ---- PID: coordinate-wise grid on J -------------------------------------------------------------------
+
+
+class PIDSearch(NamedTuple):
+    """Result of :func:`tune_pid`.
+
+    Attributes:
+        gains: Tuned gains (6 joints).
+        kp_scale, kd_scale: Chosen multipliers of the paper's gains per joint type (3,).
+        history: One dict per evaluated grid: pass, joint type, the grid and its J values.
+    """
+
+    gains: PIDParams
+    kp_scale: np.ndarray
+    kd_scale: np.ndarray
+    history: list[dict]
+
+
+def _scaled_pid(base: PIDParams, kp_scale: np.ndarray, kd_scale: np.ndarray) -> PIDParams:
+    s_p, s_d = np.tile(kp_scale, len(SIDES)), np.tile(kd_scale, len(SIDES))
+    return PIDParams(kp=base.kp * s_p, ki=base.ki * s_p, kd=base.kd * s_d)
+
+
+def tune_pid(ev: Evaluator, as_params: Callable[[PIDParams], Any], kp_scales, kd_scales, passes: int,
+             w1: float, w2: float, base: PIDParams | None = None, progress: ProgressFn = no_progress) -> PIDSearch:
+    """Tune PID gains per joint type on J, starting from the paper's gains (``base``).
+
+    ``as_params`` turns PID gains into the evaluator's controller parameters (``lambda g: g`` for a
+    :func:`~sts_jax.controllers.pid_lqr.pid` evaluator; the main job runs PID as the Hybrid at alpha = 0).
+
+    The grid is every (Kp, Ki) multiplier x Kd multiplier pair (Kp:Ki ratio kept; both sides equal).
+    First the same pair is applied to all joints (one batch), because joint-wise search from the paper's
+    gains is trapped: with the wearer's weight on them the ankle and knee collapse together, so neither
+    improves alone. Then each pass visits hip, knee and ankle in turn and, with the other joints at their
+    current best, keeps that joint's best pair. Diverged rollouts never win.
+    """
+    base = presets.paper_pid("pid") if base is None else base
+    kp_scales, kd_scales = np.asarray(kp_scales, float), np.asarray(kd_scales, float)
+    s_p, s_d = np.ones(len(JOINT_TYPES)), np.ones(len(JOINT_TYPES))
+    history = []
+    grid = [(a, b) for a in kp_scales for b in kd_scales]
+    n_types = len(JOINT_TYPES)
+    batch = [as_params(_scaled_pid(base, np.full(n_types, a), np.full(n_types, b))) for a, b in grid]
+    J = ev.costs(stack(batch), progress, "PID common scale").J(w1, w2)
+    best = int(np.argmin(J))
+    if np.isfinite(J[best]):
+        s_p[:], s_d[:] = grid[best]
+    history.append({"pass": 0, "joint": "all", "kp_scale": [g[0] for g in grid],
+                    "kd_scale": [g[1] for g in grid], "J": J.tolist()})
+    for p in range(passes):
+        for j, joint in enumerate(JOINT_TYPES):
+            batch = []
+            for a, b in grid:
+                sp, sd = s_p.copy(), s_d.copy()
+                sp[j], sd[j] = a, b
+                batch.append(as_params(_scaled_pid(base, sp, sd)))
+            J = ev.costs(stack(batch), progress, f"PID pass {p + 1} {joint}").J(w1, w2)
+            best = int(np.argmin(J))
+            if np.isfinite(J[best]):
+                s_p[j], s_d[j] = grid[best]
+            history.append({"pass": p + 1, "joint": joint, "kp_scale": [g[0] for g in grid],
+                            "kd_scale": [g[1] for g in grid], "J": J.tolist()})
+    return PIDSearch(_scaled_pid(base, s_p, s_d), s_p, s_d, history)
+
+
+def hybrid_pid_part(tuned: PIDParams, rule: str) -> PIDParams:
+    """PID gains inside the Hybrid: ``"tuned_pid"`` the tuned PID gains, ``"paper_ratio"`` those times the
+    paper's Hybrid/PID ratios, ``"paper"`` the paper's own Hybrid PID part (Table 3)."""
+    if rule == "tuned_pid":
+        return tuned
+    if rule == "paper":
+        return presets.paper_pid("hybrid_pid")
+    if rule != "paper_ratio":
+        raise ValueError(f"unknown hybrid PID rule {rule!r}")
+    pid, part = presets.paper_pid("pid"), presets.paper_pid("hybrid_pid")
+    return PIDParams(*(t * h / p for t, h, p in zip(tuned, part, pid)))
+
+
+# ---- LQR: weights by a stated rule, then a common scale on J -----------------------------------------
+
+
+def lqr_weights_by_rule(scenario: Scenario, rule: str):
+    """(Q11, Q22, R) per joint.
+
+    ``"paper"``: Table 3 as is. ``"inertia_scaled"``: the paper's weights were those of a unit-inertia
+    double integrator (its "K" = sqrt(Q11/R)); giving a joint of inertia I the same closed-loop natural
+    frequency (Q11/R)^(1/4) and damping needs Q11 x I^2 and Q22 x I, with R unchanged. I is the diagonal
+    of M(q_op) at the scenario's operating pose.
+    """
+    q11, q22, r = presets.paper_lqr_weights()
+    if rule == "paper":
+        return q11, q22, r
+    if rule != "inertia_scaled":
+        raise ValueError(f"unknown LQR rule {rule!r}")
+    inertia = L.joint_inertia(scenario.sim, scenario.plant_params, scenario.q_op)
+    return q11 * inertia**2, q22 * inertia, r
+
+
+def tune_lqr_scale(ev: Evaluator, lin: L.Linearization, weights, q_scales, as_params: Callable[[LQRParams], Any],
+                   w1: float, w2: float, progress: ProgressFn = no_progress):
+    """Pick the common Q multiplier with the lowest J (LQR alone). Returns (scale, gains, J).
+
+    ``as_params`` turns LQR gains into the evaluator's controller parameters (the main job: the Hybrid at
+    alpha = 1)."""
+    q11, q22, r = weights
+    designs = [L.design_lqr(lin, s * q11, s * q22, r) for s in q_scales]
+    J = ev.costs(stack([as_params(d) for d in designs]), progress, "LQR Q scale").J(w1, w2)
+    best = int(np.argmin(J))
+    return float(q_scales[best]), designs[best], J
+
+
+# ---- alpha: grid and gradient descent -----------------------------------------------------------------
+
+
+def alpha_grid_search(ev: Evaluator, base: HybridParams, alphas, progress: ProgressFn = no_progress) -> Costs:
+    """Costs of the Hybrid at every alpha of the grid (one vmapped batch per chunk)."""
+    alphas = jnp.asarray(alphas, dtype=base.lqr.K.dtype)
+    return ev.costs(broadcast(base, alphas.shape[0])._replace(alpha=alphas), progress, "alpha grid")
+
+
+class GDPath(NamedTuple):
+    """One gradient-descent run: the parameter and J at every iterate (index 0 = start).
+
+    Attributes:
+        theta: Iterates of the optimised parameter pytree (leading axis: iterate).
+        J: J at each iterate.
+        alpha: For :func:`alpha_gradient_descent`, alpha = sigmoid(theta) at each iterate (else ``None``).
+    """
+
+    theta: Any
+    J: np.ndarray
+    alpha: Any = None
+
+    @property
+    def best_index(self) -> int:
+        """The iterate with the lowest J: the run's answer (the last iterate may still oscillate)."""
+        return int(np.argmin(self.J))
+
+    @property
+    def best_alpha(self) -> float:
+        """alpha at the best iterate; NaN when every iterate diverged (no answer)."""
+        return float(self.alpha[self.best_index]) if np.isfinite(self.J).any() else float("nan")
+
+
+def make_optimizer(name: str, learning_rate: float, steps: int) -> optax.GradientTransformation:
+    """``"rprop"``: optax's resilient propagation, a per-parameter step that grows by 1.2 while the gradient
+    keeps its sign and halves when it flips, starting at ``learning_rate``; robust on a flat J.
+    ``"adam"``: Adam with a cosine-decayed step from ``learning_rate``; its momentum tends to overshoot a flat
+    minimum."""
+    if name == "rprop":
+        return optax.rprop(learning_rate, min_step_size=1e-8, max_step_size=2.0)
+    if name == "adam":
+        return optax.adam(optax.cosine_decay_schedule(learning_rate, max(steps, 1), alpha=0.02))
+    raise ValueError(f"unknown optimizer {name!r}; use 'rprop' or 'adam'")
+
+
+FORWARD_MODE_MAX_PARAMS = 8
+"""With at most this many scalar parameters, gradients are taken in forward mode (see :func:`value_and_grad_fn`)."""
+
+
+def gradient_mode(theta_example: Any, mode: str = "auto") -> str:
+    """``mode`` with ``"auto"`` resolved: forward for at most :data:`FORWARD_MODE_MAX_PARAMS` scalars in
+    ``theta_example`` (one start, no batch axis), else reverse."""
+    if mode != "auto":
+        return mode
+    n = sum(int(np.prod(np.shape(x))) for x in jax.tree.leaves(theta_example))
+    return "forward" if n <= FORWARD_MODE_MAX_PARAMS else "reverse"
+
+
+def value_and_grad_fn(f: Callable[[Any], Array], theta_example: Any, mode: str = "auto") -> Callable:
+    """``theta -> (f(theta), df/dtheta)`` for a scalar ``f`` of a parameter pytree, by the cheaper mode.
+
+    * ``"forward"``: one ``jax.jvp`` per scalar parameter (``jax.jacfwd``), carried along the rollout with no
+      stored residuals: about 3 forward rollouts' cost per parameter and no memory growth with the horizon.
+      Best for few parameters (alpha, per-phase alpha).
+    * ``"reverse"``: ``jax.value_and_grad``: cost independent of the parameter count (about 10 forward
+      rollouts) but memory grows with the horizon; use the evaluator's ``checkpoint`` for long rollouts or
+      large batches. Best for many parameters (full-gain tuning).
+    * ``"auto"``: forward when the pytree has at most :data:`FORWARD_MODE_MAX_PARAMS` scalars (per start:
+      ``theta_example`` without its leading batch axis), else reverse.
+
+    All three give the same gradient (a test checks it).
+    """
+    mode = gradient_mode(theta_example, mode)
+    if mode == "reverse":
+        return jax.value_and_grad(f)
+    if mode != "forward":
+        raise ValueError(f"unknown gradient mode {mode!r}; use 'auto', 'forward' or 'reverse'")
+
+    def f_with_value(theta):
+        v = f(theta)
+        return v, v
+
+    def fwd(theta):
+        # The value rides along as jacfwd's auxiliary output: no separate forward rollout.
+        grad, value = jax.jacfwd(f_with_value, has_aux=True)(theta)
+        return value, grad
+
+    return fwd
+
+
+def gradient_descent(ev: Evaluator, to_params: Callable[..., Any], theta0: Any, w1: float, w2: float,
+                     learning_rate: float, steps: int, optimizer: str = "rprop",
+                     progress: ProgressFn = no_progress, mode: str = "auto", extra: Any = None) -> list[GDPath]:
+    """Minimise J(to_params(theta)) by optax from a batch of starts at once (vmapped over the leading axis).
+
+    The gradient of J through the whole closed-loop rollout is exact, by forward or reverse mode
+    (``mode``, see :func:`value_and_grad_fn`; per start, ``theta0`` without its leading axis decides
+    ``"auto"``). With ``extra`` (a traced pytree), the parameters are ``to_params(theta, extra)``: a
+    module-level ``to_params`` then lets later runs reuse the compiled gradient. Returns one :class:`GDPath`
+    per start; each run's answer is its lowest-J iterate.
+    """
+    sc = ev.scenario
+    one_start = jax.tree.map(lambda x: x[0], theta0)
+    mode = gradient_mode(one_start, mode)
+
+    def value_and_grad(theta):
+        return _batch_value_and_grad(theta, extra, w1, w2, sc.loop_params, sc.plant_params, sc.trajectory, sc.key,
+                                     static=ev.static, to_params=to_params, mode=mode)
+
+    opt = make_optimizer(optimizer, learning_rate, steps)
+    theta = theta0
+    state = opt.init(theta)
+    thetas, Js = [], []
+    accepted, last = theta, jax.tree.map(jnp.zeros_like, theta)
+    for k in range(steps + 1):
+        J, g = value_and_grad(theta)
+        J = np.asarray(J)
+        thetas.append(jax.tree.map(np.asarray, theta))
+        Js.append(J)
+        progress("gradient descent", k, steps)
+        # A step into a diverged rollout (J = inf) or a NaN is rejected, not applied: that run goes back to
+        # its last finite iterate and retries half the step (a start that diverges cannot move: its J is inf).
+        bad = ~np.isfinite(J)
+        accepted = _where_lanes(bad, accepted, theta)
+        if k == steps:
+            break
+        g = _where_lanes(bad, jax.tree.map(jnp.zeros_like, g), g)
+        updates, state = opt.update(g, state)
+        updates = _where_lanes(bad, jax.tree.map(lambda u: 0.5 * u, last), updates)
+        theta = optax.apply_updates(accepted, updates)
+        last = updates
+    V = np.stack(Js, 1)
+    return [GDPath(jax.tree.map(lambda *xs, i=i: np.stack([x[i] for x in xs]), *thetas), V[i])
+            for i in range(V.shape[0])]
+
+
+def _where_lanes(mask: np.ndarray, a: Any, b: Any) -> Any:
+    """Per batch lane (leading axis): ``a`` where ``mask``, else ``b``."""
+    return jax.tree.map(lambda x, y: jnp.where(jnp.reshape(mask, (-1,) + (1,) * (jnp.ndim(x) - 1)), x, y), a, b)
+
+
+@functools.partial(jax.jit, static_argnames=("static", "to_params", "mode"))
+def _batch_value_and_grad(theta: Any, extra: Any, w1: Any, w2: Any, loop_params: Any, plant_params: Any,
+                          trajectory: Any, key: Any, *, static: _Static, to_params: Callable[..., Any],
+                          mode: str) -> tuple[Array, Any]:
+    def J_of_theta(th):
+        params = to_params(th) if extra is None else to_params(th, extra)
+        return composite_cost(_rollout(static, params, loop_params, plant_params, trajectory, key), w1, w2)
+
+    one_start = jax.tree.map(lambda x: x[0], theta)
+    return jax.vmap(value_and_grad_fn(J_of_theta, one_start, mode))(theta)
+
+
+def _alpha_params(theta: Array, base: HybridParams) -> HybridParams:
+    return base._replace(alpha=jax.nn.sigmoid(theta))
+
+
+def alpha_gradient_descent(ev: Evaluator, base: HybridParams, starts, w1: float, w2: float,
+                           learning_rate: float, steps: int, optimizer: str = "rprop",
+                           progress: ProgressFn = no_progress, mode: str = "auto") -> list[GDPath]:
+    """Minimise J over alpha = sigmoid(theta) from several starts at once (see :func:`gradient_descent`).
+
+    The logit parameterisation keeps alpha in (0, 1) without clipping; an optimum on a bound is approached
+    asymptotically. ``optimizer``: see :func:`make_optimizer`.
+    """
+    theta0 = jnp.log(jnp.asarray(starts)) - jnp.log1p(-jnp.asarray(starts))
+    paths = gradient_descent(ev, _alpha_params, theta0, w1, w2, learning_rate, steps, optimizer, progress, mode,
+                             extra=base)
+    return [p._replace(alpha=np.asarray(jax.nn.sigmoid(jnp.asarray(p.theta)))) for p in paths]
+
+
+def alpha_star_vs_weight_ratio(alphas, costs: Costs, ratios) -> np.ndarray:
+    """alpha minimising RMSE_total + (w2/w1) effort on the grid, for each ratio (from one grid's costs)."""
+    alphas = np.asarray(alphas)
+    out = []
+    for rho in ratios:
+        out.append(alphas[int(np.argmin(costs.J(1.0, rho)))])
+    return np.array(out)
+
+
+def alpha_band(ratios, alpha_star, lo: float = 0.60, hi: float = 0.70, target: float = 0.65,
+               tol: float = 0.005) -> dict[str, Any]:
+    """Where alpha*(w2/w1) falls in [lo, hi], where it reaches ``target`` (within ``tol``, the grid's half
+    step) and between which sampled ratios it steps across ``target``: for the summary and README."""
+    r, a = np.asarray(ratios, float), np.asarray(alpha_star, float)
+    inside = (a >= lo - 1e-12) & (a <= hi + 1e-12)
+    hit = np.abs(a - target) <= tol + 1e-12
+
+    def span(mask):
+        return [float(r[mask].min()), float(r[mask].max())] if mask.any() else None
+
+    order = np.argsort(r)
+    rs, as_ = r[order], a[order]
+    crossing = [[float(rs[i]), float(rs[i + 1])] for i in range(len(rs) - 1)
+                if (as_[i] - target) * (as_[i + 1] - target) < 0]
+    return {f"band_{lo:.2f}_{hi:.2f}": span(inside), "ratios_in_band": r[inside].tolist(),
+            f"reaches_{target:.2f}": bool(hit.any()), f"ratios_at_{target:.2f}": r[hit].tolist(),
+            f"crosses_{target:.2f}_between": crossing}
+

@@ -1,0 +1,210 @@
+"""Population-robust tuning: gradient descent on a risk measure of J over a population of wearers.
+
+One controller serves every wearer (the exoskeleton does not know who wears it), so a point ``theta`` of
+the gain space (:mod:`sts_jax.tuning.gain_space`) gives one set of Hybrid parameters and every member of the
+population (:mod:`sts_jax.tuning.population`) is simulated with it in one vmapped batch. The objective is a risk
+measure (:mod:`sts_jax.tuning.risk`: mean, CVaR_beta or worst) of the members' costs
+
+    J_i = w1 RMSE_i + w2 effort_i + P x fell_i,
+
+where a member who fell (a diverged rollout) keeps the RMSE and effort of its rollout frozen at the fall
+(finite: the frozen pose lies in the range of motion) plus the finite fall penalty P (in units of J). So the
+objective and its gradient stay finite when members fall, the gradient of a fallen member still points to
+smaller tracking error before the fall, and a fall always costs more than any standing member (P is large
+against the J of a standing one). Reports give the fall rate separately and J = +inf for a fall
+(:class:`PopulationCosts`).
+
+The gradient is exact through every rollout, forward or reverse mode by the parameter count
+(:func:`sts_jax.tuning.evaluator.gradient_mode`): one compile per (population size, risk, level, parameter keys).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jax import Array
+
+from sts_jax.loop import metrics
+from sts_jax.tuning import evaluator as tuning
+from sts_jax.tuning import risk
+from sts_jax.tuning.population import Members, cases
+
+
+class PopulationCosts(NamedTuple):
+    """Per-member outcome of one controller over a population (numpy, (N,)).
+
+    Attributes:
+        rmse_total: rad (of the rollout up to the fall, frozen after it, for a fallen member).
+        effort: N^2 m^2 s.
+        diverged: True where the member fell.
+    """
+
+    rmse_total: np.ndarray
+    effort: np.ndarray
+    diverged: np.ndarray
+
+    def J(self, w1: float, w2: float) -> np.ndarray:
+        """Composite index per member; +inf where the member fell."""
+        return tuning.Costs(self.rmse_total, self.effort, self.diverged).J(w1, w2)
+
+    def penalized(self, w1: float, w2: float, penalty: float) -> np.ndarray:
+        """The tuner's finite J per member (see the module docstring)."""
+        return np.asarray(metrics.composite_index(self.rmse_total, self.effort, w1, w2)) + penalty * self.diverged
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of members who did not fall."""
+        return float(1.0 - np.mean(self.diverged))
+
+
+def population_costs(ev: tuning.Evaluator, ctrl: Any, members: Members, progress: tuning.ProgressFn =
+                     tuning.no_progress, stage: str = "population") -> PopulationCosts:
+    """Costs of one controller (parameters ``ctrl``) on every member (a batch of ``ev``'s chunk size)."""
+    c = ev.costs(cases(ctrl, members), progress, stage)
+    return PopulationCosts(c.rmse_total, c.effort, c.diverged)
+
+
+class Objective(NamedTuple):
+    """What the tuner minimises (traced: one compile serves every risk, level and penalty).
+
+    Attributes:
+        kind: ``"mean"``, ``"cvar"`` or ``"worst"`` (:func:`sts_jax.tuning.risk.risk`).
+        level: CVaR level beta (the worst 1 - beta fraction); ignored by the others.
+        penalty: Fall penalty P, in units of J.
+    """
+
+    kind: str
+    level: float = 0.8
+    penalty: float = 1.0
+
+
+def _value_and_grad_with_aux(f: Callable[[Any], tuple[Array, Any]], mode: str) -> Callable:
+    """``theta -> ((f, aux), df/dtheta)`` for ``f`` returning ``(scalar, aux)``, by forward or reverse mode."""
+    if mode == "reverse":
+        return jax.value_and_grad(f, has_aux=True)
+    if mode != "forward":
+        raise ValueError(f"unknown gradient mode {mode!r}; use 'forward' or 'reverse'")
+
+    def with_value(theta):
+        v, aux = f(theta)
+        return v, (v, aux)
+
+    def fwd(theta):
+        # The value and aux ride along as jacfwd's auxiliary output: one primal rollout per member.
+        grad, out = jax.jacfwd(with_value, has_aux=True)(theta)
+        return out, grad
+
+    return fwd
+
+
+@functools.partial(jax.jit, static_argnames=("static", "to_params", "mode"))
+def _risk_value_and_grad(theta: Any, extra: Any, members: Members, w1: Any, w2: Any, risk_weights: Any,
+                         level: Any, penalty: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any,
+                         *, static: tuning._Static, to_params: Callable[..., Any], mode: str):
+    def value(th):
+        ctrl = to_params(th, extra)
+
+        def one(params, tau):
+            case = tuning.Case(ctrl, plant=params, tau_wearer=tau)
+            r = tuning.rollout_case(static, case, loop_params, plant_params, trajectory, key)
+            return r.rmse_total, r.effort, r.diverged
+
+        rmse, effort, fell = jax.vmap(one)(members.params, members.tau_wearer)
+        J = metrics.composite_index(rmse, effort, w1, w2) + penalty * fell
+        return risk.mixture(J, risk_weights, level), (rmse, effort, fell)
+
+    return _value_and_grad_with_aux(value, mode)(theta)
+
+
+class RobustPath(NamedTuple):
+    """One robust descent: every iterate (index 0 = the start).
+
+    Attributes:
+        theta: Iterates of the parameter point (leading axis: iterate), numpy.
+        objective: The risk of the penalised J at each iterate.
+        fall_rate: Fraction of the (training) population that fell at each iterate.
+        accepted: Whether each iterate was kept (False: rolled back, see :func:`tune`).
+    """
+
+    theta: Any
+    objective: np.ndarray
+    fall_rate: np.ndarray
+    accepted: np.ndarray
+
+    @property
+    def best_index(self) -> int:
+        """The kept iterate with the lowest objective: the run's answer."""
+        return int(np.argmin(np.where(self.accepted & np.isfinite(self.objective), self.objective, np.inf)))
+
+    @property
+    def best_theta(self) -> Any:
+        """The parameter point of the best iterate."""
+        return jax.tree.map(lambda x: x[self.best_index], self.theta)
+
+
+def tune(ev: tuning.Evaluator, to_params: Callable[..., Any], theta0: Any, extra: Any, members: Members,
+         objective: Objective, w1: float, w2: float, learning_rate: float, steps: int, optimizer: str = "rprop",
+         progress: tuning.ProgressFn = tuning.no_progress, mode: str = "auto", reject_new_falls: bool = True,
+         stage: str = "robust descent") -> RobustPath:
+    """Minimise ``objective`` over the population ``members`` by optax from one start ``theta0``.
+
+    The controller parameters are ``to_params(theta, extra)`` (a module-level function, e.g.
+    :func:`sts_jax.tuning.gain_space.to_params`
+    with ``extra`` its :class:`~sts_jax.tuning.gain_space.GainBase`), the same
+    for every member. ``ev`` supplies the simulator, controller, loop and scenario (its loop parameters and
+    key; its own plant and reference torque are replaced by each member's).
+
+    A step to a non-finite value or gradient is rolled back and retried at half its size (as
+    :func:`sts_jax.tuning.evaluator.gradient_descent` does); with ``reject_new_falls``, so is a step after which more
+    members fall than at the last kept iterate. That is the population form of gradient_descent's rule (a
+    step into a fall is not taken): the penalty P makes the objective jump where a member starts to fall,
+    a jump its gradient does not see, and without the rule a descent can step across it and wander from
+    there. Every evaluation counts against ``steps``; the answer is the best kept iterate.
+    """
+    sc = ev.scenario
+    mode = tuning.gradient_mode(theta0, mode)
+    risk_weights = risk.one_hot(objective.kind)
+    risk.check_level(objective.level)
+
+    def value_and_grad(theta):
+        return _risk_value_and_grad(theta, extra, members, w1, w2, risk_weights, objective.level, objective.penalty,
+                                    sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=ev.static,
+                                    to_params=to_params, mode=mode)
+
+    opt = tuning.make_optimizer(optimizer, learning_rate, steps)
+    theta = theta0
+    state = opt.init(theta)
+    accepted_theta, last = theta, jax.tree.map(jnp.zeros_like, theta)
+    thetas, values, falls, oks = [], [], [], []
+    kept_falls = np.inf
+    progress(stage, 0, steps)
+    for k in range(steps + 1):
+        (v, (_, _, fell)), g = value_and_grad(theta)
+        v = float(v)
+        n_fell = int(np.sum(np.asarray(fell)))
+        ok = np.isfinite(v) and all(bool(np.all(np.isfinite(np.asarray(x)))) for x in jax.tree.leaves(g))
+        ok = ok and not (reject_new_falls and n_fell > kept_falls)
+        if ok:
+            kept_falls = n_fell
+        thetas.append(jax.tree.map(np.asarray, theta))
+        values.append(v if np.isfinite(v) else np.inf)
+        falls.append(n_fell / max(np.size(np.asarray(fell)), 1))
+        oks.append(ok)
+        progress(stage, k, steps)
+        if k == steps:
+            break
+        if ok:
+            accepted_theta = theta
+            updates, state = opt.update(g, state)
+        else:
+            updates = jax.tree.map(lambda u: 0.5 * u, last)
+        theta = optax.apply_updates(accepted_theta, updates)
+        last = updates
+    stacked = jax.tree.map(lambda *xs: np.stack(xs), *thetas)
+    return RobustPath(stacked, np.array(values), np.array(falls), np.array(oks))
