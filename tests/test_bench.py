@@ -10,7 +10,7 @@ import math
 import jax
 import pytest
 
-from sts_jax.bench import measure as bench
+from sts_jax import bench
 
 
 @pytest.fixture(scope="module")
@@ -108,14 +108,14 @@ def test_cli_help(capsys):
 
 
 def test_cli_arguments_become_a_config():
-    args = bench._parser().parse_args(["--tiny", "--batches", "1,8", "--steps", "50", "--no-drift"])
+    args = bench.parser().parse_args(["--tiny", "--batches", "1,8", "--steps", "50", "--no-drift"])
     cfg = bench.config_from_args(args, "float64")
     assert cfg.tiny and cfg.batches == (1, 8) and cfg.steps == 50 and not cfg.drift and cfg.max_backends == 1
-    args = bench._parser().parse_args(["--backends", "mjx"])
+    args = bench.parser().parse_args(["--backends", "mjx"])
     cfg = bench.config_from_args(args, "float32")
     assert cfg.backends == ("mjx",) and cfg.max_backends is None and cfg.dtype == "float32" and cfg.steps == 4000
     with pytest.raises(SystemExit):
-        bench._parser().parse_args(["--backends", "bullet"])
+        bench.parser().parse_args(["--backends", "bullet"])
     with pytest.raises(ValueError, match="jax_enable_x64"):
         bench.setup(bench.tiny_config(dtype="float32"))
 

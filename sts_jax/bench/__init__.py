@@ -1,18 +1,47 @@
 """The benchmark (``python -m sts_jax.bench``): a measuring library and a thin command line.
+
+One problem everywhere: the ``human_exo`` plant of the default scenario, the Hybrid law at alpha = 0.65 with
+the paper's presets, the default reference, ``steps`` steps at 1 kHz (default 4000 = the whole reference).
+What is measured (every number goes to one JSON file, see :func:`sts_jax.bench.report.run` for its layout):
+
+1. ``throughput``: closed-loop rollouts/s and steps/s of the vmapped, jitted rollout at each batch size on each
+   backend (median of ``repeats`` calls after a warm-up call; compile time measured apart, by ahead-of-time
+   ``jax.jit(f).lower(x).compile()``). The lanes of a batch differ: alpha = linspace over ``alpha_range``.
+2. ``gradients``: time of dJ/dalpha by reverse mode, reverse mode with per-step checkpointing and forward mode,
+   and of dJ/d(all 37 gains: PID kp, ki, kd, LQR Q11, Q22, R through the differentiable Riccati solve, alpha)
+   by reverse mode, each over the time of J itself (at B = 1 and at ``grad_batch``); the modes are checked to
+   agree in the run (relative differences).
+3. ``memory``: bytes per rollout of forward, reverse and checkpointed reverse (the compiled executable's
+   memory analysis; on GPU also the device's peak-memory counter).
+4. ``native``: (a) a Python loop over ``mujoco.mj_step`` with a numpy implementation of the same Hybrid law,
+   checked to reproduce the package's trajectory; (b) ``mujoco.rollout`` replaying the package's torques open
+   loop at each batch size on as many threads as cores. ``ratios``: package steps/s over each baseline.
+5. ``drift``: the B = 1 rollout in float32 and float64 (the other precision in a subprocess, since x64 must be
+   chosen before arrays exist): max |q32 - q64| and the difference in J.
+
+Speed is reported, never asserted. ``--tiny`` (:func:`tiny_config`) runs in well under a minute on a small CPU.
+
+Modules: :mod:`~sts_jax.bench.problem` (configuration and problem set-up), :mod:`~sts_jax.bench.measure`
+(timing helpers, throughput, gradients, memory), :mod:`~sts_jax.bench.native` (the MuJoCo baselines),
+:mod:`~sts_jax.bench.drift` (float32 vs float64), :mod:`~sts_jax.bench.report` (the JSON document and the
+table), :mod:`~sts_jax.bench.cli` (the flags; ``__main__`` calls its :func:`main`).
 """
 
 from sts_jax._exports import lazy
 
 _EXPORTS = {
-    "measure": "",
-    "SCHEMA": "measure", "DTYPES": "measure", "N_GAINS": "measure", "BenchConfig": "measure",
-    "tiny_config": "measure", "GainTheta": "measure", "Problem": "measure", "setup": "measure",
-    "batch_rollout_fn": "measure", "alpha_cost_fn": "measure", "gains_cost_fn": "measure",
-    "batch_alphas": "measure", "memory_of": "measure", "bench_throughput": "measure", "bench_gradients": "measure",
-    "memory_summary": "measure", "native_model": "measure", "native_closed_loop": "measure",
-    "native_rollout": "measure", "bench_native": "measure", "ratios": "measure", "drift_run": "measure",
-    "bench_drift": "measure", "machine_info": "measure", "versions": "measure", "default_out": "measure",
-    "run": "measure", "format_table": "measure", "config_from_args": "measure", "float32_child_argv": "measure",
+    "problem": "", "measure": "", "native": "", "drift": "", "report": "", "cli": "",
+    "DTYPES": "problem", "N_GAINS": "problem", "usable_cpus": "problem", "BenchConfig": "problem",
+    "tiny_config": "problem", "GainTheta": "problem", "Problem": "problem", "setup": "problem", "rollout": "problem",
+    "batch_rollout_fn": "problem", "alpha_cost_fn": "problem", "gains_cost_fn": "problem", "batch_alphas": "problem",
+    "Echo": "measure", "say": "measure", "memory_of": "measure", "time_compiled": "measure",
+    "bench_throughput": "measure", "bench_gradients": "measure", "memory_summary": "measure",
+    "native_model": "native", "native_closed_loop": "native", "native_rollout": "native", "bench_native": "native",
+    "ratios": "native",
+    "drift_run": "drift", "drift_worker": "drift", "bench_drift": "drift",
+    "SCHEMA": "report", "machine_info": "report", "versions": "report", "default_out": "report", "run": "report",
+    "format_table": "report",
+    "parser": "cli", "config_from_args": "cli", "main": "cli", "float32_child_argv": "cli",
 }
 __getattr__, __dir__ = lazy(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)

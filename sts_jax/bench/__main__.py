@@ -1,7 +1,7 @@
-"""``python -m sts_jax.bench``: the benchmark's command line (flags and JSON in :mod:`sts_jax.bench.measure`)."""
+"""``python -m sts_jax.bench``: the benchmark's command line (:mod:`sts_jax.bench.cli`)."""
 
 import sys
 
-from sts_jax.bench.measure import main
+from sts_jax.bench.cli import main
 
 sys.exit(main())
