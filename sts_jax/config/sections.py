@@ -1,0 +1,297 @@
+"""The core config sections: the problem (scenario, wearer, weights), the loop, the tuners and the run.
+
+Each section is its fields (the unit in the key's name), its allowed choices, its range check and its
+``--quick`` overlay, side by side (see :mod:`sts_jax.config.base`). Defaults are the values of
+``tuning/retuned.toml``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Self
+
+from sts_jax.config.base import Section, check_at_least_one, check_positive, divides_unit
+from sts_jax.config.errors import ConfigError
+from sts_jax.conventions import BACKENDS, MODELS
+
+LQR_RULES: tuple[str, ...] = ("inertia_scaled", "paper")
+"""Rules that choose the LQR's Q and R (``tuning.lqr_weights_by_rule``)."""
+
+
+def _check_finite_nonnegative(key: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0):
+        raise ConfigError(f"{key} must be a finite number >= 0, got {value}")
+
+
+def _check_positive_or_none(key: str, value: float) -> None:
+    if not value > 0:  # inf allowed where the section lists the key in INFINITE: no filter / no rate limit
+        raise ConfigError(f"{key} must be > 0 (inf for none), got {value}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario(Section):
+    """``[scenario]``: the plant, the simulator and the reference motion.
+
+    ``model``: a shipped plant (``conventions.MODELS``) or an MJCF file; ``reference``: a shipped reference
+    or a CSV / .txt / .sto / .mot file; ``motion_duration_s``: 0 keeps a file's own duration, > 0 stretches
+    the motion to that many s; ``hold_s``: the hold at the final pose after the motion, s;
+    ``operating_point``: the LQR's linearisation pose ("end": standing, "start": seated).
+    """
+
+    name: str = "retuned"
+    model: str = "human_exo"
+    backend: str = "mjx"
+    reference: str = "default"
+    motion_duration_s: float = 0.0
+    hold_s: float = 1.0
+    operating_point: str = "end"
+    precision: str = "float64"
+
+    CHOICES = {"backend": BACKENDS, "operating_point": ("end", "start"), "precision": ("float64", "float32")}
+    PATH_KEYS = ("model", "reference")
+
+    def check(self) -> None:
+        check_positive("scenario.hold_s", self.hold_s, strict=False)
+        check_positive("scenario.motion_duration_s", self.motion_duration_s, strict=False)
+        if not self.name.strip():
+            raise ConfigError("scenario.name must not be empty")
+
+
+@dataclasses.dataclass(frozen=True)
+class Wearer(Section):
+    """``[wearer]``: body mass, kg; height, m; passive joint damping, N m s/rad; ``effort_fraction``: the
+    share of the inverse-dynamics torque the wearer's muscles supply, in [0, 1] (0: passive)."""
+
+    body_mass_kg: float = 75.0
+    height_m: float = 1.75
+    joint_damping_Nms_per_rad: float = 0.0
+    effort_fraction: float = 0.0
+
+    def check(self) -> None:
+        check_positive("wearer.body_mass_kg", self.body_mass_kg)
+        check_positive("wearer.height_m", self.height_m)
+        check_positive("wearer.joint_damping_Nms_per_rad", self.joint_damping_Nms_per_rad, strict=False)
+        if not 0.0 <= self.effort_fraction <= 1.0:
+            raise ConfigError(f"wearer.effort_fraction must lie in [0, 1] (0: passive wearer), got "
+                              f"{self.effort_fraction}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Weights(Section):
+    """``[weights]``: J = w1 RMSE_total + w2 effort; w1 per rad (RMSE over the motion), w2 per N^2 m^2 s
+    (the integral of ||tau||^2 dt)."""
+
+    w1_per_rad: float = 1.0
+    w2_per_N2m2s: float = 1.0e-6
+
+    def check(self) -> None:
+        check_positive("weights.w1_per_rad", self.w1_per_rad, strict=False)
+        check_positive("weights.w2_per_N2m2s", self.w2_per_N2m2s, strict=False)
+        if self.w1_per_rad == 0 and self.w2_per_N2m2s == 0:
+            raise ConfigError("weights.w1_per_rad and weights.w2_per_N2m2s cannot both be 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class Loop(Section):
+    """``[loop]``: control rate, Hz; physics steps per control sample; command delay, whole control samples."""
+
+    control_hz: float = 1000.0
+    physics_substeps: int = 1
+    delay_samples: int = 0
+
+    def check(self) -> None:
+        if not (math.isfinite(self.control_hz) and self.control_hz > 0):
+            raise ConfigError(f"loop.control_hz must be a finite number > 0, got {self.control_hz}")
+        check_at_least_one("loop.physics_substeps", self.physics_substeps)
+        if self.delay_samples < 0:
+            raise ConfigError(f"loop.delay_samples must be >= 0, got {self.delay_samples}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Sensing(Section):
+    """``[sensing]``: "ideal" (the true state) or "encoder": angle noise, deg rms; counts per revolution (0:
+    no quantisation); velocity from the measured angle, low-passed at ``velocity_cutoff_hz``, Hz (inf: none)."""
+
+    model: str = "ideal"
+    noise_std_deg: float = 0.0
+    counts_per_rev: float = 0.0
+    estimate_velocity: bool = False
+    velocity_cutoff_hz: float = float("inf")
+
+    CHOICES = {"model": ("ideal", "encoder")}
+    INFINITE = frozenset({"velocity_cutoff_hz"})
+
+    def check(self) -> None:
+        _check_finite_nonnegative("sensing.noise_std_deg", self.noise_std_deg)
+        _check_finite_nonnegative("sensing.counts_per_rev", self.counts_per_rev)
+        _check_positive_or_none("sensing.velocity_cutoff_hz", self.velocity_cutoff_hz)
+
+
+@dataclasses.dataclass(frozen=True)
+class Actuation(Section):
+    """``[actuation]``: "ideal" (the command, saturated) or "motor": first-order lag, s; torque rate limit,
+    N m/s (inf: none); gear ratio; rotor inertia, kg m^2 (reflected to the joint as ratio^2 x inertia)."""
+
+    model: str = "ideal"
+    time_constant_s: float = 0.0
+    rate_limit_Nm_per_s: float = float("inf")
+    gear_ratio: float = 1.0
+    rotor_inertia_kgm2: float = 0.0
+
+    CHOICES = {"model": ("ideal", "motor")}
+    INFINITE = frozenset({"rate_limit_Nm_per_s"})
+
+    def check(self) -> None:
+        _check_finite_nonnegative("actuation.time_constant_s", self.time_constant_s)
+        _check_finite_nonnegative("actuation.rotor_inertia_kgm2", self.rotor_inertia_kgm2)
+        _check_positive_or_none("actuation.rate_limit_Nm_per_s", self.rate_limit_Nm_per_s)
+        _check_positive_or_none("actuation.gear_ratio", self.gear_ratio)
+
+
+@dataclasses.dataclass(frozen=True)
+class PIDTuning(Section):
+    """``[pid_tuning]``: per joint type, a grid on J over multipliers (dimensionless) of the paper's Kp and
+    Ki (ratio kept) and of its Kd, repeated ``passes`` times; ``enabled = false``: Table 3's gains as they are."""
+
+    enabled: bool = True
+    kp_scale: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+    kd_scale: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0)
+    passes: int = 2
+
+    QUICK = {"kp_scale": (2.0, 8.0, 32.0), "kd_scale": (2.0, 8.0), "passes": 1}
+
+    def check(self) -> None:
+        for key in ("kp_scale", "kd_scale"):
+            for v in getattr(self, key):
+                check_positive(f"pid_tuning.{key}", v)
+        check_at_least_one("pid_tuning.passes", self.passes)
+
+
+@dataclasses.dataclass(frozen=True)
+class LQR(Section):
+    """``[lqr]``: the rule for Q and R (:data:`LQR_RULES`) and the common multipliers of Q (dimensionless)
+    chosen on J; a single ``1.0`` turns that search off."""
+
+    rule: str = "inertia_scaled"
+    q_scale: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0)
+
+    CHOICES = {"rule": LQR_RULES}
+    QUICK = {"q_scale": (1.0, 100.0)}
+
+    def check(self) -> None:
+        for v in self.q_scale:
+            check_positive("lqr.q_scale", v)
+
+    def quick(self) -> Self:
+        """A protocol with one fixed Q (the paper's) keeps it: ``--quick`` coarsens searches, it never adds one."""
+        return self if len(self.q_scale) == 1 else super().quick()
+
+
+@dataclasses.dataclass(frozen=True)
+class Hybrid(Section):
+    """``[hybrid]``: the Hybrid's PID part: the tuned PID gains, those x the paper's Hybrid/PID gain ratios,
+    or the paper's own Hybrid PID part (Table 3)."""
+
+    pid_part: str = "tuned_pid"
+
+    CHOICES = {"pid_part": ("tuned_pid", "paper_ratio", "paper")}
+
+
+@dataclasses.dataclass(frozen=True)
+class AlphaGrid(Section):
+    """``[alpha_grid]``: the step of the grid over alpha in [0, 1] (dimensionless)."""
+
+    step: float = 0.01
+
+    QUICK = {"step": 0.1}
+
+    def check(self) -> None:
+        if not 1e-4 <= self.step <= 1:
+            raise ConfigError(f"alpha_grid.step must be in (0, 1] and at least 1e-4, got {self.step}")
+        if not divides_unit(self.step):
+            raise ConfigError(f"alpha_grid.step must divide [0, 1] evenly (e.g. 0.01, 0.05), got {self.step}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Gradient(Section):
+    """``[gradient]``: gradient descent on theta = logit(alpha): initial alphas in (0, 1), the optimizer,
+    its first step in theta units, the number of steps, per-step rematerialisation (reverse mode)."""
+
+    starts: tuple[float, ...] = (0.1, 0.5, 0.9)
+    optimizer: str = "rprop"
+    learning_rate: float = 0.3
+    steps: int = 40
+    checkpoint: bool = False
+
+    CHOICES = {"optimizer": ("rprop", "adam")}
+    QUICK = {"steps": 4}
+
+    def check(self) -> None:
+        for a in self.starts:
+            if not 0 < a < 1:
+                raise ConfigError(f"gradient.starts values must lie in (0, 1) (alpha = sigmoid(theta)), got {a}")
+        check_positive("gradient.learning_rate", self.learning_rate)
+        check_at_least_one("gradient.steps", self.steps)
+
+
+@dataclasses.dataclass(frozen=True)
+class WeightSweep(Section):
+    """``[weight_sweep]``: alpha*(w2/w1) at ``points`` log-spaced ratios w2/w1 (rad per N^2 m^2 s) in
+    [min, max]."""
+
+    w2_over_w1_min: float = 1.0e-8
+    w2_over_w1_max: float = 1.0e-4
+    points: int = 17
+
+    QUICK = {"points": 5}
+
+    def check(self) -> None:
+        check_positive("weight_sweep.w2_over_w1_min", self.w2_over_w1_min)
+        if self.w2_over_w1_max <= self.w2_over_w1_min:
+            raise ConfigError("weight_sweep.w2_over_w1_max must exceed weight_sweep.w2_over_w1_min")
+        if self.points < 2:
+            raise ConfigError(f"weight_sweep.points must be >= 2, got {self.points}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Run(Section):
+    """``[run]``: the seed (sensing noise, populations), rollouts per vmapped batch, and the plants (shipped
+    names or MJCF files) on which the paper's Table 3 presets run as they are."""
+
+    seed: int = 0
+    batch_chunk: int = 64
+    paper_preset_plants: tuple[str, ...] = ("human_exo",)
+
+    PATH_KEYS = ("paper_preset_plants",)
+    QUICK = {"batch_chunk": 11}
+
+    def check(self) -> None:
+        for name in self.paper_preset_plants:
+            if name not in MODELS and not name.endswith(".xml"):
+                raise ConfigError(f"run.paper_preset_plants: unknown model {name!r}; use {', '.join(MODELS)} "
+                                  "or an .xml path")
+        check_at_least_one("run.batch_chunk", self.batch_chunk)
+
+
+@dataclasses.dataclass(frozen=True)
+class Realism(Section):
+    """``[realism]``: the studies (config files) rerun on the realistic loop, the swept angle-noise levels,
+    deg rms, and command delays, whole control samples, and the alpha grid step of each level."""
+
+    studies: tuple[str, ...] = ()
+    noise_std_deg: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2)
+    delay_samples: tuple[float, ...] = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0)
+    alpha_step: float = 0.02
+
+    QUICK = {"noise_std_deg": (0.0, 0.1), "delay_samples": (0.0, 5.0)}
+
+    def check(self) -> None:
+        for v in self.noise_std_deg:
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"realism.noise_std_deg values must be finite and >= 0, got {v}")
+        if not 1e-4 <= self.alpha_step <= 1 or not divides_unit(self.alpha_step):
+            raise ConfigError(f"realism.alpha_step must divide [0, 1] evenly, got {self.alpha_step}")
+        for v in self.delay_samples:
+            if not (v >= 0 and float(v).is_integer()):
+                raise ConfigError(f"realism.delay_samples values must be whole numbers >= 0, got {v}")
