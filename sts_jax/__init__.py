@@ -33,7 +33,7 @@ _EXPORTS = {
     "rollout_closed_loop": ("loop.rollout", "rollout_closed_loop"),
     "composite_cost": ("loop.rollout", "composite_cost"), "Trajectory": ("loop.rollout", "Trajectory"),
     "Loop": ("loop.rollout", "Loop"), "LoopParams": ("loop.rollout", "LoopParams"),
-    "Controller": ("controllers.pid_lqr", "Controller"), "Observation": ("controllers.pid_lqr", "Observation"),
+    "Controller": ("controllers.base", "Controller"), "Observation": ("controllers.base", "Observation"),
     "pid": ("controllers.pid_lqr", "pid"), "lqr": ("controllers.pid_lqr", "lqr"),
     "hybrid": ("controllers.pid_lqr", "hybrid"), "PIDParams": ("controllers.pid_lqr", "PIDParams"),
     "LQRParams": ("controllers.pid_lqr", "LQRParams"), "HybridParams": ("controllers.pid_lqr", "HybridParams"),

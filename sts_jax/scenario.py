@@ -126,6 +126,18 @@ class Scenario:
         f = self.config.wearer.effort_fraction
         return wearer_effort.exo_linearization(lin, f) if f > 0 else lin
 
+    def reference_qdd(self) -> np.ndarray:
+        """The reference's joint accelerations at the trajectory's physics samples, rad/s^2, (T, 6): the q''
+        a design along the trajectory needs (:func:`sts_jax.controllers.tvlqr.design_full`), which the
+        trajectory does not carry. ``ValueError`` when the trajectory is not (a prefix of) the reference at
+        the physics rate."""
+        n = self.trajectory.q.shape[0]
+        t_ref = self.reference.t
+        if t_ref.size < n or not np.allclose(t_ref[:n], np.asarray(self.trajectory.t), rtol=0, atol=1e-9):
+            raise ValueError("the scenario's trajectory is not (a prefix of) its reference at the physics rate; "
+                             "q'' comes from the reference")
+        return self.reference.qdd[:n]
+
     def with_model(self, name: str) -> Scenario:
         """The same scenario on another plant (same wearer, reference, weights and loop)."""
         cfg = dataclasses.replace(self.config, scenario=dataclasses.replace(self.config.scenario, model=name))

@@ -1,4 +1,4 @@
-"""The main job: ``python -m sts_jax.tune [--config FILE] [--out DIR] [--quick] [--seed N]``.
+"""The main job: ``python -m sts_jax.tune [--config FILE] [--out DIR] [--quick] [--seed N] [--list-controllers]``.
 
 Without ``--config`` it runs the default job: the ``paper`` protocol and the ``retuned`` study side by side
 (:func:`sts_jax.job.run_default`); with ``--config`` one study, the realism study for a config with a
@@ -42,12 +42,25 @@ def _parser() -> argparse.ArgumentParser:
                         help="override scenario.backend: mjx (MuJoCo MJX, the reference) or planar (closed form)")
     parser.add_argument("--seed", type=int, default=None,
                         help="override run.seed: it seeds the sensing noise (ideal sensing draws none)")
+    parser.add_argument("--list-controllers", action="store_true",
+                        help="print the registered control laws (sts_jax.controllers.registry) and exit")
     return parser
+
+
+def _list_controllers() -> None:
+    from sts_jax.controllers import registry  # light: names and descriptions only, no JAX
+
+    width = max(map(len, registry.names()))
+    for name, e in registry.CONTROLLERS.items():
+        print(f"{name:{width}s}  {'paper  ' if e.paper else '       '}{e.description}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.list_controllers:
+        _list_controllers()
+        return 0
     try:
         return _run(args)
     except KeyboardInterrupt:
@@ -74,7 +87,7 @@ def _run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", (cfg.scenario.precision if cfg else "float64") == "float64")
     compile_cache.enable()
     from sts_jax import job  # the heavy stages, after the argument checks
-    from sts_jax.controllers.pid_lqr import CONTROLLER_NAMES
+    from sts_jax.controllers.registry import CONTROLLER_NAMES
 
     if cfg is None:
         out = args.out or Path("results")

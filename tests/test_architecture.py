@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from sts_jax import reference, scenario
+from sts_jax import controllers, reference, scenario
 from sts_jax.config import loader as config
 from sts_jax.controllers import linearize as L
-from sts_jax.controllers import pid_lqr as controllers
-from sts_jax.controllers import presets
-from sts_jax.controllers.pid_lqr import Controller, Observation
+from sts_jax.controllers import presets, registry
+from sts_jax.controllers.base import Controller, Observation
 from sts_jax.loop import actuation, sensing
 from sts_jax.loop.rollout import Loop, LoopParams, Trajectory, rollout_closed_loop
 from sts_jax.plant import model
@@ -158,6 +157,36 @@ def test_one_registry_of_controller_names():
     assert set(figures.CONTROLLER_COLORS) == set(controllers.CONTROLLER_NAMES)
     with pytest.raises(ValueError, match="unknown controller 'MPC'"):
         controllers.get("MPC")
+
+
+def test_the_registry_knows_every_law_and_each_one_steps():
+    """Six laws, each with a one-line description, a parameter type and a factory whose Controller computes one
+    torque on a zero observation (zero gains: zero torque, the right shape; no rollout)."""
+    from sts_jax.report import figures
+
+    assert registry.names() == ("PID", "LQR", "Hybrid", "TVLQR", "TVLQR-Hybrid", "Phase-Hybrid")
+    assert registry.CONTROLLER_NAMES == tuple(n for n in registry.names() if registry.entry(n).paper)
+    assert set(figures.LAW_COLORS) == set(registry.names())
+    z6, z = jnp.zeros(6), jnp.zeros(())
+    obs = Observation(z, jnp.asarray(0), z6, z6, z6, z6, jnp.full(6, 100.0), jnp.asarray(1e-3))
+    pid = controllers.PIDParams(z6, z6, z6)
+    lqr = controllers.LQRParams(jnp.zeros((6, 12)), z6)
+    tv = controllers.TVLQRParams(jnp.zeros((2, 6, 12)), jnp.zeros((2, 6)))
+    params = {"PID": pid, "LQR": lqr, "Hybrid": controllers.HybridParams(jnp.asarray(0.5), pid, lqr), "TVLQR": tv,
+              "TVLQR-Hybrid": controllers.TVLQRHybridParams(jnp.asarray(0.5), pid, tv),
+              "Phase-Hybrid": controllers.PhaseHybridParams(jnp.full(3, 0.5), jnp.array([1.0, 2.0]),
+                                                            jnp.asarray(0.1), pid, lqr)}
+    for name in registry.names():
+        e = registry.entry(name)
+        assert e.description and "\n" not in e.description
+        p = params[name]
+        assert isinstance(p, e.params), name
+        ctrl = e.factory()
+        assert isinstance(ctrl, Controller) and ctrl is registry.get(name)
+        tau, _ = ctrl.torque(p, ctrl.init(p), obs)
+        np.testing.assert_array_equal(np.asarray(tau), np.zeros(6), err_msg=name)
+    with pytest.raises(ValueError, match="already registered"):
+        registry.register("PID", controllers.pid, "another PID", controllers.PIDParams)
 
 
 def test_non_physical_plant_parameters_are_refused_or_flagged(scn, hybrid_gains):

@@ -9,10 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from sts_jax import controllers as C
 from sts_jax import scenario, tune
 from sts_jax.config import loader as config
 from sts_jax.controllers import linearize as L
-from sts_jax.controllers import pid_lqr as C
 from sts_jax.controllers import presets
 from sts_jax.conventions import JOINTS
 from sts_jax.loop.rollout import Trajectory

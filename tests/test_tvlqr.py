@@ -48,6 +48,11 @@ def lqr(scn):
     return L.design_lqr(scn.linearization(), *presets.paper_lqr_weights())
 
 
+def _inputs(scn):
+    """What a TVLQR design reads from a scenario: (sim, plant parameters, trajectory, q'' at its samples)."""
+    return scn.sim, scn.plant_params, scn.trajectory, scn.reference_qdd()
+
+
 def _rollout(scn, ctrl, params):
     return jax.jit(lambda p: rollout_closed_loop(scn.sim, ctrl, p, scn.plant_params, scn.trajectory))(params)
 
@@ -94,7 +99,7 @@ def test_design_ends_at_the_fixed_lqr_of_the_held_pose():
     """On the full reference the last sample is the standing pose at rest: u_ff(T) = u_op, K(T) = K_CARE."""
     full = scenario.build(_planar_cfg())
     w = presets.paper_lqr_weights()
-    d = TV.design_full(full, *w)
+    d = TV.design_full(*_inputs(full), *w, physics_substeps=full.loop.physics_substeps)
     lqr = L.design_lqr(full.linearization(), *w)
     np.testing.assert_allclose(np.asarray(d.params.u_ff[-1]), np.asarray(lqr.u_op), rtol=0, atol=1e-9)
     assert np.abs(np.asarray(d.params.K[-1] - lqr.K)).max() <= 1e-7 * np.abs(np.asarray(lqr.K)).max()
@@ -178,9 +183,10 @@ def test_wearer_effort_leaves_the_exo_the_rest_of_the_torque():
     """With a wearer supplying 40 % of the inverse-dynamics torque, the plant is linearised at the same total
     torque (same A, B, K) and the exoskeleton's feed-forward is the remaining 60 %."""
     w = presets.paper_lqr_weights()
-    passive = TV.design_full(_short(scenario.build(_planar_cfg()), N), *w)
+    passive_scn = _short(scenario.build(_planar_cfg()), N)
+    passive = TV.design_full(*_inputs(passive_scn), *w, physics_substeps=passive_scn.loop.physics_substeps)
     helped_scn = _short(scenario.build(_planar_cfg(effort_fraction=0.4)), N)
-    helped = TV.design_full(helped_scn, *w)
+    helped = TV.design_full(*_inputs(helped_scn), *w, physics_substeps=helped_scn.loop.physics_substeps)
     np.testing.assert_allclose(np.asarray(helped.A), np.asarray(passive.A), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(helped.params.K), np.asarray(passive.params.K), rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.asarray(helped.params.u_ff), 0.6 * np.asarray(passive.u_id), rtol=1e-12,
@@ -194,7 +200,7 @@ def test_tvlqr_tracks_better_than_the_fixed_lqr(scn, lqr):
     """The same Q, R on the first 0.4 s: the fixed LQR (u_op of the standing pose) lags the seated start by
     degrees; TVLQR with the inverse-dynamics feed-forward tracks to a small fraction of that, with no more
     effort (the feed-forward does the work the error did)."""
-    tv = TV.design(scn, *presets.paper_lqr_weights())
+    tv = TV.design(*_inputs(scn), *presets.paper_lqr_weights(), physics_substeps=scn.loop.physics_substeps)
     a, b = _rollout(scn, TV.tvlqr(), tv), _rollout(scn, controllers.lqr(), lqr)
     assert not bool(a.diverged) and not bool(b.diverged)
     assert float(a.rmse_total) < 0.05 * float(b.rmse_total)
@@ -203,7 +209,7 @@ def test_tvlqr_tracks_better_than_the_fixed_lqr(scn, lqr):
 
 def test_design_rejects_an_unknown_final_cost(scn):
     with pytest.raises(ValueError, match="final cost"):
-        TV.design(scn, *presets.paper_lqr_weights(), final="zero")
+        TV.design(*_inputs(scn), *presets.paper_lqr_weights(), physics_substeps=scn.loop.physics_substeps, final="zero")
 
 
 def test_gain_is_differentiable_in_the_weights():

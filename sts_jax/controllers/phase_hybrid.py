@@ -22,7 +22,8 @@ import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
-from sts_jax.controllers.pid_lqr import Controller, HybridParams, LQRParams, Observation, PIDParams, PIDState, blend
+from sts_jax.controllers.base import Controller, Observation, PIDState
+from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, PIDParams, blend
 
 
 class PhaseHybridParams(NamedTuple):

@@ -1,69 +1,32 @@
 """Joint-space controllers as pure JAX functions over pytrees: PID, LQR and the Hybrid blend.
 
-A :class:`Controller` is a pair of pure functions in the style of optax's ``GradientTransformation``::
+Each law is a :class:`~sts_jax.controllers.base.Controller` (``init(params) -> state``,
+``torque(params, state, obs) -> (tau, state)`` over an :class:`~sts_jax.controllers.base.Observation`; both
+are re-exported here). All arrays are in the canonical joint order (:data:`sts_jax.conventions.JOINTS`), SI
+units (rad, rad/s, N m). Every gain is a traced array, so ``jax.vmap`` over a grid of gains or ``jax.grad``
+with respect to them needs no recompilation. The three laws share one saturation rule and PID's anti-windup
+(:mod:`sts_jax.controllers.base`), so ``hybrid`` with ``alpha = 0`` (``1``) produces bit-for-bit the torques of
+``pid`` (``lqr``) with the same gains.
 
-    state = controller.init(params)
-    tau, state = controller.torque(params, state, obs)
-
-``obs`` is an :class:`Observation`: what the controller measures (through the loop's sensing stage), the
-reference, the time and step index of the control sample, and the motor limits. Stateless laws use the empty
-state ``()``. All arrays are in the canonical joint order (:data:`sts_jax.conventions.JOINTS`), SI units
-(rad, rad/s, N m). Every gain is a traced array, so ``jax.vmap`` over a grid of gains or ``jax.grad`` with
-respect to them needs no recompilation. The three laws share one saturation rule and PID's anti-windup, so
-``hybrid`` with ``alpha = 0`` (``1``) produces bit-for-bit the torques of ``pid`` (``lqr``) with the same gains.
-
-:data:`CONTROLLERS` is the one registry of controller names (CLI, reports, figures).
+Their names (and every other law's) are in :mod:`sts_jax.controllers.registry`.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping
-from typing import Any, Generic, NamedTuple, TypeVar
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-P = TypeVar("P")
-S = TypeVar("S")
+from sts_jax.controllers.base import Controller, Observation, PIDState, saturate, saturate_and_integrate
 
-
-class Observation(NamedTuple):
-    """What a controller sees at one control sample.
-
-    Attributes:
-        t: Time of the sample, s (scalar).
-        step: Index k of the control sample, ``t = k dt`` (integer scalar).
-        q: Measured joint angles, rad, shape (6,).
-        qd: Measured (or estimated) joint velocities, rad/s, shape (6,).
-        q_ref: Reference angles at ``t``, rad, shape (6,).
-        qd_ref: Reference velocities at ``t``, rad/s, shape (6,).
-        tau_limit: Motor torque limits, N m, shape (6,); the output is clipped to +-tau_limit.
-        dt: Control period, s.
-    """
-
-    t: Array
-    step: Array
-    q: Array
-    qd: Array
-    q_ref: Array
-    qd_ref: Array
-    tau_limit: Array
-    dt: Array
-
-
-class Controller(NamedTuple, Generic[P, S]):
-    """A controller law: ``init(params) -> state`` and ``torque(params, state, obs) -> (tau, state)``.
-
-    Attributes:
-        init: Initial controller state from its parameters (``()`` for a stateless law).
-        torque: Commanded torque (N m, (6,), already saturated at ``obs.tau_limit``) and the next state.
-    """
-
-    init: Callable[[P], S]
-    torque: Callable[[P, S, Observation], tuple[Array, S]]
+__all__ = [  # Controller, Observation and PIDState are re-exported from sts_jax.controllers.base
+    "Controller", "HybridParams", "LQRParams", "Observation", "PIDParams", "PIDState", "blend", "check_pid",
+    "hybrid", "lqr", "pid",
+]
 
 
 class PIDParams(NamedTuple):
@@ -106,12 +69,6 @@ class HybridParams(NamedTuple):
     lqr: LQRParams
 
 
-class PIDState(NamedTuple):
-    """Integrator state: int e dt in rad s, shape (6,)."""
-
-    integral: Array
-
-
 def _pid_torque(p: PIDParams, s: PIDState, obs: Observation) -> Array:
     e, de = obs.q_ref - obs.q, obs.qd_ref - obs.qd
     # Derivative of the error from the reference and measured velocities, not a numerical difference.
@@ -121,22 +78,6 @@ def _pid_torque(p: PIDParams, s: PIDState, obs: Observation) -> Array:
 def _lqr_torque(p: LQRParams, obs: Observation) -> Array:
     dx = jnp.concatenate([obs.q - obs.q_ref, obs.qd - obs.qd_ref])
     return p.u_op - p.K @ dx
-
-
-def _saturate(tau: Array, obs: Observation) -> Array:
-    return jnp.clip(tau, -obs.tau_limit, obs.tau_limit)
-
-
-def _saturate_and_integrate(tau: Array, s: PIDState, obs: Observation) -> tuple[Array, PIDState]:
-    """Clip to the motor limits; integrate the error unless that would wind the integrator further.
-
-    Anti-windup by conditional integration: while a joint's command is beyond its limit and its error has
-    the same sign as the command, its integrator holds.
-    """
-    e = obs.q_ref - obs.q
-    winding = (jnp.abs(tau) > obs.tau_limit) & (e * tau > 0)
-    integral = jnp.where(winding, s.integral, s.integral + e * obs.dt)
-    return _saturate(tau, obs), PIDState(integral)
 
 
 @functools.cache
@@ -153,7 +94,7 @@ def pid() -> Controller[PIDParams, PIDState]:
         return PIDState(jnp.zeros_like(params.ki))
 
     def torque(params: PIDParams, state: PIDState, obs: Observation) -> tuple[Array, PIDState]:
-        return _saturate_and_integrate(_pid_torque(params, state, obs), state, obs)
+        return saturate_and_integrate(_pid_torque(params, state, obs), state, obs)
 
     return Controller(init, torque)
 
@@ -167,7 +108,7 @@ def lqr() -> Controller[LQRParams, tuple[()]]:
         return ()
 
     def torque(params: LQRParams, state: tuple[()], obs: Observation) -> tuple[Array, tuple[()]]:
-        return _saturate(_lqr_torque(params, obs), obs), state
+        return saturate(_lqr_torque(params, obs), obs), state
 
     return Controller(init, torque)
 
@@ -189,24 +130,20 @@ def blend(alpha: Array, lqr_params: LQRParams, pid_params: PIDParams, state: PID
           obs: Observation) -> tuple[Array, PIDState]:
     """The Hybrid law at one sample: alpha tau_LQR + (1 - alpha) tau_PID, saturated, with PID's
     conditional-integration anti-windup. Shared by every Hybrid variant (a scheduled alpha, a time-varying LQR
-    part), so each is bit for bit :func:`hybrid` when its alpha and LQR gains are constant."""
+    part), so each is bit for bit :func:`hybrid` when its alpha and LQR gains are constant.
+
+    Args:
+        alpha: Blend weight in [0, 1] (dimensionless), scalar or per joint (6,).
+        lqr_params: The LQR part's gains at this sample.
+        pid_params: The PID part's gains.
+        state: The PID part's integrator (rad s).
+        obs: The observation at this sample.
+
+    Returns:
+        ``(tau, state)``: the saturated torque, N m, (6,), and the next integrator state.
+    """
     tau = alpha * _lqr_torque(lqr_params, obs) + (1.0 - alpha) * _pid_torque(pid_params, state, obs)
-    return _saturate_and_integrate(tau, state, obs)
-
-
-CONTROLLERS: Mapping[str, Callable[[], Controller[Any, Any]]] = {"PID": pid, "LQR": lqr, "Hybrid": hybrid}
-"""The registry of controller names: name -> factory. Reports and figures list controllers in this order.
-The factories are cached (one instance each), so compiled functions that take a controller as a static
-argument are shared."""
-
-CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
-
-
-def get(name: str) -> Controller[Any, Any]:
-    """The controller registered as ``name`` (``"PID"``, ``"LQR"``, ``"Hybrid"``)."""
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}; controllers are {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name]()
+    return saturate_and_integrate(tau, state, obs)
 
 
 def check_pid(params: PIDParams) -> PIDParams:

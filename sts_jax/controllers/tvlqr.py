@@ -18,7 +18,7 @@ linearises along the whole reference instead:
    saved at the control samples (:func:`riccati_backward`); K(t) = R^-1 B(t)' P(t).
 4. Control law: u_k = u_ff[k] - K[k] (x_k - x_ref,k) at control sample k (:func:`tvlqr`), and its blend with
    PID, tau = alpha tau_TVLQR + (1 - alpha) tau_PID (:func:`tvlqr_hybrid`). Both reuse the saturation and
-   anti-windup of :mod:`sts_jax.controllers.pid_lqr` operation for operation, so with K(t) = K and u_ff(t) = u_op
+   anti-windup of :mod:`sts_jax.controllers.base` operation for operation, so with K(t) = K and u_ff(t) = u_op
    they give bit for bit the torques of :func:`~sts_jax.controllers.pid_lqr.lqr` and
    :func:`~sts_jax.controllers.pid_lqr.hybrid`.
 
@@ -38,7 +38,7 @@ linearisation grid with interpolation would buy nothing worth its error, so ther
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import diffrax
 import jax
@@ -49,11 +49,14 @@ from jax.typing import ArrayLike
 
 from sts_jax.controllers import linearize as L
 from sts_jax.controllers import pid_lqr as C
-from sts_jax.controllers.pid_lqr import Controller, LQRParams, Observation, PIDParams, PIDState
+from sts_jax.controllers.base import Controller, Observation, PIDState
+from sts_jax.controllers.pid_lqr import LQRParams, PIDParams
 from sts_jax.controllers.riccati import solve_continuous_are
 from sts_jax.plant.model import PlantParams
 from sts_jax.plant.simulator import Simulator
-from sts_jax.scenario import Scenario
+
+if TYPE_CHECKING:
+    from sts_jax.loop.rollout import Trajectory
 
 FINAL_COSTS: tuple[str, ...] = ("care",)
 """Terminal conditions P(T) the design knows: ``"care"``, the stabilising CARE solution at the last sample."""
@@ -235,35 +238,57 @@ def design_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike, q22: 
     return TVLQRParams(gains(B, R, P), jnp.asarray(u_ff)), P, steps
 
 
-def design_full(scn: Scenario, q11: ArrayLike, q22: ArrayLike, r: ArrayLike, *, final: str = "care",
+def design_full(sim: Simulator, plant_params: PlantParams, trajectory: Trajectory, qdd: ArrayLike,
+                q11: ArrayLike, q22: ArrayLike, r: ArrayLike, *, physics_substeps: int, final: str = "care",
                 rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = 100_000) -> TVLQRDesign:
-    """The scenario's TVLQR: feed-forward, linearisation and Riccati solve at its control samples.
+    """TVLQR along a trajectory: feed-forward, linearisation and Riccati solve at its control samples.
 
     The plant is linearised at the total inverse-dynamics torque u_ID (what moves the body along the
     reference); the exoskeleton's feed-forward is u_ID minus the wearer's own torque
-    ``scn.trajectory.tau_wearer`` where the wearer helps (the plant receives their sum). Control sample k is
-    physics sample k x physics_substeps, where the loop reads the reference.
+    ``trajectory.tau_wearer`` where the wearer helps (the plant receives their sum). Control sample k is
+    physics sample k x ``physics_substeps``, where the loop reads the reference.
+
+    Args:
+        sim: The simulator (static in the jitted parts).
+        plant_params: Plant parameters of the wearer the design is for.
+        trajectory: The reference at the physics rate (t s, q rad, qd rad/s, each (T, ...); optional
+            ``tau_wearer`` N m, (T, 6)), as the closed loop tracks it.
+        qdd: Reference joint accelerations at the trajectory's physics samples, rad/s^2, (T, 6) or longer
+            (only the first T rows are read; a scenario's ``reference_qdd()``).
+        q11, q22, r: Per-joint weights, each (6,): Q = diag(q11, q22) on angles (1/rad^2) and velocities
+            (s^2/rad^2), R = diag(r) on torques (1/(N m)^2).
+        physics_substeps: Physics steps per control sample (the loop's ``physics_substeps``).
+        final: Terminal condition P(T) (:data:`FINAL_COSTS`).
+        rtol, atol, max_steps: The Riccati solve's tolerances and step cap (:func:`riccati_backward`).
+
+    Returns:
+        The design at the N = ceil(T / physics_substeps) control samples.
     """
-    traj, n_sub = scn.trajectory, scn.loop.physics_substeps
+    traj, n_sub = trajectory, int(physics_substeps)
     n = traj.q.shape[0]
-    if scn.reference.t.size < n or not np.allclose(scn.reference.t[:n], np.asarray(traj.t), rtol=0, atol=1e-9):
-        raise ValueError("the scenario's trajectory is not (a prefix of) its reference at the physics rate; "
-                         "q'' comes from the reference")
+    if n_sub < 1:
+        raise ValueError(f"physics_substeps must be >= 1, got {physics_substeps}")
+    if np.shape(qdd)[0] < n:
+        raise ValueError(f"qdd has {np.shape(qdd)[0]} samples, the trajectory {n}: q'' must be given at every "
+                         "physics sample of the trajectory")
     q, qd = traj.q[::n_sub], traj.qd[::n_sub]
-    qdd = jnp.asarray(scn.reference.qdd[:n])[::n_sub]
-    u_id = feedforward(scn.sim, scn.plant_params, q, qd, qdd)
+    qdd = jnp.asarray(qdd)[:n:n_sub]
+    u_id = feedforward(sim, plant_params, q, qd, qdd)
     u_ff = u_id if traj.tau_wearer is None else u_id - traj.tau_wearer[::n_sub]
-    A, B = linearize_along(scn.sim, scn.plant_params, q, qd, u_id)
+    A, B = linearize_along(sim, plant_params, q, qd, u_id)
     t = traj.t[::n_sub]
     params, P, steps = design_from(t, A, B, u_ff, q11, q22, r, final=final, rtol=rtol, atol=atol,
                                    max_steps=max_steps)
     return TVLQRDesign(t, A, B, P, params, u_id, steps)
 
 
-def design(scn: Scenario, q11: ArrayLike, q22: ArrayLike, r: ArrayLike, **options) -> TVLQRParams:
-    """TVLQR parameters of a scenario for per-joint weights (Q11 on angles, Q22 on velocities, R on torques;
-    each (6,)); ``options`` as :func:`design_full`. ``ValueError`` when the concrete design is not finite."""
-    params = design_full(scn, q11, q22, r, **options).params
+def design(sim: Simulator, plant_params: PlantParams, trajectory: Trajectory, qdd: ArrayLike, q11: ArrayLike,
+           q22: ArrayLike, r: ArrayLike, *, physics_substeps: int, **options) -> TVLQRParams:
+    """TVLQR parameters along a trajectory for per-joint weights (Q11 on angles, Q22 on velocities, R on
+    torques; each (6,)); the arguments and ``options`` (``final``, ``rtol``, ``atol``, ``max_steps``) as
+    :func:`design_full`. ``ValueError`` when the concrete design is not finite."""
+    params = design_full(sim, plant_params, trajectory, qdd, q11, q22, r, physics_substeps=physics_substeps,
+                         **options).params
     if not isinstance(params.K, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(params.K))):
         raise ValueError("TVLQR design failed: K(t) is not finite (the Riccati solve did not converge: raise "
                          "tvlqr.max_steps or check the weights)")

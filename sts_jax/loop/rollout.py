@@ -5,7 +5,7 @@ At control sample k (time t_k = k dt_c)::
     plant state x_k --sensing--> measured (q, q') --controller--> tau_cmd --delay--> --actuation--> tau --physics
 
 * sensing (:mod:`sts_jax.loop.sensing`): what the controller measures (ideal: the true state);
-* controller (:mod:`sts_jax.controllers.pid_lqr`): any :class:`~sts_jax.controllers.pid_lqr.Controller`;
+* controller (:mod:`sts_jax.controllers`): any :class:`~sts_jax.controllers.base.Controller`;
 * delay: the command reaches the motors ``delay_steps`` control samples later (ideal: 0);
 * actuation (:mod:`sts_jax.loop.actuation`): what the motors deliver, once per physics step (ideal: the command);
 * physics (:mod:`sts_jax.plant.simulator`): ``physics_substeps`` steps of the simulator's ``dt`` per control
@@ -43,7 +43,7 @@ from jax import Array
 from jax.typing import ArrayLike
 
 from sts_jax import conventions
-from sts_jax.controllers.pid_lqr import Controller, Observation
+from sts_jax.controllers.base import Controller, Observation
 from sts_jax.loop import actuation as act
 from sts_jax.loop import metrics
 from sts_jax.loop import sensing as sen

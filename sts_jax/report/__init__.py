@@ -5,7 +5,8 @@ from sts_jax._exports import lazy
 
 _EXPORTS = {
     "figures": "", "outputs": "", "posture": "", "tables": "",
-    "DPI": "figures", "CONTROLLER_COLORS": "figures", "REFERENCE_COLORS": "figures", "JOINT_TITLES": "figures",
+    "DPI": "figures", "CONTROLLER_COLORS": "figures", "OTHER_CONTROLLER_COLORS": "figures", "LAW_COLORS": "figures",
+    "REFERENCE_COLORS": "figures", "JOINT_TITLES": "figures",
     "save_figure": "figures", "plot_reference": "figures", "plot_tracking": "figures",
     "plot_metric_bars": "figures", "plot_torques": "figures", "plot_cost_curve": "figures",
     "plot_alpha_vs_weight_ratio": "figures", "plot_alpha_vs_weight_ratios": "figures",

@@ -27,14 +27,19 @@ if TYPE_CHECKING:
     from sts_jax.reference import Reference
 
 DPI = 120
-# keyed by the controller registry's names (sts_jax.controllers.pid_lqr.CONTROLLER_NAMES); others get C3, C4, ...
 CONTROLLER_COLORS = {"PID": "tab:red", "LQR": "tab:blue", "Hybrid": "tab:green"}
+"""Colours of the paper's three laws, keyed by their registry names
+(:data:`sts_jax.controllers.registry.CONTROLLER_NAMES`)."""
+OTHER_CONTROLLER_COLORS = {"TVLQR": "tab:purple", "TVLQR-Hybrid": "tab:orange", "Phase-Hybrid": "tab:brown"}
+"""Colours of the registry's other laws (:func:`sts_jax.controllers.registry.names`)."""
+LAW_COLORS = {**CONTROLLER_COLORS, **OTHER_CONTROLLER_COLORS}
+"""A colour for every registered law; a name the registry does not know gets C3, C4, ... by position."""
 REFERENCE_COLORS = {"hip": "tab:blue", "knee": "tab:orange", "ankle": "tab:green"}
 JOINT_TITLES = {"hip": "Hip flexion", "knee": "Knee flexion", "ankle": "Ankle dorsiflexion"}
 
 
 def _color(name: str, i: int) -> str:
-    return CONTROLLER_COLORS.get(name, f"C{(i + 3) % 10}")
+    return LAW_COLORS.get(name, f"C{(i + 3) % 10}")
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sts_jax.controllers.pid_lqr import CONTROLLER_NAMES
+from sts_jax.controllers.registry import CONTROLLER_NAMES
 from sts_jax.conventions import JOINT_TYPES
 from sts_jax.loop import outcomes
 from sts_jax.report import figures, posture

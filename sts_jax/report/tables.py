@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from sts_jax.controllers.pid_lqr import CONTROLLER_NAMES as CONTROLLERS
+from sts_jax.controllers.registry import CONTROLLER_NAMES as CONTROLLERS
 from sts_jax.conventions import JOINT_TYPES, JOINTS, SIDES
 from sts_jax.fileio import write_bytes, write_text  # noqa: F401  (re-exported)
 from sts_jax.paper import PAPER_RESULTS, PAPER_RMSE_REDUCTION_PCT  # noqa: F401  (re-exported)

@@ -38,6 +38,7 @@ from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.controllers import tvlqr as TV
 from sts_jax.conventions import JOINT_TYPES, joint_index
 from sts_jax.loop.rollout import Rollout
+from sts_jax.report import figures
 from sts_jax.report import tables as report
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_summary as summary
@@ -48,7 +49,7 @@ NAMES = ("LQR", "TVLQR", "Hybrid", "TVLQR-Hybrid")
 ABLATION = "LQR+u_ff"
 """The fixed LQR gain K with TVLQR's feed-forward u_ff(t): separates what the feed-forward buys from what the
 time-varying gain buys."""
-COLORS = {"LQR": "tab:blue", "TVLQR": "tab:purple", "Hybrid": "tab:green", "TVLQR-Hybrid": "tab:orange"}
+COLORS = {n: figures.LAW_COLORS[n] for n in NAMES}
 STYLES = {"LQR": "-", "TVLQR": "-", "Hybrid": "--", "TVLQR-Hybrid": "--"}  # a Hybrid at alpha* = 1 overlays its LQR
 
 
@@ -75,10 +76,15 @@ def timed_design(scn: Scenario, weights, tv) -> tuple[TV.TVLQRDesign, dict[str, 
     then warm (best of 3) the whole design, its linearisation part (feed-forward + jacfwd) and its Riccati part
     (terminal CARE + ODE + gains). Also K's relative deviation from a solve at a hundredth of the tolerances."""
     opts = dict(final=tv.final_cost, rtol=tv.rtol, atol=tv.atol, max_steps=tv.max_steps)
+
+    def design_full(**o: Any) -> TV.TVLQRDesign:
+        return TV.design_full(scn.sim, scn.plant_params, scn.trajectory, scn.reference_qdd(), *weights,
+                              physics_substeps=scn.loop.physics_substeps, **o)
+
     t0 = time.perf_counter()
-    jax.block_until_ready(TV.design_full(scn, *weights, **opts))
+    jax.block_until_ready(design_full(**opts))
     cold = time.perf_counter() - t0
-    d, warm = _best_of(lambda: TV.design_full(scn, *weights, **opts))
+    d, warm = _best_of(lambda: design_full(**opts))
     n_sub = scn.loop.physics_substeps
     q, qd = scn.trajectory.q[::n_sub], scn.trajectory.qd[::n_sub]
     qdd = jnp.asarray(scn.reference.qdd[: scn.trajectory.q.shape[0]])[::n_sub]
@@ -89,7 +95,7 @@ def timed_design(scn: Scenario, weights, tv) -> tuple[TV.TVLQRDesign, dict[str, 
 
     _, lin = _best_of(linearisation)
     _, ric = _best_of(lambda: TV.design_from(d.t, d.A, d.B, d.params.u_ff, *weights, **opts))
-    fine = TV.design_full(scn, *weights, **{**opts, "rtol": tv.rtol / 100, "atol": tv.atol / 100})
+    fine = design_full(**{**opts, "rtol": tv.rtol / 100, "atol": tv.atol / 100})
     K, K_fine = np.asarray(d.params.K), np.asarray(fine.params.K)
     timing = {"samples": int(K.shape[0]), "design_first_call_s": round(cold, 3), "design_warm_s": round(warm, 4),
               "linearisation_warm_s": round(lin, 4), "riccati_warm_s": round(ric, 4),

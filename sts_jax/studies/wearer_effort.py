@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from sts_jax import scenario
 from sts_jax.config.loader import Config
-from sts_jax.controllers.pid_lqr import CONTROLLER_NAMES
+from sts_jax.controllers.registry import CONTROLLER_NAMES
 from sts_jax.paper import PAPER_ALPHA
 from sts_jax.report import tables as report
 from sts_jax.studies import alpha as study

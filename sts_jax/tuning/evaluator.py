@@ -1,7 +1,7 @@
 """Tuning on the composite index J (paper Eq. 5): any controller's parameters, by grid and by gradient.
 
 An :class:`Evaluator` is one compiled, vmapped closed-loop batch function for one scenario and one
-controller (any :class:`~sts_jax.controllers.pid_lqr.Controller`). Batches are padded to a fixed chunk size, so it
+controller (any :class:`~sts_jax.controllers.base.Controller`). Batches are padded to a fixed chunk size, so it
 compiles once whatever the grid sizes. The main job evaluates PID, LQR and Hybrid all through the Hybrid
 law (PID is ``alpha = 0``, LQR ``alpha = 1``, which reproduce :func:`~sts_jax.controllers.pid_lqr.pid` and
 :func:`~sts_jax.controllers.pid_lqr.lqr` bit for bit), so one compile serves every search.
@@ -33,7 +33,8 @@ from jax import Array
 
 from sts_jax.controllers import linearize as L
 from sts_jax.controllers import presets
-from sts_jax.controllers.pid_lqr import Controller, HybridParams, LQRParams, PIDParams
+from sts_jax.controllers.base import Controller
+from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, PIDParams
 from sts_jax.conventions import JOINT_TYPES, SIDES
 from sts_jax.loop import metrics
 from sts_jax.loop.rollout import Rollout, composite_cost, rollout_closed_loop

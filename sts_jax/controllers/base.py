@@ -1,0 +1,88 @@
+"""The controller protocol and what every law shares: the observation, saturation, PID's anti-windup.
+
+A :class:`Controller` is a pair of pure functions in the style of optax's ``GradientTransformation``::
+
+    state = controller.init(params)
+    tau, state = controller.torque(params, state, obs)
+
+``obs`` is an :class:`Observation`: what the controller measures (through the loop's sensing stage), the
+reference, the time and step index of the control sample, and the motor limits. Stateless laws use the empty
+state ``()``. All arrays are in the canonical joint order (:data:`sts_jax.conventions.JOINTS`), SI units
+(rad, rad/s, N m). Every law saturates through :func:`saturate`, and every law with an integrator integrates
+through :func:`saturate_and_integrate` (conditional-integration anti-windup), so two laws that compute the
+same unsaturated torque command the same torque bit for bit.
+
+The laws themselves: :mod:`sts_jax.controllers.pid_lqr` (PID, LQR, Hybrid), :mod:`sts_jax.controllers.tvlqr`,
+:mod:`sts_jax.controllers.phase_hybrid`; their names: :mod:`sts_jax.controllers.registry`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Generic, NamedTuple, TypeVar
+
+import jax.numpy as jnp
+from jax import Array
+
+P = TypeVar("P")
+S = TypeVar("S")
+
+
+class Observation(NamedTuple):
+    """What a controller sees at one control sample.
+
+    Attributes:
+        t: Time of the sample, s (scalar).
+        step: Index k of the control sample, ``t = k dt`` (integer scalar).
+        q: Measured joint angles, rad, shape (6,).
+        qd: Measured (or estimated) joint velocities, rad/s, shape (6,).
+        q_ref: Reference angles at ``t``, rad, shape (6,).
+        qd_ref: Reference velocities at ``t``, rad/s, shape (6,).
+        tau_limit: Motor torque limits, N m, shape (6,); the output is clipped to +-tau_limit.
+        dt: Control period, s.
+    """
+
+    t: Array
+    step: Array
+    q: Array
+    qd: Array
+    q_ref: Array
+    qd_ref: Array
+    tau_limit: Array
+    dt: Array
+
+
+class Controller(NamedTuple, Generic[P, S]):
+    """A controller law: ``init(params) -> state`` and ``torque(params, state, obs) -> (tau, state)``.
+
+    Attributes:
+        init: Initial controller state from its parameters (``()`` for a stateless law).
+        torque: Commanded torque (N m, (6,), already saturated at ``obs.tau_limit``) and the next state.
+    """
+
+    init: Callable[[P], S]
+    torque: Callable[[P, S, Observation], tuple[Array, S]]
+
+
+class PIDState(NamedTuple):
+    """Integrator state: int e dt in rad s, shape (6,)."""
+
+    integral: Array
+
+
+def saturate(tau: Array, obs: Observation) -> Array:
+    """``tau`` (N m, (6,)) clipped to the motor limits +-``obs.tau_limit``."""
+    return jnp.clip(tau, -obs.tau_limit, obs.tau_limit)
+
+
+def saturate_and_integrate(tau: Array, s: PIDState, obs: Observation) -> tuple[Array, PIDState]:
+    """Clip ``tau`` (N m, (6,)) to the motor limits; integrate the error e = q_ref - q (rad) over ``obs.dt``
+    (s) unless that would wind the integrator further.
+
+    Anti-windup by conditional integration: while a joint's command is beyond its limit and its error has
+    the same sign as the command, its integrator holds.
+    """
+    e = obs.q_ref - obs.q
+    winding = (jnp.abs(tau) > obs.tau_limit) & (e * tau > 0)
+    integral = jnp.where(winding, s.integral, s.integral + e * obs.dt)
+    return saturate(tau, obs), PIDState(integral)
