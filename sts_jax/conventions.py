@@ -85,6 +85,19 @@ def phase_times(t_motion_end: float) -> tuple[float, float]:
     return (PHASE_FRACTIONS[0] * t_motion_end, PHASE_FRACTIONS[1] * t_motion_end)
 
 
-EXPERIMENT_KINDS: tuple[str, ...] = ("full_gain", "robust", "tvlqr", "phase_alpha", "wearer_effort")
-"""Research experiments a config can run instead of the alpha study (``[experiment] kind``; modules under
-:mod:`sts_jax.studies`). ``tuning/cmaes.toml`` is a ``full_gain`` experiment with CMA-ES among its methods."""
+STUDIES: dict[str, str] = {
+    "default": "the default job: the paper protocol and the retuned study side by side (no --config)",
+    "alpha": "one alpha study: PID, LQR and the Hybrid tuned on J (a config without [realism] or [experiment])",
+    "realism": "alpha studies ideal and realistic, and alpha* against noise and delay ([realism] studies)",
+    "full_gain": "every Hybrid parameter tuned jointly, by gradient and by CMA-ES",
+    "robust": "tuning over a seeded population of wearers for the mean J or a tail risk",
+    "tvlqr": "time-varying LQR along the reference with inverse-dynamics feed-forward",
+    "phase_alpha": "one alpha per sit-to-stand phase, tuned by gradient",
+    "wearer_effort": "alpha* and the metrics against the wearer's share of the torque",
+}
+"""Every study kind, each one module ``sts_jax.studies.<kind>`` with ``run(...) -> Output``: the one table
+the dispatcher (:mod:`sts_jax.studies`) and the config's choices read."""
+
+EXPERIMENT_KINDS: tuple[str, ...] = tuple(k for k in STUDIES if k not in ("default", "alpha", "realism"))
+"""The research studies a config names in ``[experiment] kind`` (the others are chosen by the config's
+shape). ``tuning/cmaes.toml`` is a ``full_gain`` study with CMA-ES among its methods."""

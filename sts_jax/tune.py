@@ -13,7 +13,9 @@ JAX's persistent compilation cache is on (``~/.cache/sts_jax/jax``; ``STS_JAX_CA
 
 Exit status: 0 done; 1 the run finished but a tuned controller diverged, or an experiment reports a failure
 (results are written and say so);
-2 bad input (one line naming the file, key or line); 130 interrupted (previous results are untouched).
+2 bad input (one line naming the file, key or line), or another run is writing into the same ``--out``;
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM): the previous results are untouched, or, where the signal
+came after the swap, the new ones are complete.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import argparse
 import ctypes.util
 import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -55,17 +58,40 @@ def _list_controllers() -> None:
         print(f"{name:{width}s}  {'paper  ' if e.paper else '       '}{e.description}")
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised like KeyboardInterrupt so the run stops the same way."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     if args.list_controllers:
         _list_controllers()
         return 0
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return _run(args)
-    except KeyboardInterrupt:
-        print("interrupted: previous results are untouched", file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, _Terminated) as e:
+        from sts_jax.report import write
+
+        code = 143 if isinstance(e, _Terminated) else 130
+        what = "terminated" if code == 143 else "interrupted"
+        if _OUT_DIR and write.written_by(Path(_OUT_DIR[0]), os.getpid()):
+            print(f"{what}: after the results were complete; {_OUT_DIR[0]} holds this run", file=sys.stderr)
+        else:
+            print(f"{what}: previous results are untouched", file=sys.stderr)
+        return code
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        _OUT_DIR.clear()
+
+
+_OUT_DIR: list[Path] = []
+"""The output folder of the run in progress (for the interrupt message)."""
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -90,35 +116,35 @@ def _run(args: argparse.Namespace) -> int:
     from sts_jax.controllers.registry import CONTROLLER_NAMES
 
     if cfg is None:
-        out = args.out or Path("results")
+        out_dir = args.out or Path("results")
     else:
-        out = args.out or Path("results") / cfg.scenario.name
+        out_dir = args.out or Path("results") / cfg.scenario.name
+    _OUT_DIR[:] = [out_dir]
     try:
-        plan = job.preflight(cfg, args.config, out, quick=args.quick, seed=args.seed, backend=args.backend)
+        plan = job.preflight(cfg, args.config, out_dir, quick=args.quick, seed=args.seed, backend=args.backend)
     except job.InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 
+    from sts_jax import studies
+    from sts_jax.report.write import OutputBusy
+
     progress = _tqdm_progress()
     t0 = time.perf_counter()
-    if cfg is None:
-        s = job.run_default(out, progress, quick=args.quick, seed=args.seed, plan=plan)
-        studies = s["studies"]
-        for name, st in studies.items():
+    kind = studies.kind_of(cfg)
+    label = None if args.config is None else (_label(args.config) if kind == "alpha" else args.config)
+    try:
+        out = job.run(cfg, label, out_dir, progress, quick=args.quick, plan=plan)
+    except OutputBusy as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    s = out.summary
+    if kind == "default":
+        for name, st in out.parts.items():
             _print_study(name, st, CONTROLLER_NAMES)
-    elif cfg.experiment.kind:
-        s = job.run_experiment(cfg, args.config, out, progress, quick=args.quick)
-        for line in s.get("headline", []):
-            print(f"[{cfg.scenario.name}] {line}")
-        studies = {}
-        for line in s.get("failures", []):
-            print(f"failed: {line}", file=sys.stderr)
-        if s.get("failures"):
-            print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
-            return 1
-    elif cfg.realism.studies:
-        s = job.run_realism(cfg, args.config, out, progress, quick=args.quick, plan=plan)
-        studies = {}
+    elif kind == "alpha":
+        _print_study(s["study"], s, CONTROLLER_NAMES)
+    elif kind == "realism":
         for name, st in s["studies"].items():
             for run in ("ideal", "realistic"):
                 h = st[run]
@@ -126,11 +152,10 @@ def _run(args: argparse.Namespace) -> int:
                       + ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"]) + "   "
                       + "   ".join(f"J {n} = {h['controllers'][n]['J']:.4g}" for n in CONTROLLER_NAMES))
     else:
-        s, _ = job.run_study(cfg, out, progress, config_path=_label(args.config), quick=args.quick)
-        studies = {cfg.scenario.name: s}
-        _print_study(cfg.scenario.name, s, CONTROLLER_NAMES)
-    print(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
-    failed = job.failures(studies)
+        for line in s.get("headline", []):
+            print(f"[{s['study']}] {line}")
+    print(f"wrote {out_dir}/ in {time.perf_counter() - t0:.0f} s")
+    failed = job.failures(out)
     for line in failed:
         print(f"failed: {line}", file=sys.stderr)
     return 1 if failed else 0

@@ -16,7 +16,7 @@ from sts_jax.controllers import linearize as L
 from sts_jax.controllers import presets
 from sts_jax.conventions import JOINTS
 from sts_jax.loop.rollout import Trajectory
-from sts_jax.report import outputs
+from sts_jax.studies import alpha_report as outputs
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -279,8 +279,8 @@ def test_a_run_in_which_the_tuned_controller_diverged_fails(tmp_path, capsys):
                    '[gradient]\nsteps = 1\n[weight_sweep]\npoints = 2\n[run]\nbatch_chunk = 3\n')
     from sts_jax import job
 
-    s, _ = job.run_study(config.load(cfg), tmp_path / "r")
-    fails = job.failures({"weak": s})
+    out = job.run(config.load(cfg), None, tmp_path / "r")
+    s, fails = out.summary, job.failures(out)
     assert s["alpha"]["grid"]["diverged"] == [True, True, True]
     assert fails and "every rollout of the alpha grid diverged" in fails[0]
     assert all(x == float("inf") for x in s["alpha"]["grid"]["J"])

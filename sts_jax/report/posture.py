@@ -160,9 +160,10 @@ def plot_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequenc
     return _finish(fig, path)
 
 
-def render_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequence[str] | None = None,
-                            path=None, width: int = 320, height: int = 480) -> Figure | None:
-    """Posture sequence rendered by MuJoCo (side view), or None on any failure (e.g. no GL backend).
+def render_posture_images(mj_model, joints_qpos_index, q_frames, width: int = 320,
+                          height: int = 480) -> np.ndarray | None:
+    """Postures rendered by MuJoCo (side view) as RGB images ``(frames, height, width, 3)``, or None on any
+    failure (e.g. no GL backend).
 
     Only the given qpos indices move (pass both sides' indices to move both legs). Needs ``MUJOCO_GL``
     (``egl``/``osmesa``) set before ``mujoco`` is first imported (``python -m sts_jax.tune`` does so when
@@ -191,12 +192,24 @@ def render_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Seque
                     mujoco.mj_forward(mj_model, d)
                     renderer.update_scene(d, camera=cam)
                     images.append(renderer.render().copy())
-        labels = list(labels) if labels is not None else [str(i) for i in range(len(images))]
-        fig = Figure(figsize=(2.2 * len(images), 3.8), layout="constrained")
-        for ax, img, label in zip(np.atleast_1d(fig.subplots(1, len(images))), images, labels):
-            ax.imshow(img)
-            ax.set_axis_off()
-            ax.set_title(label)
-        return _finish(fig, path)
+        return np.stack(images)
     except Exception:
         return None
+
+
+def plot_posture_images(images: np.ndarray, labels: Sequence[str] | None = None, path=None) -> Figure:
+    """A row of rendered postures (:func:`render_posture_images`) with their labels."""
+    labels = list(labels) if labels is not None else [str(i) for i in range(len(images))]
+    fig = Figure(figsize=(2.2 * len(images), 3.8), layout="constrained")
+    for ax, img, label in zip(np.atleast_1d(fig.subplots(1, len(images))), images, labels):
+        ax.imshow(img)
+        ax.set_axis_off()
+        ax.set_title(label)
+    return _finish(fig, path)
+
+
+def render_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequence[str] | None = None,
+                            path=None, width: int = 320, height: int = 480) -> Figure | None:
+    """Posture sequence rendered by MuJoCo (side view) as a figure, or None where it cannot be rendered."""
+    images = render_posture_images(mj_model, joints_qpos_index, q_frames, width, height)
+    return None if images is None else plot_posture_images(images, labels, path)

@@ -1,34 +1,54 @@
-"""Research experiments beyond the paper, one module each (``[experiment] kind`` in a config):
+"""Every study, one module each, all under one contract (:mod:`sts_jax.studies.contract`):
+``run(cfg, config_path, progress, quick, plan) -> Output`` computes everything and returns the complete
+summary and the files that render it; :func:`sts_jax.report.write.write_run` writes them in one staged swap.
 
-* ``full_gain`` (:mod:`.full_gain`): every Hybrid parameter tuned jointly, by gradient and by CMA-ES
-  (``tuning/full_gain.toml``, ``tuning/cmaes.toml``);
-* ``robust`` (:mod:`.robust`): tuning over a seeded population of wearers for the mean J or a tail risk;
-* ``tvlqr`` (:mod:`.tvlqr`): time-varying LQR along the reference with inverse-dynamics feed-forward;
-* ``phase_alpha`` (:mod:`.phase_alpha`): one alpha per sit-to-stand phase, tuned by gradient;
-* ``wearer_effort`` (:mod:`.wearer_effort`): alpha* and the metrics against the wearer's share of the torque.
-
-Each module has ``run(cfg, config_path, out_dir, progress, quick) -> summary``: it builds what it needs from
-the config, writes its ``summary.json``, ``tables.md`` and figures into ``out_dir`` through
-:func:`sts_jax.studies.common.write` (staged: a failed run leaves earlier results as they were), and
-returns the summary, whose ``"headline"`` lines the CLI prints.
+The kinds and their modules are one table, :data:`sts_jax.conventions.STUDIES` (the config's
+``experiment.kind`` choices derive from it): ``default`` (the paper and retuned studies side by side),
+``alpha`` (one alpha study), ``realism``, and the research studies ``full_gain``, ``robust``, ``tvlqr``,
+``phase_alpha``, ``wearer_effort``. :func:`kind_of` says which kind a config is; :func:`run` dispatches.
 """
 
 from __future__ import annotations
 
 import importlib
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
-from sts_jax.config.loader import Config
-from sts_jax.conventions import EXPERIMENT_KINDS
-from sts_jax.tuning.evaluator import ProgressFn, no_progress
+from sts_jax.conventions import STUDIES
+
+if TYPE_CHECKING:
+    from sts_jax.config.loader import Config
+    from sts_jax.studies.contract import Output
+    from sts_jax.tuning.evaluator import ProgressFn
+
+__all__ = ["STUDIES", "get", "kind_of", "run"]
 
 
-def run(cfg: Config, config_path: Path, out_dir: Path, progress: ProgressFn = no_progress,
-        quick: bool = False) -> dict[str, Any]:
-    """Run the experiment ``cfg.experiment.kind`` (see the module docstring); returns its summary."""
-    kind = cfg.experiment.kind
-    if kind not in EXPERIMENT_KINDS:
-        raise ValueError(f"unknown experiment {kind!r}; experiments are {', '.join(EXPERIMENT_KINDS)}")
-    module = importlib.import_module(f"sts_jax.studies.{kind}")
-    return module.run(cfg, Path(config_path), Path(out_dir), progress, quick)
+def get(kind: str) -> ModuleType:
+    """The module of study ``kind`` (:data:`STUDIES`); ``ValueError`` naming the kinds for any other."""
+    if kind not in STUDIES:
+        raise ValueError(f"unknown study {kind!r}; studies are {', '.join(STUDIES)}")
+    return importlib.import_module(f"{__name__}.{kind}")
+
+
+def kind_of(cfg: Config | None) -> str:
+    """The study a config runs: ``default`` without one, ``realism`` with ``[realism] studies``, the
+    ``[experiment] kind`` if set, else ``alpha``."""
+    if cfg is None:
+        return "default"
+    if cfg.realism.studies:
+        return "realism"
+    return cfg.experiment.kind or "alpha"
+
+
+def run(cfg: Config | None, config_path: str | Path | None = None, progress: ProgressFn | None = None,
+        quick: bool = False, plan: Any = None) -> Output:
+    """Run the study of ``cfg`` (:func:`kind_of`); returns its :class:`~sts_jax.studies.contract.Output`.
+
+    ``plan``: the configs the preflight checked (:func:`sts_jax.job.preflight`), used by the default and
+    realism studies (several configs); the others run ``cfg``.
+    """
+    from sts_jax.tuning.evaluator import no_progress
+
+    return get(kind_of(cfg)).run(cfg, config_path, progress or no_progress, quick, plan)

@@ -1,10 +1,10 @@
 """The main job as a library: tune PID, LQR and the Hybrid blend on one scenario and evaluate them.
 
-:func:`run` takes a built :class:`~sts_jax.scenario.Scenario` and returns a :class:`StudyResult` with every
+:func:`compute` takes a built :class:`~sts_jax.scenario.Scenario` and returns a :class:`StudyResult` with every
 number the reports need (rollouts as numpy arrays, the searches, alpha* by grid and by gradient descent,
-the paper's presets); :mod:`sts_jax.studies.alpha_summary` turns it into ``summary.json``
-and :mod:`sts_jax.report.outputs` writes
-``results/``. Steps (the tuning config's sections):
+the paper's presets); :func:`run` is the study contract (:mod:`sts_jax.studies.contract`): a config in, the
+complete summary (:mod:`sts_jax.studies.alpha_summary`) and its files (:mod:`sts_jax.studies.alpha_report`)
+out. Steps (the tuning config's sections):
 
 1. ``[pid_tuning]``: PID gains on J (coordinate-wise grid of multipliers of the paper's gains);
 2. ``[lqr]``: Q, R by a stated rule at the scenario's operating pose, then a common Q scale on J;
@@ -21,17 +21,22 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from pathlib import Path
 from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
 
+from sts_jax import scenario
+from sts_jax.config.loader import Config
 from sts_jax.controllers import linearize as L
 from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, hybrid
 from sts_jax.conventions import JOINT_TYPES
 from sts_jax.loop.rollout import Rollout
 from sts_jax.scenario import Scenario
+from sts_jax.studies import alpha_report, alpha_summary
+from sts_jax.studies.contract import Clock, Output
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -125,8 +130,8 @@ def paper_presets(scn: Scenario, ev: tuning.Evaluator | None = None) -> PresetRe
     return PresetResult(scn, evaluate(ev, ctrls), diag)
 
 
-def run(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> StudyResult:
-    """Run the whole study on a scenario (see the module docstring)."""
+def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> StudyResult:
+    """Run the whole study on a built scenario (see the module docstring); computes, writes nothing."""
     cfg = scn.config
     w1, w2 = scn.weights
     timings: dict[str, float] = {}
@@ -198,3 +203,15 @@ def run(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> Stud
     return StudyResult(scn, lin, pid_search, lqr_w, q_scale, lqr_gains, lqr_J, pid_part, alphas, grid,
                        alpha_grid, paths, ratios, alpha_vs_ratio, tuned, rollouts, preset_results, timings,
                        stability)
+
+
+def run(cfg: Config, config_path: str | Path | None = None, progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False, plan: Any = None) -> Output:
+    """The alpha study of one config: compute, summarise (wall times included), and list its files."""
+    clock = Clock()
+    res = compute(scenario.build(cfg), progress)
+    images = alpha_report.posture_images(res)
+    s = alpha_summary.build(res, config_path=None if config_path is None else str(config_path), quick=quick,
+                            posture_rendered=images is not None)
+    s["wall_time_s"]["total_s"] = clock.total()
+    return Output(s, alpha_report.files(s, res, images))

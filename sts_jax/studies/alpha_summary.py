@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import platform
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
@@ -19,8 +19,11 @@ from sts_jax.config import loader as config_mod
 from sts_jax.conventions import JOINT_TYPES, JOINTS
 from sts_jax.loop import metrics, outcomes
 from sts_jax.loop.rollout import Rollout, composite_cost
-from sts_jax.studies.alpha import StudyResult
+from sts_jax.report import tables as report
 from sts_jax.tuning import evaluator as tuning
+
+if TYPE_CHECKING:  # alpha.py builds its summary here: no import at run time
+    from sts_jax.studies.alpha import StudyResult
 
 # Compiled once: op-by-op evaluation of the metrics is slower than the rollouts they describe.
 _tracking_metrics = jax.jit(metrics.tracking_metrics, static_argnums=4)
@@ -71,8 +74,12 @@ def machine() -> dict[str, Any]:
             "mujoco": mujoco.__version__}
 
 
-def build(res: StudyResult, config_path: str | None = None, quick: bool = False) -> dict[str, Any]:
-    """The summary dict of a study (what ``summary.json`` holds, less the output-stage fields)."""
+def build(res: StudyResult, config_path: str | None = None, quick: bool = False,
+          posture_rendered: bool = False) -> dict[str, Any]:
+    """The complete summary of an alpha study (what ``summary.json`` holds; the caller adds ``total_s``).
+
+    ``posture_rendered``: whether MuJoCo rendered the posture sequence (``posture_render.png`` is written).
+    """
     scn, cfg = res.scenario, res.scenario.config
     w1, w2 = scn.weights
     t_end = scn.t_motion_end
@@ -84,6 +91,7 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False)
     n = scn.plant.joints.n
     q11, q22, r = res.lqr_weights
     J_grid = res.J_grid
+    ctrl = controller_summaries(res.rollouts, t_end, w1, w2)
     presets = {
         name: {"controllers": controller_summaries(p.rollouts, p.scenario.t_motion_end, w1, w2),
                "K_position_diag_Nm_per_rad": _per_type(p.K_position_diag)}
@@ -138,7 +146,7 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False)
             "weight_sweep": {"w2_over_w1": res.ratios.tolist(), "alpha_star": res.alpha_vs_ratio.tolist(),
                              **tuning.alpha_band(res.ratios, res.alpha_vs_ratio)},
         },
-        "controllers": controller_summaries(res.rollouts, t_end, w1, w2),
+        "controllers": ctrl,
         "outcomes": {n: outcomes.from_rollout(scn.plant, scn.plant_params, r, t_end) for n, r in res.rollouts.items()},
         "sampled_pd_stability": {
             "note": "per joint type: a = Kp dt^2 / I, b = Kd dt / I at the operating pose; stable iff 0 < b < 2 "
@@ -147,4 +155,7 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False)
                for n, st in res.pd_stability.items()}},
         "paper_presets": presets,
         "wall_time_s": dict(res.timings),
+        "rmse_reduction_pct": {b: report.rmse_reduction(ctrl, b) for b in ("PID", "LQR")},
+        "paper_rmse_reduction_pct": dict(report.PAPER_RMSE_REDUCTION_PCT),
+        "posture_render": posture_rendered,
     }

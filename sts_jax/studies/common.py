@@ -1,19 +1,13 @@
-"""What every experiment shares: the realistic loop preset, the summary header and staged writing."""
+"""What every research study shares: the realistic loop preset and the summary header."""
 
 from __future__ import annotations
 
 import dataclasses
-import time
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from matplotlib.figure import Figure
-
 from sts_jax.config import loader as config_mod
 from sts_jax.config.loader import Config
-from sts_jax.report import figures, outputs
-from sts_jax.report import tables as report
 from sts_jax.studies import alpha_summary as summary
 
 
@@ -39,34 +33,3 @@ def header(cfg: Config, config_path: Path | str, quick: bool) -> dict[str, Any]:
                          "wearer_effort_fraction": cfg.wearer.effort_fraction,
                          "weights": {"w1_per_rad": cfg.weights.w1_per_rad,
                                      "w2_per_N2m2s": cfg.weights.w2_per_N2m2s}}}
-
-
-class Clock:
-    """Wall-time marks of an experiment's stages (s), for its summary."""
-
-    def __init__(self) -> None:
-        self.t0 = self.last = time.perf_counter()
-        self.marks: dict[str, float] = {}
-
-    def mark(self, name: str) -> float:
-        """Record the time since the previous mark under ``name``; return it."""
-        now = time.perf_counter()
-        self.marks[name] = round(now - self.last, 3)
-        self.last = now
-        return self.marks[name]
-
-    def total(self) -> float:
-        return round(time.perf_counter() - self.t0, 3)
-
-
-def write(out_dir: Path, summary_: dict[str, Any], tables_md: str, figs: Mapping[str, Figure],
-          csvs: Mapping[str, list[dict]] | None = None) -> None:
-    """Write ``summary.json``, ``tables.md``, the figures (``name.png``) and CSV tables into ``out_dir``,
-    staged (all or nothing)."""
-    with outputs.staged(out_dir) as stage:
-        for name, rows in (csvs or {}).items():
-            report.write_csv(stage / name, rows)
-        for name, fig in figs.items():
-            figures.save_figure(fig, stage / name)
-        report.write_text(stage / "tables.md", tables_md)
-        report.write_json(stage / "summary.json", summary_)

@@ -30,6 +30,7 @@ from sts_jax.conventions import JOINT_TYPES, JOINTS
 from sts_jax.report import tables as report
 from sts_jax.scenario import Scenario
 from sts_jax.studies import common
+from sts_jax.studies.contract import Clock, Output, output
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning import gain_space
 from sts_jax.tuning import search as fg
@@ -180,10 +181,11 @@ BOUNDS_NOTE = (
 )
 
 
-def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False) -> dict[str, Any]:
-    """Run the experiment (see the module docstring); returns its summary."""
-    clock = common.Clock()
+def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
+        plan: Any = None) -> Output:
+    """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
+    config)."""
+    clock = Clock()
     fc = cfg.full_gain
     loops = {"ideal": _tune_loop(cfg, "ideal", fc.budget_rollouts, progress)}
     clock.mark("ideal_s")
@@ -232,6 +234,5 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
               "kp N m/rad, ki N m/(rad s), kd N m s/rad; q11, q22, r the LQR weights.\n\n"
               + report.markdown_table(gains, float_fmt=".4g"))
     summary["wall_time_s"] = {**clock.marks, "total_s": clock.total()}
-    common.write(out_dir, summary, tables, {"convergence.png": plot_convergence(loops)},
+    return output(summary, tables, {"convergence.png": plot_convergence(loops)},
                  {"full_gain.csv": rows, "gains.csv": gains})
-    return summary

@@ -26,6 +26,7 @@ from sts_jax.loop.rollout import Rollout, composite_cost
 from sts_jax.report import tables as report
 from sts_jax.studies import alpha as study
 from sts_jax.studies import common
+from sts_jax.studies.contract import Clock, Output, output
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -57,13 +58,14 @@ def plot(t: np.ndarray, schedules: dict[str, np.ndarray], errors: dict[str, np.n
     return fig
 
 
-def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False) -> dict[str, Any]:
-    """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
-    clock = common.Clock()
+def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
+        plan: Any = None) -> Output:
+    """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
+    config)."""
+    clock = Clock()
     scn = scenario.build(cfg)
     w1, w2 = scn.weights
-    single = study.run(scn, progress)
+    single = study.compute(scn, progress)
     clock.mark("single_alpha_study_s")
     base = single.controllers["Hybrid"]
     t1, t2 = (float(x) for x in scn.reference.phase_times)
@@ -133,7 +135,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
             "alphas": np.asarray(phased.alphas).tolist(), "chosen_by": how,
         },
         "controllers": rows, "outcomes": outc, "J_reduction_pct": improvement,
-        "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()},
+        "wall_time_s": {**clock.marks, "total_s": clock.total()},
     })
     a = np.asarray(phased.alphas)
     summary["headline"] = [
@@ -147,8 +149,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
         report.markdown_table(rows, float_fmt=".4g"), "",
         "## Sit-to-stand outcomes", "", report.markdown_table(outcomes.table_rows(outc), float_fmt=".3g"), "",
     ]) + "\n"
-    common.write(out_dir, summary, md, {"phase_alpha.png": fig}, {"controllers.csv": rows})
-    return summary
+    return output(summary, md, {"phase_alpha.png": fig}, {"controllers.csv": rows})
 
 
 def outputs_line(summary: dict[str, Any]) -> str:

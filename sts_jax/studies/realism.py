@@ -28,6 +28,8 @@ from sts_jax.config.loader import Config
 from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.loop.rollout import LoopParams
 from sts_jax.studies import alpha as study
+from sts_jax.studies import alpha_report, alpha_summary
+from sts_jax.studies.contract import Clock, Output
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -118,16 +120,46 @@ def study_configs(realism: Config, realism_path: str | Path) -> list[tuple[Path,
     return [(folder / name, config_mod.load(folder / name)) for name in realism.realism.studies]
 
 
-def run(realism: Config, bases: list[Config], progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False) -> dict[str, RealismStudy]:
-    """Run the realism study over the base study configs (see the module docstring)."""
+def compute(realism: Config, bases: list[Config], progress: tuning.ProgressFn = tuning.no_progress,
+            quick: bool = False) -> dict[str, RealismStudy]:
+    """Run the realism study over the base study configs (see the module docstring); writes nothing."""
     out = {}
     for base in bases:
         base = config_mod.apply_quick(base) if quick else base
         name = base.scenario.name
-        ideal = study.run(scenario.build(base), progress)
-        realistic = study.run(scenario.build(with_loop(base, realism)), progress)
+        ideal = study.compute(scenario.build(base), progress)
+        realistic = study.compute(scenario.build(with_loop(base, realism)), progress)
         gains = ideal.controllers["Hybrid"]
         out[name] = RealismStudy(name, ideal, realistic, noise_sweep(base, realism, gains, progress),
                                  delay_sweep(base, realism, gains, progress))
     return out
+
+
+def loop_description(cfg: Config) -> str:
+    """One line naming the realistic loop's rates, delay, sensing and actuation."""
+    loop, se, ac = cfg.loop, cfg.sensing, cfg.actuation
+    velocity = f"estimated, {se.velocity_cutoff_hz:g} Hz low-pass" if se.estimate_velocity else "true"
+    return (f"control {loop.control_hz:g} Hz, physics x{loop.physics_substeps}, delay {loop.delay_samples} "
+            f"samples; sensing {se.model} ({se.counts_per_rev:g} counts/rev, noise {se.noise_std_deg:g} deg, "
+            f"velocity {velocity}); "
+            f"actuation {ac.model} (lag {ac.time_constant_s:g} s, rate limit {ac.rate_limit_Nm_per_s:g} N m/s, "
+            f"gear {ac.gear_ratio:g}, rotor {ac.rotor_inertia_kgm2:g} kg m^2)")
+
+
+def run(cfg: Config, config_path: str | Path | None = None, progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False, plan: list[tuple[Path, Config]] | None = None) -> Output:
+    """The realism study of a config with ``[realism] studies`` (``plan``: its base configs, as the
+    preflight returned them; loaded from ``config_path`` when None)."""
+    clock = Clock()
+    bases = [base for _, base in (plan or study_configs(cfg, config_path or "."))]
+    res = compute(cfg, bases, progress, quick)
+    s: dict[str, Any] = {
+        "study": cfg.scenario.name, "quick": quick, "config": config_mod.to_dict(cfg),
+        "config_file": str(config_path), "realistic_loop": loop_description(cfg), "machine": alpha_summary.machine(),
+        "studies": {name: {"ideal": alpha_report.headline(alpha_summary.build(st.ideal, quick=quick)),
+                           "realistic": alpha_report.headline(alpha_summary.build(st.realistic, quick=quick)),
+                           "noise": alpha_report.sweep_dict(st.noise), "delay": alpha_report.sweep_dict(st.delay)}
+                    for name, st in res.items()},
+    }
+    s["wall_time_s"] = {"total_s": clock.total()}
+    return Output(s, alpha_report.realism_files(s, res))

@@ -32,6 +32,7 @@ from sts_jax.config.loader import Config
 from sts_jax.controllers.pid_lqr import HybridParams, hybrid
 from sts_jax.report import tables as report
 from sts_jax.studies import common
+from sts_jax.studies.contract import Clock, Output, output
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning import gain_space, population, risk
 from sts_jax.tuning import robust_descent as robust_tuning
@@ -204,10 +205,11 @@ def _population_summary(pop: population.Population, seed: int) -> dict[str, Any]
             "asymmetry": stats(pop.asymmetry), "effort_fraction": stats(pop.effort_fraction)}
 
 
-def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False) -> dict[str, Any]:
-    """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
-    clock = common.Clock()
+def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
+        plan: Any = None) -> Output:
+    """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
+    config)."""
+    clock = Clock()
     rb, seed = cfg.robust, cfg.run.seed
     scn = scenario.build(cfg)
     w1, w2 = scn.weights
@@ -285,7 +287,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
                   "quantiles are members' own values (inverted CDF); rmse_deg_* over members who stood",
                   "J_penalized_*: the tuner's objective terms, J_i + fall_penalty for a fall (finite RMSE and "
                   "effort of the rollout frozen at the fall)"],
-        "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()},
+        "wall_time_s": {**clock.marks, "total_s": clock.total()},
     })
     fmt = ", ".join
     out["headline"] = [
@@ -306,8 +308,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
     figs = {"robust_J_cdf.png": plot_distributions(shown, w1, w2, level),
             "robust_vs_mass.png": plot_vs_mass(test, alpha_star, alpha_hold, test_costs, fits)}
     csv = _member_rows(test, alpha_star, alpha_hold, shown, w1, w2)
-    common.write(out_dir, out, tables(out, level), figs, {"test_members.csv": csv})
-    return out
+    return output(out, tables(out, level), figs, {"test_members.csv": csv})
 
 
 def _tuner_summary(pt: robust_tuning.RobustPath, objective: str, on: str, base: gain_space.GainBase) -> dict:

@@ -43,6 +43,7 @@ from sts_jax.report import tables as report
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_summary as summary
 from sts_jax.studies import common
+from sts_jax.studies.contract import Clock, Output, output
 from sts_jax.tuning import evaluator as tuning
 
 NAMES = ("LQR", "TVLQR", "Hybrid", "TVLQR-Hybrid")
@@ -256,10 +257,11 @@ def ablation_row(label: str, nominal: dict[str, Any]) -> dict[str, Any]:
                               for k in ("RMSE_total (deg)", "falls")}}
 
 
-def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False) -> dict[str, Any]:
-    """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
-    clock = common.Clock()
+def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
+        plan: Any = None) -> Output:
+    """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
+    config)."""
+    clock = Clock()
     scn = scenario.build(cfg)
     chunk = cfg.run.batch_chunk
     evs = {"Hybrid": tuning.Evaluator(scn, controllers.hybrid(), chunk=chunk),
@@ -373,5 +375,4 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
                report.markdown_table(rows_r, float_fmt=".4g"), ""]
     csvs = {"controllers.csv": [{"loop": "ideal", **r} for r in rows] + [{"loop": "realistic", **r} for r in rows_r],
             "model_mismatch.csv": mism}
-    common.write(out_dir, out, "\n".join(md) + "\n", figs, csvs)
-    return out
+    return output(out, "\n".join(md) + "\n", figs, csvs)

@@ -25,6 +25,7 @@ from sts_jax.report import tables as report
 from sts_jax.studies import alpha as study
 from sts_jax.studies import alpha_summary as summary
 from sts_jax.studies import common
+from sts_jax.studies.contract import Clock, Output, output
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -58,15 +59,16 @@ def _nearest(values: list[float], target: float) -> float:
     return min(finite, key=lambda v: abs(v - target)) if finite else float("nan")
 
 
-def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False) -> dict[str, Any]:
-    """Run the experiment (see the module docstring); writes ``out_dir`` and returns the summary."""
-    clock = common.Clock()
+def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
+        plan: Any = None) -> Output:
+    """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
+    config)."""
+    clock = Clock()
     fractions = np.asarray(cfg.wearer_effort.fractions, float)
     rows, levels = [], []
     for f in fractions:
         c = dataclasses.replace(cfg, wearer=dataclasses.replace(cfg.wearer, effort_fraction=float(f)))
-        res = study.run(scenario.build(c), progress)
+        res = study.compute(scenario.build(c), progress)
         s = summary.build(res, quick=quick)
         clock.mark(f"f_{f:g}_s")
         hyb = s["controllers"]["Hybrid"]
@@ -98,7 +100,7 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
                {n: col("rmse_total_deg", n) for n in CONTROLLER_NAMES},
                {n: col("diverged", n).astype(bool) for n in CONTROLLER_NAMES})
     out_summary = common.header(cfg, config_path, quick)
-    out_summary.update({"levels": levels, "wall_time_s": {**clock.marks, "total_before_outputs_s": clock.total()}})
+    out_summary.update({"levels": levels, "wall_time_s": {**clock.marks, "total_s": clock.total()}})
     a = col("alpha_star_grid")
     out_summary["headline"] = [
         "alpha* (grid) vs wearer fraction: " + ", ".join(f"f={f:g}: {x:.2f}" for f, x in zip(fractions, a)),
@@ -115,5 +117,4 @@ def run(cfg: Config, config_path: Path, out_dir: Path, progress: tuning.Progress
         f"config's protocol; weights w1 = {sc['weights']['w1_per_rad']:g}, w2 = {sc['weights']['w2_per_N2m2s']:g}).",
         "", report.markdown_table(rows, float_fmt=".4g"), "",
     ]) + "\n"
-    common.write(out_dir, out_summary, md, {"wearer_effort.png": fig}, {"levels.csv": rows})
-    return out_summary
+    return output(out_summary, md, {"wearer_effort.png": fig}, {"levels.csv": rows})

@@ -1,17 +1,14 @@
-"""Write the main job's ``results/``: summary.json, CSV and Markdown tables, and the figures.
+"""The files of an alpha study, the default job's side-by-side files and the realism study's files.
 
-Everything is first written into a staging folder beside ``results/`` and then moved in file by file
-(each move an atomic rename), so a run interrupted before the end leaves the previous results intact.
+Each function returns ``{relative path: renderer}`` (:mod:`sts_jax.studies.contract`) from a complete summary
+and the study's result; :func:`sts_jax.report.write.write_run` renders them into one staging folder and
+swaps them in. Nothing here changes a summary.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-from collections.abc import Iterator, Mapping
-from pathlib import Path
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,7 +17,10 @@ from sts_jax.conventions import JOINT_TYPES
 from sts_jax.loop import outcomes
 from sts_jax.report import figures, posture
 from sts_jax.report import tables as report
-from sts_jax.studies.alpha import StudyResult
+from sts_jax.report.write import Renderer
+
+if TYPE_CHECKING:  # the studies import this module: no import back at run time
+    from sts_jax.studies.alpha import StudyResult
 
 FILES = {
     "summary.json": "every number of the tables, the config, versions, machine, wall times",
@@ -106,103 +106,56 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _figures(stage: Path, summary: dict[str, Any], res: StudyResult) -> None:
+def _posture_frames(res: StudyResult) -> tuple[Any, np.ndarray, list[str]]:
+    ref, plant = res.scenario.reference, res.scenario.plant
+    n_motion = int(np.sum(ref.motion))
+    idx = [int(round(f * (n_motion - 1))) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
+    return plant.joints.qpos, np.asarray(ref.q)[idx] * plant.joints.sign, ["0 %", "25 %", "50 %", "75 %", "100 %"]
+
+
+def posture_images(res: StudyResult) -> np.ndarray | None:
+    """The reference postures at 0, 25, 50, 75, 100 % rendered by MuJoCo, or None where no GL backend is."""
+    qpos_index, frames, _ = _posture_frames(res)
+    return posture.render_posture_images(res.scenario.plant.mj_model, qpos_index, frames)
+
+
+def files(summary: Mapping[str, Any], res: StudyResult, images: np.ndarray | None) -> dict[str, Renderer]:
+    """Every file of one alpha study but ``summary.json`` (see :data:`FILES`)."""
     rollouts, scn = res.rollouts, res.scenario
     ref = scn.reference
     names = list(rollouts)
     t = np.asarray(rollouts[names[0]].t)
     q_ref = _deg(rollouts[names[0]].q_ref)
     phase, t_end = tuple(ref.phase_times), float(ref.t_motion_end)
-    figures.plot_reference(ref, path=stage / "fig3_reference.png")
-    figures.plot_tracking(t, q_ref, {n: _deg(r.q) for n, r in rollouts.items()}, phase, t_end,
-                          path=stage / "fig4_tracking.png")
     limits = np.asarray(scn.plant_params.torque_limit)  # the run's limits, not the MJCF's
-    figures.plot_torques(t, {n: np.asarray(r.tau) for n, r in rollouts.items()}, path=stage / "fig5_torques.png",
-                         torque_limits=limits, t_motion_end=t_end, phase_times=phase)
     ctrl = summary["controllers"]
-    figures.plot_metric_bars(ctrl, ["rmse_deg", "mae_deg"], path=stage / "fig6_rmse_mae.png", paper=True)
-    figures.plot_metric_bars(ctrl, ["overshoot_pct", "rise_time_s", "settling_time_s"],
-                             path=stage / "fig7_transient.png", paper=True)
-    n_motion = int(np.sum(ref.motion))
-    idx = [int(round(f * (n_motion - 1))) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
-    plant = scn.plant
-    frames = np.asarray(ref.q)[idx] * plant.joints.sign
-    qpos_index = plant.joints.qpos
-    labels = ["0 %", "25 %", "50 %", "75 %", "100 %"]
-    posture.plot_posture_sequence(plant.mj_model, qpos_index, frames, labels, path=stage / "posture_sequence.png")
-    rendered = posture.render_posture_sequence(plant.mj_model, qpos_index, frames, labels,
-                                               path=stage / "posture_render.png")
-    summary["posture_render"] = rendered is not None
-    figures.plot_cost_curve(res.alphas, res.J_grid, res.alpha_grid, [(p.alpha, p.J) for p in res.gd_paths],
-                            path=stage / "cost_curve.png")
-    figures.plot_alpha_vs_weight_ratio(res.ratios, res.alpha_vs_ratio, path=stage / "alpha_vs_weight_ratio.png")
-    figures.plot_com_paths(summary["outcomes"], path=stage / "com_path.png")
-
-
-def clean_stale_staging(out_dir: Path) -> list[Path]:
-    """Remove staging folders of ``out_dir`` left by runs that were killed (their process is gone)."""
-    removed = []
-    for stage in Path(out_dir).parent.glob(f".{Path(out_dir).name}.staging-*"):
-        try:
-            pid = int(stage.name.rsplit("-", 1)[1])
-        except ValueError:
-            continue
-        if pid != os.getpid() and not _alive(pid):
-            shutil.rmtree(stage, ignore_errors=True)
-            removed.append(stage)
-    return removed
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-@contextlib.contextmanager
-def staged(out_dir: Path) -> Iterator[Path]:
-    """Write into a staging folder beside ``out_dir``; on success move every file in (one atomic rename each).
-
-    An exception (or a kill) before the move leaves ``out_dir`` as it was.
-    """
-    out_dir = Path(out_dir)
-    clean_stale_staging(out_dir)
-    stage = out_dir.parent / f".{out_dir.name}.staging-{os.getpid()}"
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True)
-    try:
-        yield stage
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for f in sorted(stage.iterdir()):
-            os.replace(f, out_dir / f.name)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-
-
-def write_all(out_dir: Path, summary: dict[str, Any], res: StudyResult) -> None:
-    """Write every result file of a study into ``out_dir`` (staged; see the module docstring).
-
-    ``summary`` (from :func:`sts_jax.studies.alpha_summary.build`) gains the output-stage fields (RMSE reductions,
-    whether the posture was rendered) and is written as ``summary.json``.
-    """
-    with staged(out_dir) as stage:
-        ctrl = summary["controllers"]
-        report.write_csv(stage / "metrics.csv", report.metrics_table(ctrl))
-        report.write_csv(stage / "controllers.csv", report.summary_table(ctrl))
-        report.write_csv(stage / "paper_comparison.csv", report.paper_comparison(ctrl))
-        report.write_csv(stage / "paper_presets.csv", _preset_rows(summary["paper_presets"]))
-        report.write_text(stage / "tables.md", tables_markdown(summary))
-        summary["rmse_reduction_pct"] = {b: report.rmse_reduction(ctrl, b) for b in ("PID", "LQR")}
-        summary["paper_rmse_reduction_pct"] = dict(report.PAPER_RMSE_REDUCTION_PCT)
-        _figures(stage, summary, res)
-        report.write_json(stage / "summary.json", summary)
-    if not summary["posture_render"]:
-        (Path(out_dir) / "posture_render.png").unlink(missing_ok=True)  # never leave a stale render behind
+    qpos_index, frames, labels = _posture_frames(res)
+    out: dict[str, Renderer] = {
+        "metrics.csv": lambda p: report.write_csv(p, report.metrics_table(ctrl)),
+        "controllers.csv": lambda p: report.write_csv(p, report.summary_table(ctrl)),
+        "paper_comparison.csv": lambda p: report.write_csv(p, report.paper_comparison(ctrl)),
+        "paper_presets.csv": lambda p: report.write_csv(p, _preset_rows(summary["paper_presets"])),
+        "tables.md": lambda p: report.write_text(p, tables_markdown(summary)),
+        "fig3_reference.png": lambda p: figures.plot_reference(ref, path=p),
+        "fig4_tracking.png": lambda p: figures.plot_tracking(t, q_ref, {n: _deg(r.q) for n, r in rollouts.items()},
+                                                             phase, t_end, path=p),
+        "fig5_torques.png": lambda p: figures.plot_torques(t, {n: np.asarray(r.tau) for n, r in rollouts.items()},
+                                                           path=p, torque_limits=limits, t_motion_end=t_end,
+                                                           phase_times=phase),
+        "fig6_rmse_mae.png": lambda p: figures.plot_metric_bars(ctrl, ["rmse_deg", "mae_deg"], path=p, paper=True),
+        "fig7_transient.png": lambda p: figures.plot_metric_bars(
+            ctrl, ["overshoot_pct", "rise_time_s", "settling_time_s"], path=p, paper=True),
+        "posture_sequence.png": lambda p: posture.plot_posture_sequence(scn.plant.mj_model, qpos_index, frames,
+                                                                        labels, path=p),
+        "cost_curve.png": lambda p: figures.plot_cost_curve(res.alphas, res.J_grid, res.alpha_grid,
+                                                            [(g.alpha, g.J) for g in res.gd_paths], path=p),
+        "alpha_vs_weight_ratio.png": lambda p: figures.plot_alpha_vs_weight_ratio(res.ratios, res.alpha_vs_ratio,
+                                                                                  path=p),
+        "com_path.png": lambda p: figures.plot_com_paths(summary["outcomes"], path=p),
+    }
+    if images is not None:
+        out["posture_render.png"] = lambda p: posture.plot_posture_images(images, labels, path=p)
+    return out
 
 
 COMBINED_FILES = {
@@ -258,23 +211,16 @@ def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_combined(out_dir: Path, summaries: Mapping[str, dict[str, Any]], results: Mapping[str, StudyResult],
-                   extra: Mapping[str, Any]) -> None:
-    """The default job's top level: each study's headline, the side-by-side table and the joint figures."""
-    with staged(out_dir) as stage:
-        combined = {"studies": {n: headline(s) for n, s in summaries.items()}, **extra}
-        report.write_text(stage / "tables.md", combined_markdown(summaries))
-        figures.plot_cost_curves({n: (r.alphas, r.J_grid, r.alpha_grid, r.alpha_gd) for n, r in results.items()},
-                                 path=stage / "cost_curve.png")
-        figures.plot_alpha_vs_weight_ratios({n: (r.ratios, r.alpha_vs_ratio) for n, r in results.items()},
-                                            path=stage / "alpha_vs_weight_ratio.png")
-        report.write_json(stage / "summary.json", combined)
-
-
-def write_summary(out_dir: Path, summary: Mapping[str, Any]) -> None:
-    """Rewrite ``summary.json`` alone (atomically), e.g. to add the final wall time."""
-    report.write_json(Path(out_dir) / "summary.json", summary)
-
+def combined_files(summaries: Mapping[str, Mapping[str, Any]],
+                   results: Mapping[str, StudyResult]) -> dict[str, Renderer]:
+    """The default job's top-level files (see :data:`COMBINED_FILES`) but ``summary.json``."""
+    return {
+        "tables.md": lambda p: report.write_text(p, combined_markdown(summaries)),
+        "cost_curve.png": lambda p: figures.plot_cost_curves(
+            {n: (r.alphas, r.J_grid, r.alpha_grid, r.alpha_gd) for n, r in results.items()}, path=p),
+        "alpha_vs_weight_ratio.png": lambda p: figures.plot_alpha_vs_weight_ratios(
+            {n: (r.ratios, r.alpha_vs_ratio) for n, r in results.items()}, path=p),
+    }
 
 
 REALISM_FILES = {
@@ -283,12 +229,6 @@ REALISM_FILES = {
     "alpha_vs_noise.png": "alpha* against the angle-noise level, per base study",
     "alpha_vs_delay.png": "alpha* against the command delay, per base study",
 }
-
-
-def _sweep_dict(sw: Any) -> dict[str, Any]:
-    return {"parameter": sw.parameter, "levels": sw.levels.tolist(), "alpha_star": sw.alpha_star.tolist(),
-            "J_star": sw.J_star.tolist(), "J_alpha0": sw.J_pid.tolist(), "J_alpha1": sw.J_lqr.tolist(),
-            "alpha_step": float(sw.alphas[1] - sw.alphas[0])}
 
 
 def realism_markdown(summary: Mapping[str, Any]) -> str:
@@ -319,16 +259,21 @@ def realism_markdown(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_realism(out_dir: Path, summary: dict[str, Any], studies: Mapping[str, Any]) -> None:
-    """Write the realism study (``summary`` gains the sweeps) into ``out_dir``, staged."""
-    for name, st in studies.items():
-        summary["studies"][name]["noise"] = _sweep_dict(st.noise)
-        summary["studies"][name]["delay"] = _sweep_dict(st.delay)
-    with staged(out_dir) as stage:
-        report.write_text(stage / "tables.md", realism_markdown(summary))
-        figures.plot_alpha_vs_level({n: (st.noise.levels, st.noise.alpha_star) for n, st in studies.items()},
-                                    "angle noise (deg rms), velocity from the measured angle",
-                                    path=stage / "alpha_vs_noise.png")
-        figures.plot_alpha_vs_level({n: (st.delay.levels, st.delay.alpha_star) for n, st in studies.items()},
-                                    "command delay (control samples of 1 ms)", path=stage / "alpha_vs_delay.png")
-        report.write_json(stage / "summary.json", summary)
+def sweep_dict(sw: Any) -> dict[str, Any]:
+    """A realism sweep (:class:`sts_jax.studies.realism.Sweep`) as summary data."""
+    return {"parameter": sw.parameter, "levels": sw.levels.tolist(), "alpha_star": sw.alpha_star.tolist(),
+            "J_star": sw.J_star.tolist(), "J_alpha0": sw.J_pid.tolist(), "J_alpha1": sw.J_lqr.tolist(),
+            "alpha_step": float(sw.alphas[1] - sw.alphas[0])}
+
+
+def realism_files(summary: Mapping[str, Any], studies: Mapping[str, Any]) -> dict[str, Renderer]:
+    """The realism study's files (see :data:`REALISM_FILES`) but ``summary.json``."""
+    return {
+        "tables.md": lambda p: report.write_text(p, realism_markdown(summary)),
+        "alpha_vs_noise.png": lambda p: figures.plot_alpha_vs_level(
+            {n: (st.noise.levels, st.noise.alpha_star) for n, st in studies.items()},
+            "angle noise (deg rms), velocity from the measured angle", path=p),
+        "alpha_vs_delay.png": lambda p: figures.plot_alpha_vs_level(
+            {n: (st.delay.levels, st.delay.alpha_star) for n, st in studies.items()},
+            "command delay (control samples of 1 ms)", path=p),
+    }

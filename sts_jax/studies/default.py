@@ -1,0 +1,56 @@
+"""The default job (``python -m sts_jax.tune`` with no ``--config``): the paper protocol and the retuned study
+side by side.
+
+Each alpha study (:mod:`sts_jax.studies.alpha`) keeps its own sub-folder (``paper/``, ``retuned/``) with all
+its files; the top level holds their headlines (``summary.json``), one side-by-side table and the joint
+J(alpha) and alpha*(w2/w1) figures. The whole tree is one :class:`~sts_jax.studies.contract.Output`, so it is
+written in one staged swap: an interrupt never leaves one study new and the other old.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from sts_jax import scenario
+from sts_jax.config.loader import Config
+from sts_jax.report.tables import write_json
+from sts_jax.report.write import Renderer
+from sts_jax.studies import alpha, alpha_report, alpha_summary
+from sts_jax.studies.contract import Clock, Output
+from sts_jax.tuning import evaluator as tuning
+
+STUDY_CONFIGS: tuple[str, ...] = ("paper.toml", "retuned.toml")
+"""The default job's studies (files in :func:`sts_jax.job.config_dir`), in report order."""
+
+
+def run(cfg: Config | None, config_path: str | Path | None = None, progress: tuning.ProgressFn = tuning.no_progress,
+        quick: bool = False, plan: list[tuple[Path, Config]] | None = None) -> Output:
+    """Run the default job over ``plan`` (the default configs as the preflight returned them; ``cfg`` and
+    ``config_path`` are unused: the job has no config of its own)."""
+    if not plan:
+        raise ValueError("the default job needs its plan: the study configs (sts_jax.job.default_configs)")
+    clock = Clock()
+    summaries: dict[str, dict[str, Any]] = {}
+    results = {}
+    files: dict[str, Renderer] = {}
+    for path, study_cfg in plan:
+        study_clock = Clock()
+        name = study_cfg.scenario.name
+        res = results[name] = alpha.compute(scenario.build(study_cfg), progress)
+        images = alpha_report.posture_images(res)
+        s = alpha_summary.build(res, config_path=f"tuning/{Path(path).name}", quick=quick,
+                                posture_rendered=images is not None)
+        s["wall_time_s"]["total_s"] = study_clock.total()
+        summaries[name] = s
+        files.update({f"{name}/{rel}": r for rel, r in alpha_report.files(s, res, images).items()})
+        files[f"{name}/summary.json"] = _json_file(s)
+    files.update(alpha_report.combined_files(summaries, results))
+    top = {"studies": {n: alpha_report.headline(s) for n, s in summaries.items()}, "quick": quick,
+           "machine": alpha_summary.machine(),
+           "wall_time_s": {"total_s": clock.total(), **{n: s["wall_time_s"]["total_s"] for n, s in summaries.items()}}}
+    return Output(top, files, summaries)
+
+
+def _json_file(data: dict[str, Any]) -> Renderer:
+    return lambda path: write_json(path, data)
