@@ -8,7 +8,7 @@ or pieces of it; nothing downstream reads the configuration's scenario keys agai
 
 Example:
     >>> from sts_jax import scenario
-    >>> scn = scenario.build()                 # tuning/default.toml's defaults: human_exo, 75 kg, 1.75 m
+    >>> scn = scenario.build()                 # Config()'s defaults: human_exo, 75 kg, 1.75 m
     >>> scn.trajectory.q.shape, float(scn.trajectory.t_motion_end)
     ((4000, 6), 3.0)
 """
@@ -212,7 +212,9 @@ def _check_precision(cfg: Config) -> None:
 
 
 def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
-    """Build the scenario of a configuration (default: ``Config()``, the values of tuning/default.toml).
+    """Build the scenario of a configuration (default: ``Config()``, the defaults of the dataclasses in
+    :mod:`sts_jax.config.loader`; the shipped files ``tuning/paper.toml``, ``tuning/retuned.toml``, ... change
+    some of them).
 
     Args:
         cfg: A validated :class:`~sts_jax.config.loader.Config`.

@@ -545,8 +545,8 @@ def test_opensim_model_signs_and_masses():
     import opensim as osim
 
     from sts_jax.plant.anthropometry import lumped_chain
-    from sts_jax.reference.generate import MocoSettings
     from sts_jax.reference.moco_model import build_model, static_torques
+    from sts_jax.reference.settings import MocoSettings
 
     settings = MocoSettings()
     model = build_model(settings)

@@ -1,11 +1,12 @@
 """The plant: anthropometry and the MJCF writer, model loading (joint map, traced ``PlantParams``), and the
-simulator interface with its backends (``mjx``: MuJoCo MJX, the reference; ``planar``: closed form).
+simulator interface with its backends (``mjx``: MuJoCo MJX, the reference; ``planar``: closed form; ``backend``:
+their common base).
 """
 
 from sts_jax._exports import lazy
 
 _EXPORTS = {
-    "anthropometry": "", "mjcf_build": "", "mjx": "", "model": "", "planar": "", "simulator": "",
+    "anthropometry": "", "backend": "", "mjcf_build": "", "mjx": "", "model": "", "planar": "", "simulator": "",
     "RHO_ALUMINIUM_6061": "anthropometry", "G": "anthropometry", "TORQUE_LIMITS_NM": "anthropometry",
     "JOINT_RANGES_DEG": "anthropometry", "ExoLink": "anthropometry", "CAD_FRAME": "anthropometry",
     "EXO_LINKS": "anthropometry", "EXO_TOTAL_MASS": "anthropometry", "EXO_LINK_SEGMENT": "anthropometry",
@@ -19,6 +20,7 @@ _EXPORTS = {
     "MJCF_DIR": "mjcf_build", "LATERAL_SIGN": "mjcf_build", "EXO_HIP_HALF_WIDTH": "mjcf_build",
     "HUMAN_HIP_HALF_WIDTH": "mjcf_build", "CAD_QUAT": "mjcf_build", "IDENTITY": "mjcf_build",
     "exo_xml": "mjcf_build", "human_exo_xml": "mjcf_build", "MODELS": "mjcf_build",
+    "PlantBackend": "backend",
     "apply_params": "mjx", "MjxSimulator": "mjx",
     "SEGMENTS": "model", "mjcf_path": "model", "JointMap": "model", "joint_map": "model", "PlantParams": "model",
     "RigidParts": "model", "Plant": "model", "load": "model", "PARAM_RULES": "model", "params_valid": "model",

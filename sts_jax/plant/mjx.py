@@ -12,7 +12,6 @@ import dataclasses
 import io
 
 import jax.numpy as jnp
-import numpy as np
 from jax import Array
 
 with contextlib.redirect_stdout(io.StringIO()):
@@ -20,7 +19,8 @@ with contextlib.redirect_stdout(io.StringIO()):
     # to show (the MJX backend used here does not need it).
     from mujoco import mjx
 
-from sts_jax.plant.model import JointMap, Plant, PlantParams, body_properties
+from sts_jax.plant.backend import PlantBackend
+from sts_jax.plant.model import Plant, PlantParams, body_properties
 
 
 def apply_params(plant: Plant, params: PlantParams, nominal: mjx.Model | None = None) -> mjx.Model:
@@ -51,18 +51,23 @@ def apply_params(plant: Plant, params: PlantParams, nominal: mjx.Model | None = 
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class MjxSimulator:
+class MjxSimulator(PlantBackend):
     """MJX simulator of one plant (a static argument of jitted functions; hashed by identity).
 
     Attributes:
         plant: The plant.
         nominal: ``mjx.Model`` of the plant's fused model with the MJCF's parameters (and time step, unless
             replaced).
+        timestep: Physics time step, s: ``nominal``'s (set from it, not an argument).
     """
 
     plant: Plant
     nominal: mjx.Model
     name: str = "mjx"
+    timestep: float = dataclasses.field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "timestep", float(self.nominal.opt.timestep))
 
     @classmethod
     def from_plant(cls, plant: Plant, timestep: float | None = None) -> MjxSimulator:
@@ -71,18 +76,6 @@ class MjxSimulator:
         if timestep is not None and timestep != plant.dt:
             mx = mx.replace(opt=mx.opt.replace(timestep=jnp.asarray(timestep, dtype=mx.opt.timestep.dtype)))
         return cls(plant, mx)
-
-    @property
-    def dt(self) -> float:
-        return float(self.nominal.opt.timestep)
-
-    @property
-    def joints(self) -> JointMap:
-        return self.plant.joints
-
-    @property
-    def joint_range(self) -> np.ndarray:
-        return self.plant.joint_range
 
     def prepare(self, params: PlantParams) -> mjx.Model:
         return apply_params(self.plant, params, self.nominal)

@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 from jax import Array
 
+from sts_jax.plant.backend import PlantBackend
 from sts_jax.plant.model import JointMap, Plant, PlantParams, body_properties
 
 _DSBL = mujoco.mjtDisableBit
@@ -382,7 +383,7 @@ class _Kinematics(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class PlanarSimulator:
+class PlanarSimulator(PlantBackend):
     """Closed-form planar simulator of one plant (a static argument of jitted functions; hashed by identity).
 
     Attributes:
@@ -409,18 +410,6 @@ class PlanarSimulator:
         u = np.einsum("bji,j->bi", frames, tree.axis)
         dt = tree.timestep if timestep is None else float(timestep)
         return cls(plant, tree, dt, u**2)
-
-    @property
-    def dt(self) -> float:
-        return self.timestep
-
-    @property
-    def joints(self) -> JointMap:
-        return self.plant.joints
-
-    @property
-    def joint_range(self) -> np.ndarray:
-        return self.plant.joint_range
 
     def prepare(self, params: PlantParams) -> PlanarModel:
         m, t, parts = self.plant.sim_model, self.tree, self.plant.parts

@@ -7,7 +7,8 @@ backend's own traced model (an ``mjx.Model`` for MJX); every other call takes th
 over wearers or ``jax.grad`` with respect to a body mass passes straight through.
 
 Backends: ``"mjx"`` (:mod:`sts_jax.plant.mjx`, the reference and the default). A second backend sits beside it
-by implementing this protocol; controllers, metrics and tuning never see which one runs.
+by implementing this protocol; controllers, metrics and tuning never see which one runs. Both shipped backends
+take ``dt``, ``joints`` and ``joint_range`` from :class:`~sts_jax.plant.backend.PlantBackend`.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ first-order lag of the control, both in [-1, 1]) whose optimal force is twice th
 feasible for the exoskeleton by construction. Coordinates (``hip_flexion``, ``knee_angle``, ``ankle_angle``)
 are flexion / dorsiflexion positive, the project's convention; no sign mapping is needed anywhere downstream.
 
-Problem (the choices the paper leaves open; all in ``MocoSettings``):
+Problem (the choices the paper leaves open; all in :class:`~sts_jax.reference.settings.MocoSettings`):
 
 * Goal: minimise the integral of the summed squared controls (``MocoControlGoal``), i.e. effort relative to
   each actuator's capacity.
@@ -52,8 +52,8 @@ import math
 import os
 import sys
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -65,62 +65,15 @@ from . import processing
 from .io import write_reference
 from .loader import DATA_DIR
 from .moco_model import build_model, coordinate_path, inverse_dynamics, require_opensim, static_torques
+from .settings import COARSE_MESH_INTERVALS, FULL_MESH_INTERVALS, MocoSettings
 
 log = logging.getLogger(__name__)
-
-COARSE_MESH_INTERVALS = 25
-FULL_MESH_INTERVALS = 100
 
 DEFAULT_OUT = DATA_DIR / "default.csv"
 
 _POSE_KEYS = ("final_pose_deg", "static_torque_nm_start", "static_torque_nm_end")
 _PROBLEM_KEYS = ("solve_duration_s", "initial_deg", "final_range_deg", "path_bounds_deg", "speed_bound",
                  "activation_time_constant_s")
-
-
-@dataclass(frozen=True)
-class MocoSettings:
-    """Everything that defines the Moco problem and its solver (angles in degrees, SI otherwise).
-
-    Attributes:
-        body_mass: Subject mass, kg.
-        height: Subject stature, m.
-        sides: Chains lumped into the planar model (2: both legs, the whole upper body).
-        solve_duration_s: Fixed duration of the optimal-control problem, s (stretched to 3.0 s later).
-        initial_deg: Seated pose at t = 0 (velocities 0).
-        final_range_deg: Range of final flexion of every joint; with a torque lag the standing pose is the
-            pose of least static effort in it, without one the final pose is free in it.
-        path_bounds_deg: Joint-angle bounds over the whole motion.
-        speed_bound: |q'| bound, rad/s (loose; only helps the solver's scaling).
-        torque_limits_nm: Actuator limits of the two-sided chain (controls in [-1, 1] times these).
-        activation_time_constant_s: First-order lag from control to torque, s (in the solved horizon);
-            ``None`` for torque = control x limit with no lag.
-        mesh_intervals: Collocation mesh intervals.
-        transcription: Moco transcription scheme.
-        tolerance: IPOPT convergence and constraint tolerance.
-        max_iterations: IPOPT iteration cap.
-    """
-
-    body_mass: float = anth.SUBJECT_MASS
-    height: float = anth.SUBJECT_HEIGHT
-    sides: int = 2
-    solve_duration_s: float = 1.3
-    initial_deg: Mapping[str, float] = field(
-        default_factory=lambda: {"hip": 88.0, "knee": 98.0, "ankle": 15.0}
-    )
-    final_range_deg: tuple[float, float] = (1.0, 5.0)
-    path_bounds_deg: Mapping[str, tuple[float, float]] = field(
-        default_factory=lambda: {"hip": (0.0, 130.0), "knee": (0.0, 130.0), "ankle": (-15.0, 25.0)}
-    )
-    speed_bound: float = 20.0
-    torque_limits_nm: Mapping[str, float] = field(
-        default_factory=lambda: {j: 2.0 * v for j, v in anth.TORQUE_LIMITS_NM.items()}
-    )
-    activation_time_constant_s: float | None = 0.05
-    mesh_intervals: int = FULL_MESH_INTERVALS
-    transcription: str = "hermite-simpson"
-    tolerance: float = 1e-6
-    max_iterations: int = 1000
 
 
 @contextlib.contextmanager

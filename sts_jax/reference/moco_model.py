@@ -14,22 +14,19 @@ sign mapping is needed anywhere downstream.
 
 Units: SI (kg, m, rad, rad/s, rad/s^2, N m); three-column arrays are hip / knee / ankle
 (:data:`sts_jax.conventions.JOINT_TYPES`). The subject and actuator parameters come from a
-:class:`sts_jax.reference.generate.MocoSettings`; the problem and its solution are in
+:class:`sts_jax.reference.settings.MocoSettings`; the problem and its solution are in
 :mod:`sts_jax.reference.generate`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sts_jax.conventions import JOINT_TYPES
 from sts_jax.plant import anthropometry as anth
-
-if TYPE_CHECKING:
-    from .generate import MocoSettings
+from sts_jax.reference.settings import MocoSettings
 
 COORDS = {"hip": "hip_flexion", "knee": "knee_angle", "ankle": "ankle_angle"}
 """OpenSim coordinate per joint (all flexion / dorsiflexion positive in this model)."""

@@ -49,7 +49,9 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> None:
     write_bytes(path, buf.getvalue())
 
 
-def _finish(fig: Figure, path) -> Figure:
+def finish_figure(fig: Figure, path: str | os.PathLike | None) -> Figure:
+    """``fig``, written as PNG to ``path`` first (:func:`save_figure`) unless ``path`` is ``None``: the end of
+    every plotting function here and in :mod:`sts_jax.report.posture`."""
     if path is not None:
         save_figure(fig, path)
     return fig
@@ -108,7 +110,7 @@ def plot_reference(ref: Reference, path: str | os.PathLike | None = None, ax: Ax
     ax.set_ylabel("Joint angle (deg, flexion +)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", frameon=False, fontsize=9)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def plot_tracking(t, q_ref, q: Mapping[str, np.ndarray], phase_times=(0.99, 1.98), t_motion_end=3.0,
@@ -153,7 +155,7 @@ def plot_tracking(t, q_ref, q: Mapping[str, np.ndarray], phase_times=(0.99, 1.98
     axes[1, 0].set_ylabel("error q_ref - q (deg)")
     axes[0, 0].legend(fontsize=8, loc="upper right")
     axes[1, 0].legend(fontsize=7, loc="lower right")
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def plot_metric_bars(controllers: Mapping[str, Mapping], metrics: Sequence[str], path=None,
@@ -197,7 +199,7 @@ def plot_metric_bars(controllers: Mapping[str, Mapping], metrics: Sequence[str],
         ax.margins(y=0.15)
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def plot_torques(t, tau: Mapping[str, np.ndarray], path=None, torque_limits=None, side: str = "r",
@@ -238,7 +240,7 @@ def plot_torques(t, tau: Mapping[str, np.ndarray], path=None, torque_limits=None
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("torque (N m)")
     axes[0].legend(fontsize=8)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 # --------------------------------------------------------------------------------------------- tuning
@@ -288,7 +290,7 @@ def plot_cost_curve(alphas, J, alpha_grid_opt: float, gd_paths=(), path=None,
     ax.set_title(r"Composite index vs $\alpha$")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def plot_alpha_vs_weight_ratio(ratios, alpha_star, path=None, paper_alpha: float = PAPER_ALPHA,
@@ -341,7 +343,7 @@ def plot_alpha_vs_weight_ratios(curves: Mapping[str, tuple], path=None, paper_al
     ax.set_title(r"$\alpha^*$ vs weight ratio")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def plot_cost_curves(curves: Mapping[str, tuple], path=None, paper_alpha: float = PAPER_ALPHA) -> Figure:
@@ -366,7 +368,7 @@ def plot_cost_curves(curves: Mapping[str, tuple], path=None, paper_alpha: float 
     ax.set_title(r"Composite index vs $\alpha$ (star: grid optimum, dots: gradient descent)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def plot_alpha_vs_level(curves: Mapping[str, tuple], xlabel: str, path=None, paper_alpha: float = PAPER_ALPHA,
@@ -383,7 +385,7 @@ def plot_alpha_vs_level(curves: Mapping[str, tuple], xlabel: str, path=None, pap
     ax.set_title(title or r"$\alpha^*$ vs " + xlabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def plot_com_paths(by_controller: Mapping[str, Mapping], path=None) -> Figure:
@@ -404,4 +406,4 @@ def plot_com_paths(by_controller: Mapping[str, Mapping], path=None) -> Figure:
     ax.set_ylabel("CoM height z (m)")
     ax.set_title("Centre-of-mass path (dot: seated start)")
     ax.legend(fontsize=8)
-    return _finish(fig, path)
+    return finish_figure(fig, path)

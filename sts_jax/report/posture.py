@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
 from sts_jax.conventions import JOINT_TYPES
-from sts_jax.report.figures import _finish
+from sts_jax.report.figures import finish_figure
 
 
 def _qpos_indices(joints_qpos_index) -> list[int]:
@@ -157,7 +157,7 @@ def plot_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequenc
     ax.set_xlabel(f"x (m; frames offset by {spacing:.2f} m)")
     ax.set_ylabel("z (m)")
     ax.set_title(f"Posture sequence, {'right' if side == 'r' else 'left'} side (sagittal plane)")
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def render_posture_images(mj_model, joints_qpos_index, q_frames, width: int = 320,
@@ -205,7 +205,7 @@ def plot_posture_images(images: np.ndarray, labels: Sequence[str] | None = None,
         ax.imshow(img)
         ax.set_axis_off()
         ax.set_title(label)
-    return _finish(fig, path)
+    return finish_figure(fig, path)
 
 
 def render_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequence[str] | None = None,

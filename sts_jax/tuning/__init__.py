@@ -7,7 +7,8 @@ from sts_jax._exports import lazy
 _EXPORTS = {
     "evaluator": "", "gain_space": "", "population": "", "risk": "", "robust_descent": "", "search": "",
     "ProgressFn": "evaluator", "no_progress": "evaluator", "Costs": "evaluator", "batch_sharding": "evaluator",
-    "Case": "evaluator", "rollout_case": "evaluator", "Evaluator": "evaluator", "stack": "evaluator",
+    "Static": "evaluator", "Case": "evaluator", "rollout_case": "evaluator", "Evaluator": "evaluator",
+    "stack": "evaluator",
     "as_hybrid": "evaluator", "broadcast": "evaluator", "grid_search": "evaluator", "PIDSearch": "evaluator",
     "tune_pid": "evaluator", "hybrid_pid_part": "evaluator", "lqr_weights_by_rule": "evaluator",
     "tune_lqr_scale": "evaluator", "alpha_grid_search": "evaluator", "GDPath": "evaluator",

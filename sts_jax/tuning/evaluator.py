@@ -79,7 +79,7 @@ def batch_sharding() -> jax.sharding.NamedSharding:
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
-class _Static(NamedTuple):
+class Static(NamedTuple):
     """The static part of a batch evaluation: compiled functions are shared by every evaluator with equal
     statics (simulators and controllers are cached, so two studies of one plant share their compiles)."""
 
@@ -109,13 +109,13 @@ class Case(NamedTuple):
     tau_wearer: Any = None
 
 
-def _rollout(static: _Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any,
+def _rollout(static: Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any,
              key: Any) -> Rollout:
     return rollout_closed_loop(static.sim, static.controller, ctrl_params, plant_params, trajectory,
                                loop=static.loop, loop_params=loop_params, key=key, checkpoint=static.checkpoint)
 
 
-def rollout_case(static: _Static, case: Case, loop_params: Any, plant_params: Any, trajectory: Any,
+def rollout_case(static: Static, case: Case, loop_params: Any, plant_params: Any, trajectory: Any,
                  key: Any) -> Rollout:
     """One rollout of a :class:`Case`, the scenario's values where the case leaves a field ``None``."""
     lp = loop_params if case.loop is None else case.loop
@@ -126,7 +126,7 @@ def rollout_case(static: _Static, case: Case, loop_params: Any, plant_params: An
 
 @functools.partial(jax.jit, static_argnames=("static", "vary_loop"))
 def _batch_rollouts(batch: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any, *,
-                    static: _Static, vary_loop: bool) -> Rollout:
+                    static: Static, vary_loop: bool) -> Rollout:
     def one(element):
         if isinstance(element, Case):
             return rollout_case(static, element, loop_params, plant_params, trajectory, key)
@@ -164,9 +164,9 @@ class Evaluator:
         return _rollout(self.static, ctrl_params, lp, sc.plant_params, sc.trajectory, sc.key)
 
     @property
-    def static(self) -> _Static:
+    def static(self) -> Static:
         """What the compiled functions specialise on (hashable)."""
-        return _Static(self.scenario.sim, self.controller, self.scenario.loop, self.checkpoint)
+        return Static(self.scenario.sim, self.controller, self.scenario.loop, self.checkpoint)
 
     def _batch(self, batch: Any) -> Rollout:
         sc = self.scenario
@@ -398,7 +398,8 @@ def gradient_mode(theta_example: Any, mode: str = "auto") -> str:
     return "forward" if n <= FORWARD_MODE_MAX_PARAMS else "reverse"
 
 
-def value_and_grad_fn(f: Callable[[Any], Array], theta_example: Any, mode: str = "auto") -> Callable:
+def value_and_grad_fn(f: Callable[[Any], Any], theta_example: Any, mode: str = "auto",
+                      has_aux: bool = False) -> Callable[[Any], tuple[Any, Any]]:
     """``theta -> (f(theta), df/dtheta)`` for a scalar ``f`` of a parameter pytree, by the cheaper mode.
 
     * ``"forward"``: one ``jax.jvp`` per scalar parameter (``jax.jacfwd``), carried along the rollout with no
@@ -411,21 +412,24 @@ def value_and_grad_fn(f: Callable[[Any], Array], theta_example: Any, mode: str =
       ``theta_example`` without its leading batch axis), else reverse.
 
     All three give the same gradient (a test checks it).
+
+    With ``has_aux``, ``f`` returns ``(scalar, aux)`` and the function returns ``((f, aux), df/dtheta)``, as
+    ``jax.value_and_grad(f, has_aux=True)`` does; ``aux`` is not differentiated.
     """
     mode = gradient_mode(theta_example, mode)
     if mode == "reverse":
-        return jax.value_and_grad(f)
+        return jax.value_and_grad(f, has_aux=has_aux)
     if mode != "forward":
         raise ValueError(f"unknown gradient mode {mode!r}; use 'auto', 'forward' or 'reverse'")
 
     def f_with_value(theta):
-        v = f(theta)
-        return v, v
+        out = f(theta)
+        return (out[0] if has_aux else out), out
 
     def fwd(theta):
-        # The value rides along as jacfwd's auxiliary output: no separate forward rollout.
-        grad, value = jax.jacfwd(f_with_value, has_aux=True)(theta)
-        return value, grad
+        # The value (and aux) ride along as jacfwd's auxiliary output: no separate forward rollout.
+        grad, out = jax.jacfwd(f_with_value, has_aux=True)(theta)
+        return out, grad
 
     return fwd
 
@@ -483,7 +487,7 @@ def _where_lanes(mask: np.ndarray, a: Any, b: Any) -> Any:
 
 @functools.partial(jax.jit, static_argnames=("static", "to_params", "mode"))
 def _batch_value_and_grad(theta: Any, extra: Any, w1: Any, w2: Any, loop_params: Any, plant_params: Any,
-                          trajectory: Any, key: Any, *, static: _Static, to_params: Callable[..., Any],
+                          trajectory: Any, key: Any, *, static: Static, to_params: Callable[..., Any],
                           mode: str) -> tuple[Array, Any]:
     def J_of_theta(th):
         params = to_params(th) if extra is None else to_params(th, extra)

@@ -15,7 +15,8 @@ against the J of a standing one). Reports give the fall rate separately and J = 
 (:class:`PopulationCosts`).
 
 The gradient is exact through every rollout, forward or reverse mode by the parameter count
-(:func:`sts_jax.tuning.evaluator.gradient_mode`): one compile per (population size, risk, level, parameter keys).
+(:func:`sts_jax.tuning.evaluator.value_and_grad_fn` with ``has_aux``): one compile per (population size, risk,
+level, parameter keys).
 """
 
 from __future__ import annotations
@@ -84,29 +85,13 @@ class Objective(NamedTuple):
     penalty: float = 1.0
 
 
-def _value_and_grad_with_aux(f: Callable[[Any], tuple[Array, Any]], mode: str) -> Callable:
-    """``theta -> ((f, aux), df/dtheta)`` for ``f`` returning ``(scalar, aux)``, by forward or reverse mode."""
-    if mode == "reverse":
-        return jax.value_and_grad(f, has_aux=True)
-    if mode != "forward":
-        raise ValueError(f"unknown gradient mode {mode!r}; use 'forward' or 'reverse'")
-
-    def with_value(theta):
-        v, aux = f(theta)
-        return v, (v, aux)
-
-    def fwd(theta):
-        # The value and aux ride along as jacfwd's auxiliary output: one primal rollout per member.
-        grad, out = jax.jacfwd(with_value, has_aux=True)(theta)
-        return out, grad
-
-    return fwd
-
-
 @functools.partial(jax.jit, static_argnames=("static", "to_params", "mode"))
 def _risk_value_and_grad(theta: Any, extra: Any, members: Members, w1: Any, w2: Any, risk_weights: Any,
                          level: Any, penalty: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any,
-                         *, static: tuning._Static, to_params: Callable[..., Any], mode: str):
+                         *, static: tuning.Static, to_params: Callable[..., Any],
+                         mode: str) -> tuple[tuple[Array, tuple[Array, Array, Array]], Any]:
+    """``((risk, (rmse, effort, fell)), d risk / d theta)`` of one parameter point over the members: the
+    risk of the penalised J (units of J), each member's RMSE (rad), effort (N^2 m^2 s) and fall flag, (N,)."""
     def value(th):
         ctrl = to_params(th, extra)
 
@@ -119,7 +104,7 @@ def _risk_value_and_grad(theta: Any, extra: Any, members: Members, w1: Any, w2: 
         J = metrics.composite_index(rmse, effort, w1, w2) + penalty * fell
         return risk.mixture(J, risk_weights, level), (rmse, effort, fell)
 
-    return _value_and_grad_with_aux(value, mode)(theta)
+    return tuning.value_and_grad_fn(value, theta, mode, has_aux=True)(theta)
 
 
 class RobustPath(NamedTuple):

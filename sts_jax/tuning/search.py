@@ -170,6 +170,35 @@ def start_points(theta0: Theta, starts: int, sigma: float, seed: int) -> Theta:
     return out
 
 
+def _timed_descent(method: str, stage: str, descend: Callable[[int, tuning.ProgressFn], list[tuning.GDPath]],
+                   steps: int, as_theta: Callable[[Any], Theta], progress: tuning.ProgressFn) -> Search:
+    """The timed skeleton of a gradient search: compile, then run and trace it.
+
+    ``descend(steps, progress)`` runs the descent from every start (one vmapped batch) and returns one
+    :class:`~sts_jax.tuning.evaluator.GDPath` per start; ``descend(0, ...)`` (one evaluation at the starts)
+    compiles it before the clock starts (``compile_s``). Then ``steps + 1`` evaluations per start, one rollout
+    counted per start each, with the wall time after each. The answer is the lowest-J iterate of any start,
+    ``as_theta(path.theta)`` (a pytree of iterates) indexed at it. ``progress`` gets ``stage``, done and
+    total counted from 1.
+    """
+    t0 = time.perf_counter()
+    descend(0, tuning.no_progress)
+    compile_s = time.perf_counter() - t0
+    marks: list[float] = []
+
+    def record(_: str, done: int, total: int) -> None:
+        marks.append(time.perf_counter() - t0)
+        progress(stage, done + 1, total + 1)
+
+    t0 = time.perf_counter()
+    paths = descend(steps, record)
+    J = np.stack([p.J for p in paths])                     # (starts, steps + 1)
+    s, k = np.unravel_index(int(np.argmin(J)), J.shape)
+    theta = _point(as_theta(paths[s].theta), k)
+    return Search(method, theta, float(J[s, k]), len(paths) * np.arange(1, steps + 2), np.asarray(marks),
+                  np.minimum.accumulate(J.min(axis=0)), compile_s)
+
+
 def tune_gradient(ev: tuning.Evaluator, base: GainBase, theta0: Theta, w1: float, w2: float, budget: int,
                   learning_rate: float, optimizer: str = "adam", starts: int = 1, sigma_init: float = 0.5,
                   seed: int = 0, progress: tuning.ProgressFn = tuning.no_progress) -> Search:
@@ -183,25 +212,11 @@ def tune_gradient(ev: tuning.Evaluator, base: GainBase, theta0: Theta, w1: float
     evals = max(1, budget // starts)
     theta = start_points(theta0, starts, sigma_init, seed)
 
-    t0 = time.perf_counter()
-    tuning.gradient_descent(ev, gain_space.to_params, theta, w1, w2, learning_rate, 0, optimizer, extra=base)
-    compile_s = time.perf_counter() - t0
+    def descend(n: int, record: tuning.ProgressFn) -> list[tuning.GDPath]:
+        return tuning.gradient_descent(ev, gain_space.to_params, theta, w1, w2, learning_rate, n, optimizer,
+                                       progress=record, extra=base)
 
-    marks: list[float] = []
-
-    def record(stage: str, done: int, total: int) -> None:
-        marks.append(time.perf_counter() - t0)
-        progress("full-gain gradient", done + 1, total + 1)
-
-    t0 = time.perf_counter()
-    paths = tuning.gradient_descent(ev, gain_space.to_params, theta, w1, w2, learning_rate, evals - 1, optimizer,
-                                    progress=record, extra=base)
-    J = np.stack([p.J for p in paths])                     # (starts, evals)
-    s, k = np.unravel_index(int(np.argmin(J)), J.shape)
-    best = _point(paths[s].theta, k)
-    best_J = np.minimum.accumulate(J.min(axis=0))
-    return Search("gradient", best, float(J[s, k]), starts * np.arange(1, evals + 1), np.asarray(marks),
-                  best_J, compile_s)
+    return _timed_descent("gradient", "full-gain gradient", descend, evals - 1, lambda th: th, progress)
 
 
 def tune_cmaes(ev: tuning.Evaluator, base: GainBase, theta0: Theta, w1: float, w2: float, budget: int,
@@ -219,22 +234,11 @@ def tune_alpha(ev: tuning.Evaluator, base: GainBase, starts: tuple[float, ...], 
     every other gain at the base design; ``len(starts) x (steps + 1)`` rollouts. Its ``theta`` is
     ``{"logit_alpha": ...}``, a point of the gain space."""
     fixed = gain_space.to_params({}, base)
-    t0 = time.perf_counter()
-    tuning.alpha_gradient_descent(ev, fixed, starts, w1, w2, learning_rate, 0, optimizer)
-    compile_s = time.perf_counter() - t0
-    marks: list[float] = []
 
-    def record(stage: str, done: int, total: int) -> None:
-        marks.append(time.perf_counter() - t0)
-        progress("alpha-only gradient", done + 1, total + 1)
+    def descend(n: int, record: tuning.ProgressFn) -> list[tuning.GDPath]:
+        return tuning.alpha_gradient_descent(ev, fixed, starts, w1, w2, learning_rate, n, optimizer, record)
 
-    t0 = time.perf_counter()
-    paths = tuning.alpha_gradient_descent(ev, fixed, starts, w1, w2, learning_rate, steps, optimizer, record)
-    J = np.stack([p.J for p in paths])
-    s, k = np.unravel_index(int(np.argmin(J)), J.shape)
-    theta = _point({"logit_alpha": paths[s].theta}, k)
-    return Search("alpha", theta, float(J[s, k]), len(starts) * np.arange(1, steps + 2), np.asarray(marks),
-                  np.minimum.accumulate(J.min(axis=0)), compile_s)
+    return _timed_descent("alpha", "alpha-only gradient", descend, steps, lambda th: {"logit_alpha": th}, progress)
 
 
 def adam_minimize(value_and_grad: Callable[[Theta], tuple[Array, Theta]], theta0: Theta, learning_rate: float,
