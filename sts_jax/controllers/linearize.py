@@ -98,18 +98,23 @@ def lqr_weights(q11: Array, q22: Array, r: Array) -> tuple[Array, Array]:
     return jnp.diag(jnp.concatenate([q11, q22])), jnp.diag(r)
 
 
-def design_lqr(lin: Linearization, q11: Array, q22: Array, r: Array) -> LQRParams:
-    """LQR tracking gains K = R^-1 B^T P (CARE) for the linearisation, with u_op as feed-forward.
-
-    Raises ``ValueError`` (concrete values only; inside jit a failed design shows as NaN gains, which the
-    rollout flags as diverged) when the weights are not positive or the Riccati solve fails.
-    """
+def _check_weights(q11: ArrayLike, q22: ArrayLike, r: ArrayLike) -> None:
+    """``ValueError`` unless the concrete weights are finite, Q11, Q22 >= 0 and R > 0 (tracers pass)."""
     for name, w, strict in (("Q11", q11, False), ("Q22", q22, False), ("R", r, True)):
         if not isinstance(w, jax.core.Tracer):
             a = np.asarray(w, dtype=float)
             if not np.all(np.isfinite(a)) or np.any(a <= 0 if strict else a < 0):
                 raise ValueError(f"LQR weight {name} must be finite and {'> 0' if strict else '>= 0'}, got "
                                  f"{a.tolist()}")
+
+
+def design_lqr(lin: Linearization, q11: Array, q22: Array, r: Array) -> LQRParams:
+    """LQR tracking gains K = R^-1 B^T P (CARE) for the linearisation, with u_op as feed-forward.
+
+    Raises ``ValueError`` (concrete values only; inside jit a failed design shows as NaN gains, which the
+    rollout flags as diverged) when the weights are not positive or the Riccati solve fails.
+    """
+    _check_weights(q11, q22, r)
     Q, R = lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
     K, _ = lqr_gain(lin.A, lin.B, Q, R)
     if not isinstance(K, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(K))):

@@ -1,4 +1,4 @@
-"""Differentiable continuous-time algebraic Riccati equation (CARE) solver in pure JAX.
+"""Differentiable continuous- and discrete-time algebraic Riccati equation (CARE, DARE) solvers in pure JAX.
 
 Solves ``A^T P + P A - P B R^-1 B^T P + Q = 0`` for the stabilising solution ``P`` and
 gives the LQR gain ``K = R^-1 B^T P``, so that LQR weights can be tuned by gradient
@@ -21,6 +21,30 @@ Preconditions (not checkable on traced values, so they are documented, not valid
       on the imaginary axis), otherwise the result is NaN/garbage.
     * ``Q`` symmetric positive semidefinite, ``R`` symmetric positive definite. Only the
       symmetric parts of ``Q`` and ``R`` are used (and differentiated).
+
+Discrete time (DARE), ``P = A^T P A - A^T P B (R + B^T P B)^-1 B^T P A + Q``, for the gain
+``K = (R + B^T P B)^-1 B^T P A`` of ``u_k = -K x_k`` (:func:`solve_discrete_are`, :func:`dlqr_gain`,
+:func:`is_schur`):
+    * Forward: the structured doubling algorithm (SDA; Chu, Fan and Lin, 2005) on the symplectic pencil,
+      ``A_0 = A``, ``G_0 = B R^-1 B^T``, ``H_0 = Q`` and, with ``W_k = I + G_k H_k``::
+
+          A_{k+1} = A_k W_k^-1 A_k,  G_{k+1} = G_k + A_k W_k^-1 G_k A_k^T,  H_{k+1} = H_k + A_k^T H_k W_k^-1 A_k
+
+      ``H_k -> P`` quadratically, the error falling like ``rho^(2^(k+1))`` with ``rho`` the spectral radius
+      of the closed loop ``A - B K``, so a slow closed loop (``rho = 1 - 1e-4`` at a fast sample rate) still
+      takes only ~20 doublings. The SDA needs no stabilising initial gain and no invertible ``A`` (a plant
+      with a pure delay or a zero-order-hold of a singular system is fine), and ``W_k`` is nonsingular for
+      PSD ``G_k``, ``H_k``. Two Newton (Hewer) corrections, each a Stein solve with the closed loop, then
+      take ``P`` to working precision.
+    * Derivatives: implicit differentiation (``jax.custom_jvp``); the tangent rule is the discrete Lyapunov
+      (Stein) equation ``dP - A_cl^T dP A_cl = C``, uniquely solvable for a Schur ``A_cl``, linear in the
+      tangents, so forward and reverse modes both work.
+    * Preconditions: as for the CARE, in discrete form: ``(A, B)`` stabilisable and ``(Q^1/2, A)``
+      detectable (no eigenvalue of the symplectic pencil on the unit circle); ``Q`` symmetric PSD, ``R``
+      symmetric PD. Violations give NaN or garbage (check :func:`is_schur` on ``A - B K``). Note the
+      detectability: with ``Q = 0`` and an unstable ``A`` the SDA returns ``P = 0``, not the stabilising
+      solution.
+    * Stein equations are solved in Kronecker form (``n^2 x n^2`` LU), like the Lyapunov ones.
 """
 
 from __future__ import annotations
@@ -30,7 +54,7 @@ import jax.numpy as jnp
 from jax import lax
 from jax.scipy.linalg import lu_factor, lu_solve, solve_triangular
 
-__all__ = ["is_hurwitz", "lqr_gain", "solve_continuous_are"]
+__all__ = ["dlqr_gain", "is_hurwitz", "is_schur", "lqr_gain", "solve_continuous_are", "solve_discrete_are"]
 
 # Newton sign iteration converges quadratically after a scaling-driven initial phase;
 # 100 is a generous cap that is only reached when the preconditions are violated.
@@ -38,6 +62,9 @@ _MAX_SIGN_ITERS = 100
 # Two Newton-Kleinman corrections take the sign-function result (accuracy limited by
 # the conditioning of H) to near machine precision; more buys nothing.
 _POLISH_STEPS = 2
+# SDA doublings: each squares the closed loop's contraction, so 64 is far beyond any solvable problem
+# (rho^(2^64)); the cap is only reached when the preconditions are violated.
+_MAX_DOUBLINGS = 64
 
 
 def _sym(M: jax.Array) -> jax.Array:
@@ -207,3 +234,150 @@ def is_hurwitz(M: jax.Array) -> jax.Array:
         eigensolver; supported on CPU, may be unavailable on some accelerators).
     """
     return jnp.max(jnp.real(jnp.linalg.eigvals(M)), axis=-1) < 0
+
+
+# ---------------------------------------------------------------- discrete time (DARE)
+
+
+def _stein_factor(Acl: jax.Array):
+    """LU factors of the Kronecker operator of ``X -> X - Acl^T X Acl``.
+
+    Row-major vec(M X N) = (M kron N^T) vec(X), so ``Acl^T X Acl`` is ``kron(Acl^T, Acl^T)``; column-major
+    vec gives the same matrix, so the layout convention cannot be gotten wrong.
+    """
+    n = Acl.shape[0]
+    return lu_factor(jnp.eye(n * n, dtype=Acl.dtype) - jnp.kron(Acl.T, Acl.T))
+
+
+def _stein_solve(lu_piv, C: jax.Array) -> jax.Array:
+    """Solve ``X - Acl^T X Acl = C`` given the factors from :func:`_stein_factor` (linear in ``C``)."""
+    n = C.shape[0]
+    return lu_solve(lu_piv, C.reshape(n * n)).reshape(n, n)
+
+
+def _dlqr_terms(A, B, R, P):
+    """``K = (R + B^T P B)^-1 B^T P A`` and ``A_cl = A - B K`` for symmetric ``R``, ``P``."""
+    PB = P @ B
+    K = jnp.linalg.solve(_sym(R + B.T @ PB), PB.T @ A)
+    return K, A - B @ K
+
+
+def _sda(A, G, H):
+    """Structured doubling for ``X = Q + A^T X (I + G X)^-1 A`` (``G = B R^-1 B^T``, ``H_0 = Q``)."""
+    n = A.shape[0]
+    eps = jnp.finfo(A.dtype).eps
+    # The change of H_k is ~||A_k||^2 and ||A_{k+1}|| ~ ||A_k||^2: once the change is ~sqrt(eps), one more
+    # doubling brings it to ~eps (as in the sign iteration: stop there, take one extra step).
+    tol = 10.0 * jnp.sqrt(eps)
+    eye = jnp.eye(n, dtype=A.dtype)
+
+    def step(Ak, Gk, Hk):
+        lu_piv = lu_factor(eye + Gk @ Hk)
+        WA = lu_solve(lu_piv, Ak)  # W^-1 A_k
+        WG = lu_solve(lu_piv, Gk)  # W^-1 G_k (symmetric in exact arithmetic)
+        Hn = _sym(Hk + Ak.T @ (Hk @ WA))
+        change = jnp.sum(jnp.abs(Hn - Hk), axis=0).max() / jnp.sum(jnp.abs(Hn), axis=0).max()
+        return Ak @ WA, _sym(Gk + Ak @ WG @ Ak.T), Hn, change
+
+    def cond(state):
+        k, _, _, _, delta = state
+        return (k < _MAX_DOUBLINGS) & (delta > tol)
+
+    def body(state):
+        k, Ak, Gk, Hk, _ = state
+        Ak, Gk, Hk, delta = step(Ak, Gk, Hk)
+        return k + 1, Ak, Gk, Hk, delta
+
+    init = (jnp.asarray(0), A, G, H, jnp.asarray(jnp.inf, dtype=A.dtype))
+    _, Ak, Gk, Hk, _ = lax.while_loop(cond, body, init)
+    return step(Ak, Gk, Hk)[2]
+
+
+def _dare_forward(A, B, Q, R):
+    G = _sym(B @ jnp.linalg.solve(R, B.T))
+    P = _sda(A, G, Q)
+    # Newton (Hewer) in correction form: with K optimal for P, the DARE residual is
+    # Res = Q + K^T R K + A_cl^T P A_cl - P, and the Newton update solves dP - A_cl^T dP A_cl = Res.
+    for _ in range(_POLISH_STEPS):
+        K, Acl = _dlqr_terms(A, B, R, P)
+        res = _sym(Q + K.T @ R @ K + Acl.T @ P @ Acl - P)
+        P = _sym(P + _stein_solve(_stein_factor(Acl), res))
+    return P
+
+
+@jax.custom_jvp
+def _dare(A, B, Q, R):
+    return _dare_forward(A, B, _sym(Q), _sym(R))
+
+
+@_dare.defjvp
+def _dare_jvp(primals, tangents):
+    A, B, Q, R = primals
+    dA, dB, dQ, dR = tangents
+    P = _dare(A, B, Q, R)
+    K, Acl = _dlqr_terms(A, B, _sym(R), P)
+    # P = A_cl^T P A_cl + Q + K^T R K is stationary in K at the optimal K, so K's tangent drops out and
+    # dP - A_cl^T dP A_cl = E + E^T + dQ + K^T dR K with E = A_cl^T P (dA - dB K).
+    E = Acl.T @ P @ (dA - dB @ K)
+    C = E + E.T + _sym(dQ) + K.T @ _sym(dR) @ K
+    dP = _sym(_stein_solve(_stein_factor(Acl), _sym(C)))
+    return P, dP
+
+
+@jax.jit
+def solve_discrete_are(A: jax.Array, B: jax.Array, Q: jax.Array, R: jax.Array) -> jax.Array:
+    """Stabilising solution of ``P = A^T P A - A^T P B (R + B^T P B)^-1 B^T P A + Q``.
+
+    Forward pass by structured doubling and Newton (Hewer) polishing, derivatives by implicit
+    differentiation (module docstring). Leading batch dimensions broadcast (``jnp.vectorize``); composes
+    with ``jax.jit``, ``jax.vmap``, ``jax.grad`` and ``jax.jacfwd`` in all arguments.
+
+    Args:
+        A: State-transition matrix of ``x_{k+1} = A x_k + B u_k``, shape ``(..., n, n)``.
+        B: Input matrix, shape ``(..., n, m)``.
+        Q: State weight per sample, shape ``(..., n, n)``, symmetric PSD (symmetric part is used).
+        R: Input weight per sample, shape ``(..., m, m)``, symmetric PD (symmetric part is used).
+
+    Returns:
+        Symmetric PSD ``P`` of shape ``(..., n, n)`` (units of the cost per unit state squared). NaN or
+        meaningless when the preconditions in the module docstring are violated (check with
+        :func:`is_schur` on ``A - B K``).
+    """
+    A, B, Q, R = _promote(A, B, Q, R)
+    return jnp.vectorize(_dare, signature="(n,n),(n,m),(n,n),(m,m)->(n,n)")(A, B, Q, R)
+
+
+@jax.jit
+def dlqr_gain(A: jax.Array, B: jax.Array, Q: jax.Array, R: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Discrete-time LQR gain for ``u_k = -K x_k`` minimising ``sum_k x_k^T Q x_k + u_k^T R u_k``.
+
+    Args:
+        A: State-transition matrix, shape ``(..., n, n)``.
+        B: Input matrix, shape ``(..., n, m)``.
+        Q: State weight per sample, shape ``(..., n, n)``.
+        R: Input weight per sample, shape ``(..., m, m)``.
+
+    Returns:
+        ``(K, P)`` with ``K = (R + B^T P B)^-1 B^T P A`` of shape ``(..., m, n)`` and ``P`` from
+        :func:`solve_discrete_are`.
+    """
+    A, B, Q, R = _promote(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    Bt = jnp.swapaxes(B, -1, -2)
+    S = R + Bt @ P @ B
+    S = 0.5 * (S + jnp.swapaxes(S, -1, -2))
+    K = jnp.linalg.solve(S, Bt @ P @ A)
+    return K, P
+
+
+@jax.jit
+def is_schur(M: jax.Array) -> jax.Array:
+    """Whether every eigenvalue of ``M`` lies strictly inside the unit circle (spectral radius < 1).
+
+    Args:
+        M: Square matrix or batch, shape ``(..., n, n)``.
+
+    Returns:
+        Boolean array of shape ``(...)``. Uses ``jnp.linalg.eigvals`` (as :func:`is_hurwitz`).
+    """
+    return jnp.max(jnp.abs(jnp.linalg.eigvals(M)), axis=-1) < 1
