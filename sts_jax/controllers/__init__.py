@@ -8,7 +8,8 @@ from sts_jax._exports import lazy
 _EXPORTS = {
     "base": "", "discrete": "", "linearize": "", "phase_hybrid": "", "pid_lqr": "", "presets": "", "registry": "",
     "riccati": "", "tvlqr": "",
-    "saturate": "base", "saturate_and_integrate": "base",
+    "Observation": "base", "Controller": "base", "PIDState": "base", "saturate": "base",
+    "saturate_and_integrate": "base",
     "DISCRETE_FINAL_COSTS": "discrete", "design_dlqr": "discrete", "design_dtvlqr_from": "discrete",
     "riccati_recursion": "discrete", "zoh": "discrete",
     "Linearization": "linearize", "continuous_dynamics": "linearize", "holding_torque": "linearize",
