@@ -17,7 +17,7 @@ _EXPORTS = {
     "AlphaGrid": "sections", "Gradient": "sections", "WeightSweep": "sections", "Run": "sections",
     "Realism": "sections", "LQR_RULES": "sections",
     "Experiment": "studies", "FullGain": "studies", "Population": "studies", "Robust": "studies", "TVLQR": "studies",
-    "PhaseAlpha": "studies", "WearerEffort": "studies", "FULL_GAIN_METHODS": "studies",
+    "PhaseAlpha": "studies", "WearerEffort": "studies", "Ensemble": "sections", "FULL_GAIN_METHODS": "studies",
     "FULL_GAIN_GROUPS": "studies", "ROBUST_GROUPS": "studies",
     "Config": "loader", "SECTIONS": "loader", "CHOICES": "loader", "QUICK": "loader", "INFINITE_ALLOWED": "loader",
     "CROSS_CHECKS": "loader", "PATH_SUFFIXES": "loader", "load": "loader", "from_dict": "loader",

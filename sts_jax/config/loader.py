@@ -26,6 +26,7 @@ from sts_jax.config.sections import (
     LQR_RULES,
     Actuation,
     AlphaGrid,
+    Ensemble,
     Gradient,
     Hybrid,
     Loop,
@@ -55,7 +56,7 @@ from sts_jax.conventions import BACKENDS
 __all__ = [
     "ConfigError", "Section", "Scenario", "Wearer", "Weights", "Loop", "Sensing", "Actuation", "PIDTuning",
     "LQR", "Hybrid", "AlphaGrid", "Gradient", "WeightSweep", "Run", "Realism", "Experiment", "FullGain",
-    "Population", "Robust", "TVLQR", "PhaseAlpha", "WearerEffort", "Config", "SECTIONS", "CHOICES", "QUICK",
+    "Population", "Robust", "TVLQR", "PhaseAlpha", "WearerEffort", "Ensemble", "Config", "SECTIONS", "CHOICES", "QUICK",
     "INFINITE_ALLOWED", "LQR_RULES", "FULL_GAIN_METHODS", "FULL_GAIN_GROUPS", "ROBUST_GROUPS", "CROSS_CHECKS",
     "PATH_SUFFIXES", "from_dict", "apply_quick", "load", "resolve_paths", "to_dict", "with_seed",
 ]
@@ -86,6 +87,7 @@ class Config:
     tvlqr: TVLQR = TVLQR()
     phase_alpha: PhaseAlpha = PhaseAlpha()
     wearer_effort: WearerEffort = WearerEffort()
+    ensemble: Ensemble = Ensemble()
 
 
 SECTIONS: dict[str, type[Section]] = get_type_hints(Config)

@@ -295,3 +295,70 @@ class Realism(Section):
         for v in self.delay_samples:
             if not (v >= 0 and float(v).is_integer()):
                 raise ConfigError(f"realism.delay_samples values must be whole numbers >= 0, got {v}")
+
+
+def _check_range(key: str, r: tuple[float, ...], lo_min: float, hi_max: float, strict_lo: bool = False) -> None:
+    """A ``[lo, hi]`` pair with ``lo <= hi`` inside ``(lo_min or [lo_min, hi_max]``, in the key's unit."""
+    if len(r) != 2 or not r[0] <= r[1]:
+        raise ConfigError(f"{key} must be [lo, hi] with lo <= hi, got {list(r)}")
+    if not (r[0] > lo_min if strict_lo else r[0] >= lo_min) or r[1] > hi_max:
+        bounds = f"{'(' if strict_lo else '['}{lo_min:g}, {hi_max:g}]"
+        raise ConfigError(f"{key} = {list(r)} is out of range {bounds}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Ensemble(Section):
+    """``[ensemble]``: the held-out wearers and loops every controller is scored on beside the nominal rollout.
+
+    Each of ``size`` members is a wearer (body mass, stature, a mass factor per de Leva segment, left/right
+    asymmetry, the effort it actually supplies) and a loop (command delay, encoder noise with its own seed,
+    motor lag), drawn uniformly and independently. The training ensemble (``train_seed``) is what tuners see;
+    every reported ensemble number is on the test ensemble (``test_seed``), which no tuner sees. Ranges and
+    why (README, "Robust evaluation"): 50-110 kg and 1.50-1.95 m span about the 5th-percentile woman to the
+    95th-percentile man of adult anthropometric surveys; +-10 % per segment is the spread of segment mass
+    fractions between de Leva's and Dempster's tables; 10 % side asymmetry covers hemiparetic wearers'
+    lean-mass differences; the wearer's effort is off by up to +-0.1 of what the controller assumes
+    (``wearer.effort_fraction``); 0-2 samples of delay, up to 0.05 deg rms of angle noise and a 0-4 ms motor
+    lag are the realism study's mid-range values.
+    """
+
+    size: int = 32                                      # members of each ensemble (training and test alike)
+    train_seed: int = 1                                 # seeds the training ensemble (tuners see it)
+    test_seed: int = 2                                  # seeds the held-out test ensemble (reports only)
+    body_mass_kg: tuple[float, ...] = (50.0, 110.0)     # [lo, hi], uniform
+    height_m: tuple[float, ...] = (1.50, 1.95)          # [lo, hi], uniform, independent of mass
+    segment_mass_spread: float = 0.10                   # s: each segment's mass x U(1 - s, 1 + s), total kept
+    asymmetry: float = 0.10                             # A: side mass scales (1 + a/2, 1 - a/2), a ~ U(-A, A)
+    effort_error: float = 0.10                          # actual effort = assumed + U(-e, e), clipped to [0, 1]
+    delay_samples: tuple[float, ...] = (0.0, 2.0)       # [lo, hi] whole control samples added to the loop's
+    noise_std_deg: tuple[float, ...] = (0.0, 0.05)      # [lo, hi] angle noise, deg rms, per member
+    motor_lag_s: tuple[float, ...] = (0.0, 0.004)       # [lo, hi] first-order motor lag, s
+    cvar_level: float = 0.8                             # beta: CVaR = mean of the worst 1 - beta fraction
+    fall_penalty: float = 1.0                           # P: a fallen training member's J in tuning, units of J
+    alpha_step: float = 0.05                            # step of the ensemble alpha grid (training ensemble)
+
+    QUICK = {"size": 8, "alpha_step": 0.25}
+
+    def check(self) -> None:
+        check_at_least_one("ensemble.size", self.size)
+        if self.train_seed == self.test_seed:
+            raise ConfigError(f"ensemble.train_seed and ensemble.test_seed must differ (the test members must be "
+                              f"held out), both are {self.train_seed}")
+        _check_range("ensemble.body_mass_kg", self.body_mass_kg, 0.0, math.inf, strict_lo=True)
+        _check_range("ensemble.height_m", self.height_m, 0.0, math.inf, strict_lo=True)
+        _check_range("ensemble.noise_std_deg", self.noise_std_deg, 0.0, math.inf)
+        _check_range("ensemble.motor_lag_s", self.motor_lag_s, 0.0, 1.0)
+        _check_range("ensemble.delay_samples", tuple(float(d) for d in self.delay_samples), 0.0, 1000.0)
+        if not all(float(d).is_integer() for d in self.delay_samples):
+            raise ConfigError(f"ensemble.delay_samples must be whole numbers, got {list(self.delay_samples)}")
+        for key in ("segment_mass_spread", "asymmetry"):
+            if not 0.0 <= getattr(self, key) < 1.0:
+                raise ConfigError(f"ensemble.{key} must lie in [0, 1), got {getattr(self, key)}")
+        if not 0.0 <= self.effort_error <= 1.0:
+            raise ConfigError(f"ensemble.effort_error must lie in [0, 1], got {self.effort_error}")
+        if not 0.0 <= self.cvar_level < 1.0:
+            raise ConfigError(f"ensemble.cvar_level must lie in [0, 1) (the worst 1 - level fraction), got "
+                              f"{self.cvar_level}")
+        check_positive("ensemble.fall_penalty", self.fall_penalty, strict=False)
+        if not 1e-3 <= self.alpha_step <= 1 or not divides_unit(self.alpha_step):
+            raise ConfigError(f"ensemble.alpha_step must divide [0, 1] evenly and be >= 1e-3, got {self.alpha_step}")

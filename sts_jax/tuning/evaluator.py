@@ -101,12 +101,14 @@ class Case(NamedTuple):
         loop: Loop parameters (:class:`~sts_jax.loop.rollout.LoopParams`).
         plant: Plant parameters (:class:`~sts_jax.plant.model.PlantParams`): a wearer.
         tau_wearer: The wearer's own torque along the reference, N m, (T, 6) (see :mod:`sts_jax.loop.wearer`).
+        key: PRNG key of the case's sensing noise (a member of an ensemble with its own noise seed).
     """
 
     ctrl: Any
     loop: Any = None
     plant: Any = None
     tau_wearer: Any = None
+    key: Any = None
 
 
 def _rollout(static: Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any,
@@ -121,7 +123,7 @@ def rollout_case(static: Static, case: Case, loop_params: Any, plant_params: Any
     lp = loop_params if case.loop is None else case.loop
     pp = plant_params if case.plant is None else case.plant
     traj = trajectory if case.tau_wearer is None else trajectory._replace(tau_wearer=case.tau_wearer)
-    return _rollout(static, case.ctrl, lp, pp, traj, key)
+    return _rollout(static, case.ctrl, lp, pp, traj, key if case.key is None else case.key)
 
 
 @functools.partial(jax.jit, static_argnames=("static", "vary_loop"))
