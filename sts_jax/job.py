@@ -62,7 +62,10 @@ def preflight(cfg: Config | None, config_path: Path | None, out_dir: Path, quick
     except write.OutputError as e:
         raise InputError(str(e)) from None
     if cfg is None:
-        plan = default_configs(quick, seed, backend)
+        try:
+            plan = default_configs(quick, seed, backend)
+        except config_mod.ConfigError as e:
+            raise InputError(str(e)) from None
     elif cfg.realism.studies:
         try:
             plan = [(p, config_mod.with_seed(c, seed, backend))

@@ -25,14 +25,13 @@ from jax import Array
 
 from sts_jax import reference
 from sts_jax.config.loader import Config, Wearer
-from sts_jax.controllers import linearize as L
-from sts_jax.controllers import presets
+from sts_jax.controllers import linearize, presets
 from sts_jax.controllers.pid_lqr import PIDParams
 from sts_jax.conventions import MOTION_DURATION_S
 from sts_jax.loop import actuation, sensing
 from sts_jax.loop import wearer as wearer_effort
 from sts_jax.loop.rollout import Loop, LoopParams, Trajectory
-from sts_jax.plant import anthropometry, model, simulator
+from sts_jax.plant import model, simulator
 from sts_jax.plant.model import Plant, PlantParams
 from sts_jax.plant.simulator import Simulator
 
@@ -118,11 +117,11 @@ class Scenario:
         """End of the reference motion, s (the scoring window)."""
         return float(self.reference.t_motion_end)
 
-    def linearization(self) -> L.Linearization:
+    def linearization(self) -> linearize.Linearization:
         """The plant linearised at ``q_op`` as the exoskeleton designs with it: the equilibrium input is the
         exoskeleton's share of the holding torque when the wearer supplies part of it
         (:func:`sts_jax.loop.wearer.exo_linearization`)."""
-        lin = L.linearize(self.sim, self.plant_params, self.q_op)
+        lin = linearize.linearize(self.sim, self.plant_params, self.q_op)
         f = self.config.wearer.effort_fraction
         return wearer_effort.exo_linearization(lin, f) if f > 0 else lin
 
@@ -148,7 +147,7 @@ def wearer_params(plant: Plant, wearer: Wearer) -> PlantParams:
     """Plant parameters of a wearer (body mass kg, stature m, joint damping N m s/rad)."""
     p = model.default_params(plant)
     return model.check_params(p._replace(body_mass=jnp.asarray(wearer.body_mass_kg),
-                                         height_scale=jnp.asarray(wearer.height_m / anthropometry.SUBJECT_HEIGHT),
+                                         height_scale=jnp.asarray(wearer.height_m / plant.nominal_height),
                                          joint_damping=jnp.full(plant.joints.n, wearer.joint_damping_Nms_per_rad)))
 
 
@@ -157,8 +156,11 @@ def load_reference(cfg: Config) -> reference.Reference:
     ``scenario.motion_duration_s`` > 0 stretches it)."""
     name, hold_s = cfg.scenario.reference, cfg.scenario.hold_s
     if name.lower().endswith(reference.FILE_SUFFIXES) or "/" in name:
-        duration = cfg.scenario.motion_duration_s or None
-        return reference.load_file(name, hold_s=hold_s, duration=duration)
+        sc = cfg.scenario
+        units = {"auto": None, "deg": True, "rad": False}[sc.reference_units]
+        return reference.load_file(name, hold_s=hold_s, duration=sc.motion_duration_s or None,
+                                   cutoff_hz=sc.reference_cutoff_hz, in_degrees=units,
+                                   signs={j: -1.0 for j in sc.reference_flip})
     if cfg.scenario.motion_duration_s and abs(cfg.scenario.motion_duration_s - MOTION_DURATION_S) > 1e-12:
         raise ValueError(f"scenario.motion_duration_s = {cfg.scenario.motion_duration_s} applies to a reference "
                          f"file; the shipped reference {name!r} is {MOTION_DURATION_S} s")

@@ -31,17 +31,21 @@ from pathlib import Path
 from typing import Any
 
 from sts_jax.config import loader as config_mod
+from sts_jax.conventions import BACKENDS
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m sts_jax.tune", description=(__doc__ or "").splitlines()[0])
+    first = (__doc__ or "").splitlines()[0].replace("``", "")
+    parser = argparse.ArgumentParser(prog="python -m sts_jax.tune", description=first,
+                                     epilog="shipped configs (--config NAME): " + ", ".join(_shipped()))
     parser.add_argument("--config", type=Path, default=None,
-                        help="a TOML config to run alone (default: the paper and retuned studies side by side)")
+                        help="a TOML config to run alone, a path or a shipped config's name (e.g. robust); "
+                             "default: the paper and retuned studies side by side")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default: results/ for the default job, results/<name>/ for --config)")
     parser.add_argument("--quick", action="store_true",
                         help="coarse grids and few gradient steps (config.QUICK, applied after validation)")
-    parser.add_argument("--backend", choices=("mjx", "planar"), default=None,
+    parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="override scenario.backend: mjx (MuJoCo MJX, the reference) or planar (closed form)")
     parser.add_argument("--seed", type=int, default=None,
                         help="override run.seed: it seeds the sensing noise (ideal sensing draws none)")
@@ -90,14 +94,45 @@ def main(argv: list[str] | None = None) -> int:
         _OUT_DIR.clear()
 
 
+def _sets_nothing(path: Path) -> bool:
+    import tomllib
+
+    try:
+        return not tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False  # the loader says what is wrong with it
+
+
 _OUT_DIR: list[Path] = []
 """The output folder of the run in progress (for the interrupt message)."""
+
+
+def _shipped() -> list[str]:
+    from sts_jax.job import config_dir
+
+    return sorted(p.stem for p in config_dir().glob("*.toml"))
+
+
+def _resolve_config(path: Path) -> Path:
+    """A config given by path, or the shipped config of that name (``robust`` or ``robust.toml``)."""
+    if path.exists() or path.parent != Path("."):
+        return path
+    from sts_jax.job import config_dir
+
+    shipped = config_dir() / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
+    return shipped if shipped.is_file() else path
 
 
 def _run(args: argparse.Namespace) -> int:
     try:
         cfg = None
+        if args.seed is not None:
+            config_mod.with_seed(config_mod.Config(), args.seed)  # checks it before any work
         if args.config is not None:
+            args.config = _resolve_config(args.config)
+            if args.config.is_file() and _sets_nothing(args.config):
+                print(f"note: {args.config} sets no key: running the built-in defaults (those of "
+                      "tuning/retuned.toml)", file=sys.stderr)
             cfg = config_mod.with_seed(config_mod.load(args.config, quick=args.quick), args.seed, args.backend)
     except config_mod.ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -148,7 +183,7 @@ def _run(args: argparse.Namespace) -> int:
         for name, st in s["studies"].items():
             for run in ("ideal", "realistic"):
                 h = st[run]
-                print(f"[{name} {run}] alpha* grid = {h['alpha_star_grid']:.2f}; GD = "
+                print(f"[{name} {run}] alpha* grid = {_alpha(h['alpha_star_grid'], 2)}; GD = "
                       + ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"]) + "   "
                       + "   ".join(f"J {n} = {h['controllers'][n]['J']:.4g}" for n in CONTROLLER_NAMES))
     else:
@@ -191,14 +226,28 @@ def _print_study(name: str, s: dict[str, Any], controller_names) -> None:
     from sts_jax.conventions import JOINT_TYPES, JOINTS
 
     a = s["alpha"]
-    print(f"[{name}] alpha* grid = {a['alpha_star_grid']:.3f}; GD = "
+    print(f"[{name}] alpha* grid = {_alpha(a['alpha_star_grid'], 3)}; GD = "
           + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"]))
     for ctrl in controller_names:
         c = s["controllers"][ctrl]
         rm = [c["joints"][j]["rmse_deg"] for j in JOINTS[: len(JOINT_TYPES)]]
         J = f"{c['J']:.4g}" if c["J"] is not None and math.isfinite(c["J"]) else "inf (diverged)"
         print(f"[{name}] {ctrl:7s} RMSE hip/knee/ankle (deg): {rm[0]:.2f} / {rm[1]:.2f} / {rm[2]:.2f}   J = {J}")
+    ens = s.get("ensemble")
+    if ens:
+        level = ens["cvar_level"]
+        print(f"[{name}] held-out ensemble ({ens['test']['members']} members): alpha* = "
+              f"{ens['alpha_star_ensemble']:.2f} (nominal {_alpha(a['alpha_star_grid'], 2)}); "
+              f"stand rate, CVaR_{level:g} J: "
+              + "; ".join(f"{n} {r['stand_rate']:.0%}, {r['J'][f'cvar_{level:g}']:.4g}"
+                          for n, r in ens["test_results"].items()))
+
+
+def _alpha(value: float | None, digits: int) -> str:
+    """alpha* for a table or a line: ``none (every rollout fell)`` where no alpha kept the wearer up."""
+    return "none (every rollout fell)" if value is None else f"{value:.{digits}f}"
 
 
 if __name__ == "__main__":
     sys.exit(main())
+

@@ -13,7 +13,8 @@ def test_non_editable_install_runs_outside_the_checkout(tmp_path):
                    check=True, capture_output=True, timeout=600)
     code = (
         "import sts_jax, pathlib\n"
-        "from sts_jax import config, job, model, reference\n"
+        "from sts_jax import config, job, reference\n"
+        "from sts_jax.plant import model\n"
         f"assert pathlib.Path(sts_jax.__file__).is_relative_to(pathlib.Path(r'{target}')), sts_jax.__file__\n"
         "names = sorted(p.name for p in job.config_dir().glob('*.toml'))\n"
         "assert names == ['cmaes.toml', 'full_gain.toml', 'paper.toml', 'paper_exo.toml', 'phase_alpha.toml', "

@@ -282,5 +282,6 @@ def test_a_run_in_which_the_tuned_controller_diverged_fails(tmp_path, capsys):
     out = job.run(config.load(cfg), None, tmp_path / "r")
     s, fails = out.summary, job.failures(out)
     assert s["alpha"]["grid"]["diverged"] == [True, True, True]
+    assert s["alpha"]["alpha_star_grid"] is None and s["alpha"]["grid"]["alpha_star"] is None  # not 0.0
     assert fails and "every rollout of the alpha grid diverged" in fails[0]
     assert all(x == float("inf") for x in s["alpha"]["grid"]["J"])

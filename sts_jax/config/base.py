@@ -45,8 +45,21 @@ class Section:
         """Raise :class:`ConfigError` on a value out of range (types and ``CHOICES`` are checked before)."""
 
     def quick(self) -> Self:
-        """The ``--quick`` copy: ``QUICK`` applied (this section unchanged when it has none)."""
-        return dataclasses.replace(self, **self.QUICK) if self.QUICK else self
+        """The ``--quick`` copy: each ``QUICK`` value where it is coarser than the user's (:func:`coarser`), so
+        ``--quick`` never refines what a config already made coarse (unchanged when it has none)."""
+        if not self.QUICK:
+            return self
+        return dataclasses.replace(self, **{k: coarser(k, getattr(self, k), v) for k, v in self.QUICK.items()})
+
+
+def coarser(field: str, value: Any, quick: Any) -> Any:
+    """The coarser of a config value and its ``--quick`` value: the shorter list (fewer grid points), the larger
+    step (a field ``step`` or ``*_step``), else the smaller count (steps, points, members, rollouts)."""
+    if isinstance(quick, tuple):
+        return value if len(value) <= len(quick) else quick
+    if isinstance(quick, bool) or not isinstance(value, (int, float)):
+        return quick
+    return max(value, quick) if field == "step" or field.endswith("_step") else min(value, quick)
 
 
 def check_choices(name: str, section: Section) -> None:
@@ -84,3 +97,13 @@ def check_members(key: str, values: Iterable[str], allowed: tuple[str, ...], nou
 def divides_unit(step: float) -> bool:
     """Whether a grid ``step`` (dimensionless, > 0) divides [0, 1] into whole steps (to 1e-9)."""
     return abs(round(1.0 / step) * step - 1.0) <= 1e-9
+
+
+MAX_SEED = 2**32 - 1
+"""Largest seed (``jax.random.key`` takes 32-bit seeds without loss)."""
+
+
+def check_seed(key: str, seed: int) -> None:
+    """A whole-number seed in [0, :data:`MAX_SEED`]."""
+    if not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"{key} must be a whole number in [0, {MAX_SEED}], got {seed}")

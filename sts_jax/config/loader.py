@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from sts_jax.config.base import Section, check_choices
+from sts_jax.config.base import Section, check_choices, check_seed
 from sts_jax.config.errors import ConfigError
 from sts_jax.config.sections import (
     LQR,
@@ -195,16 +195,28 @@ def load(path: str | Path, quick: bool = False) -> Config:
     """Read a TOML file into a validated :class:`Config` (``quick`` applies :data:`QUICK`)."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        if path.is_dir():
+            raise ConfigError(f"{path}: is a folder, not a config file (name a .toml file)")
+        if path.is_file() and path.stat().st_size > MAX_CONFIG_BYTES:
+            raise ConfigError(f"{path}: {path.stat().st_size} bytes is too large for a config file "
+                              f"(at most {MAX_CONFIG_BYTES})")
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {path}") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not a UTF-8 text file (byte {e.start}); save the config as UTF-8 TOML") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read it ({e.strerror or e})") from None
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: invalid TOML: {e}") from None
+        raise ConfigError(f"{path}: invalid TOML: {' '.join(str(e).split())}") from None
     try:
         return resolve_paths(from_dict(data, quick=quick), path.parent)
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from None
 
+
+MAX_CONFIG_BYTES = 1_000_000
+"""Largest config file read, bytes (a config is a few kB; anything larger is the wrong file)."""
 
 PATH_SUFFIXES = (".xml", ".csv", ".txt", ".sto", ".mot")
 """Values of the sections' ``PATH_KEYS`` (``scenario.model``, ``scenario.reference``,
@@ -247,6 +259,7 @@ def to_dict(cfg: Config) -> dict[str, Any]:
 def with_seed(cfg: Config, seed: int | None, backend: str | None = None) -> Config:
     """``cfg`` with ``run.seed`` and ``scenario.backend`` replaced (``None``: unchanged): the CLI's overrides."""
     if seed is not None:
+        check_seed("--seed", seed)
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, seed=seed))
     if backend is not None:
         if backend not in BACKENDS:

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from typing import Self
 
-from sts_jax.config.base import Section, check_at_least_one, check_positive, divides_unit
+from sts_jax.config.base import Section, check_at_least_one, check_members, check_positive, check_seed, divides_unit
 from sts_jax.config.errors import ConfigError
 from sts_jax.conventions import BACKENDS, MODELS
 
@@ -36,7 +36,10 @@ class Scenario(Section):
     ``model``: a shipped plant (``conventions.MODELS``) or an MJCF file; ``reference``: a shipped reference
     or a CSV / .txt / .sto / .mot file; ``motion_duration_s``: 0 keeps a file's own duration, > 0 stretches
     the motion to that many s; ``hold_s``: the hold at the final pose after the motion, s;
-    ``operating_point``: the LQR's linearisation pose ("end": standing, "start": seated).
+    ``operating_point``: the LQR's linearisation pose ("end": standing, "start": seated). For a reference
+    file: ``reference_units`` ("auto" reads the unit from the column names, else "deg" or "rad"),
+    ``reference_flip`` the joints (of "hip", "knee", "ankle") whose file sign is opposite to flexion-positive
+    (e.g. ``["knee"]`` for a gait2392-style knee), ``reference_cutoff_hz`` the zero-lag Butterworth cut-off.
     """
 
     name: str = "retuned"
@@ -47,8 +50,12 @@ class Scenario(Section):
     hold_s: float = 1.0
     operating_point: str = "end"
     precision: str = "float64"
+    reference_units: str = "auto"
+    reference_flip: tuple[str, ...] = ()
+    reference_cutoff_hz: float = 6.0
 
-    CHOICES = {"backend": BACKENDS, "operating_point": ("end", "start"), "precision": ("float64", "float32")}
+    CHOICES = {"backend": BACKENDS, "operating_point": ("end", "start"), "precision": ("float64", "float32"),
+               "reference_units": ("auto", "deg", "rad")}
     PATH_KEYS = ("model", "reference")
 
     def check(self) -> None:
@@ -56,6 +63,8 @@ class Scenario(Section):
         check_positive("scenario.motion_duration_s", self.motion_duration_s, strict=False)
         if not self.name.strip():
             raise ConfigError("scenario.name must not be empty")
+        check_members("scenario.reference_flip", self.reference_flip, ("hip", "knee", "ankle"), "joint")
+        check_positive("scenario.reference_cutoff_hz", self.reference_cutoff_hz)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,10 +76,18 @@ class Wearer(Section):
     height_m: float = 1.75
     joint_damping_Nms_per_rad: float = 0.0
     effort_fraction: float = 0.0
+    allow_implausible: bool = False   # true: accept a body mass or stature outside PLAUSIBLE
+
+    PLAUSIBLE = {"body_mass_kg": (30.0, 200.0), "height_m": (1.0, 2.3)}
 
     def check(self) -> None:
         check_positive("wearer.body_mass_kg", self.body_mass_kg)
         check_positive("wearer.height_m", self.height_m)
+        for key, (lo, hi) in self.PLAUSIBLE.items():
+            v = getattr(self, key)
+            if not self.allow_implausible and not lo <= v <= hi:
+                raise ConfigError(f"wearer.{key} = {v:g} is outside the plausible range {lo:g}-{hi:g} (set "
+                                  "wearer.allow_implausible = true to run it anyway)")
         check_positive("wearer.joint_damping_Nms_per_rad", self.joint_damping_Nms_per_rad, strict=False)
         if not 0.0 <= self.effort_fraction <= 1.0:
             raise ConfigError(f"wearer.effort_fraction must lie in [0, 1] (0: passive wearer), got "
@@ -267,6 +284,7 @@ class Run(Section):
     QUICK = {"batch_chunk": 11}
 
     def check(self) -> None:
+        check_seed("run.seed", self.seed)
         for name in self.paper_preset_plants:
             if name not in MODELS and not name.endswith(".xml"):
                 raise ConfigError(f"run.paper_preset_plants: unknown model {name!r}; use {', '.join(MODELS)} "
@@ -341,6 +359,8 @@ class Ensemble(Section):
 
     def check(self) -> None:
         check_at_least_one("ensemble.size", self.size)
+        check_seed("ensemble.train_seed", self.train_seed)
+        check_seed("ensemble.test_seed", self.test_seed)
         if self.train_seed == self.test_seed:
             raise ConfigError(f"ensemble.train_seed and ensemble.test_seed must differ (the test members must be "
                               f"held out), both are {self.train_seed}")

@@ -19,9 +19,11 @@ The laws themselves: :mod:`sts_jax.controllers.pid_lqr` (PID, LQR, Hybrid), :mod
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Generic, NamedTuple, TypeVar
+from typing import Any, Generic, NamedTuple, TypeVar
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 P = TypeVar("P")
@@ -86,3 +88,39 @@ def saturate_and_integrate(tau: Array, s: PIDState, obs: Observation) -> tuple[A
     winding = (jnp.abs(tau) > obs.tau_limit) & (e * tau > 0)
     integral = jnp.where(winding, s.integral, s.integral + e * obs.dt)
     return saturate(tau, obs), PIDState(integral)
+
+
+NONNEGATIVE_FIELDS = frozenset({"kp", "ki", "kd"})
+"""Parameter fields every law needs >= 0 (PID gains, N m/rad, N m/(rad s), N m s/rad)."""
+
+UNIT_INTERVAL_FIELDS = frozenset({"alpha"})
+"""Parameter fields every law needs in [0, 1] (the blend)."""
+
+
+def check_params(params: Any) -> Any:
+    """Raise ``ValueError`` naming the field if concrete controller parameters cannot be right: a value that
+    is not finite, a PID gain below 0 (:data:`NONNEGATIVE_FIELDS`) or a blend outside [0, 1]
+    (:data:`UNIT_INTERVAL_FIELDS`). Traced values (a sweep inside ``jit``/``vmap``) are left to the rollout,
+    which flags a lane whose state stops being finite. Returns ``params``."""
+    for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
+        if isinstance(leaf, jax.core.Tracer) or leaf is None:
+            continue
+        a = np.asarray(leaf)
+        if not np.issubdtype(a.dtype, np.floating):
+            continue
+        names = [getattr(k, "name", None) for k in path]
+        field = ".".join(n for n in names if n) or "params"
+        last = next((n for n in reversed(names) if n), "")
+        bad = ~np.isfinite(a)
+        rule = "finite"
+        if last in NONNEGATIVE_FIELDS:
+            bad |= a < 0
+            rule = "finite and >= 0"
+        elif last in UNIT_INTERVAL_FIELDS:
+            bad |= (a < 0) | (a > 1)
+            rule = "in [0, 1]"
+        if bad.any():
+            i = int(np.argmax(bad.ravel()))
+            raise ValueError(f"controller parameter {field} must be {rule}, got {a.ravel()[i]}"
+                             + (f" (element {i})" if a.size > 1 else ""))
+    return params

@@ -44,6 +44,7 @@ from jax.typing import ArrayLike
 
 from sts_jax import conventions
 from sts_jax.controllers.base import Controller, Observation
+from sts_jax.controllers.base import check_params as check_controller_params
 from sts_jax.loop import actuation as act
 from sts_jax.loop import metrics
 from sts_jax.loop import sensing as sen
@@ -219,6 +220,7 @@ def rollout_closed_loop(
     """
     lp = LoopParams() if loop_params is None else loop_params
     check_params(plant_params)  # concrete values: a clear error now; traced ones: params_valid flags the lane
+    check_controller_params(ctrl_params)
     n_sub = loop.physics_substeps
     n_steps, n_joints = ref.q.shape
     if n_steps % n_sub:

@@ -204,7 +204,10 @@ class Plant:
         all_parts: Every body with mass, fixed ones included, as (mass kg, is-wearer, segment index, side
             index) arrays:
             what :func:`plant_mass` sums.
-        nominal_mass: Wearer body mass (kg) the MJCF was built for.
+        nominal_mass: Wearer body mass (kg) the MJCF was built for: the sum of its wearer bodies (rounded to
+            1e-9 kg; the shipped model's 16 bodies sum to 75 kg within 1e-14), 75 kg for a model without one.
+        nominal_height: Wearer stature (m) the MJCF was built for: 1.75 m x its ankle-to-hip length over the
+            shipped ``human_exo``'s (the segments scale with stature), rounded to 1e-9 m.
     """
 
     name: str
@@ -214,6 +217,7 @@ class Plant:
     parts: RigidParts
     all_parts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     nominal_mass: float = anth.SUBJECT_MASS
+    nominal_height: float = anth.SUBJECT_HEIGHT
 
     @property
     def has_wearer(self) -> bool:
@@ -261,7 +265,24 @@ def _load(name: str, path: str, mtime_ns: int) -> Plant:
     joints = joint_map(detailed)
     if not _same_map(joint_map(fused), joints):
         raise ValueError("fusing welded bodies changed the joint layout")
-    return Plant(name, detailed, fused, joints, _rigid_parts(detailed, fused), _all_parts(detailed))
+    parts, all_parts = _rigid_parts(detailed, fused), _all_parts(detailed)
+    mass, wearer = all_parts[0], all_parts[1] > 0
+    if not wearer.any():
+        return Plant(name, detailed, fused, joints, parts, all_parts)
+    ref = _leg_length(str(mjcf_path("human_exo").resolve()))
+    return Plant(name, detailed, fused, joints, parts, all_parts, nominal_mass=round(float(np.sum(mass[wearer])), 9),
+                 nominal_height=round(anth.SUBJECT_HEIGHT * _leg_length(path) / ref, 9))
+
+
+@functools.lru_cache(maxsize=16)
+def _leg_length(path: str) -> float:
+    """Distance from the right ankle axis to the right hip axis at the model's zero pose (standing), m."""
+    m = mujoco.MjModel.from_xml_path(path)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    j = joint_map(m)
+    hip, ankle = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.names[i]) for i in (0, 2))
+    return float(np.linalg.norm(d.xanchor[hip] - d.xanchor[ankle]))
 
 
 def _all_parts(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -286,8 +286,10 @@ class _Column:
 
     def fix(self) -> str:
         return {"suffix": f"rename column {self.name!r}",
-                "argument": f"pass in_degrees={not self.deg}",
-                "header": f"fix the inDegrees header or pass in_degrees={not self.deg}"}[self.source]
+                "argument": f"set scenario.reference_units = {'rad' if self.deg else 'deg'!r} "
+                            f"(in_degrees={not self.deg} in the library)",
+                "header": f"fix the inDegrees header or set scenario.reference_units = "
+                          f"{'rad' if self.deg else 'deg'!r} (in_degrees={not self.deg})"}[self.source]
 
 
 def _names(cols: Sequence[_Column]) -> str:
@@ -455,7 +457,7 @@ def angles_from_table(
         else:
             raise ReferenceFileError(
                 f"{name}: cannot tell the units of column {col!r}; name it with a _deg or _rad suffix "
-                f"or pass in_degrees=True/False"
+                f"or set scenario.reference_units = 'deg' or 'rad' (in_degrees=True/False in the library)"
             )
         values = table.data[:, idx]
         with np.errstate(over="ignore"):
@@ -472,7 +474,8 @@ def angles_from_table(
             raise ReferenceFileError(
                 f"{name}: column {c.name!r} is negative throughout (min "
                 f"{math.degrees(q[:, k].min()):.1f} deg) but {c.joint} angles must be flexion-positive; "
-                f"pass signs={{{c.joint!r}: -1}} if the file uses the opposite sign"
+                f"if the file uses the opposite sign, set scenario.reference_flip = [{c.joint!r}] in the config "
+                f"(signs={{{c.joint!r}: -1}} in the library)"
             )
     return t, q
 

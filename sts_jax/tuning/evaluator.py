@@ -31,8 +31,7 @@ import numpy as np
 import optax
 from jax import Array
 
-from sts_jax.controllers import linearize as L
-from sts_jax.controllers import presets
+from sts_jax.controllers import linearize, presets
 from sts_jax.controllers.base import Controller
 from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, PIDParams
 from sts_jax.conventions import JOINT_TYPES, SIDES
@@ -198,14 +197,25 @@ class Evaluator:
 
     def costs(self, batch: Any, progress: ProgressFn = no_progress, stage: str = "rollouts") -> Costs:
         """Scalar costs of a batch of any size (leading axis of every leaf), in batch order."""
+        if _batch_size(batch) == 0:  # an empty sweep has empty costs (no compile, no rollout)
+            return Costs(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
         outs = [(np.asarray(o.rmse_total)[:m], np.asarray(o.effort)[:m], np.asarray(o.diverged)[:m])
                 for o, m in self._chunks(batch, progress, stage)]
         return Costs(*(np.concatenate(c) for c in zip(*outs)))
 
     def trajectories(self, batch: Any) -> Rollout:
-        """Full rollouts (records of every step, numpy) of a batch of any size."""
+        """Full rollouts (records of every step, numpy) of a batch of any size (at least one)."""
+        if _batch_size(batch) == 0:
+            raise ValueError("Evaluator.trajectories: the batch is empty (0 parameter sets); pass at least one")
         outs = [jax.tree.map(lambda x, m=m: np.asarray(x)[:m], o) for o, m in self._chunks(batch, no_progress, "")]
         return jax.tree.map(lambda *xs: np.concatenate(xs), *outs)
+
+
+def _batch_size(batch: Any) -> int:
+    leaves = jax.tree.leaves(batch)
+    if not leaves:
+        raise ValueError("the batch has no arrays: stack parameter pytrees along a leading axis (tuning.stack)")
+    return int(leaves[0].shape[0])
 
 
 def stack(params: Sequence[Any]) -> Any:
@@ -325,18 +335,18 @@ def lqr_weights_by_rule(scenario: Scenario, rule: str):
         return q11, q22, r
     if rule != "inertia_scaled":
         raise ValueError(f"unknown LQR rule {rule!r}")
-    inertia = L.joint_inertia(scenario.sim, scenario.plant_params, scenario.q_op)
+    inertia = linearize.joint_inertia(scenario.sim, scenario.plant_params, scenario.q_op)
     return q11 * inertia**2, q22 * inertia, r
 
 
-def tune_lqr_scale(ev: Evaluator, lin: L.Linearization, weights, q_scales, as_params: Callable[[LQRParams], Any],
-                   w1: float, w2: float, progress: ProgressFn = no_progress):
+def tune_lqr_scale(ev: Evaluator, lin: linearize.Linearization, weights, q_scales,
+                   as_params: Callable[[LQRParams], Any], w1: float, w2: float, progress: ProgressFn = no_progress):
     """Pick the common Q multiplier with the lowest J (LQR alone). Returns (scale, gains, J).
 
     ``as_params`` turns LQR gains into the evaluator's controller parameters (the main job: the Hybrid at
     alpha = 1)."""
     q11, q22, r = weights
-    designs = [L.design_lqr(lin, s * q11, s * q22, r) for s in q_scales]
+    designs = [linearize.design_lqr(lin, s * q11, s * q22, r) for s in q_scales]
     J = ev.costs(stack([as_params(d) for d in designs]), progress, "LQR Q scale").J(w1, w2)
     best = int(np.argmin(J))
     return float(q_scales[best]), designs[best], J
