@@ -90,3 +90,37 @@ def test_ensemble_config_errors_name_the_key():
                        ({"delay_samples": [0.5, 2.0]}, "ensemble.delay_samples must be whole numbers")]:
         with pytest.raises(config.ConfigError, match=match):
             config.from_dict({"ensemble": bad})
+
+
+@pytest.fixture(scope="module")
+def full_scn():
+    cfg = config.from_dict({"scenario": {"backend": "planar"},
+                            "ensemble": {"size": 8, "alpha_step": 0.1, "body_mass_kg": [60.0, 90.0], "delay_samples": [3.0, 6.0]}})
+    return scenario.build(cfg)
+
+
+def test_ensemble_tuned_alpha_beats_the_nominal_one_on_the_held_out_tail_and_never_sees_it(full_scn):
+    """The loop has 3-6 samples of delay, which the ideal loop the nominal alpha* is tuned on has not: an
+    ensemble tuner that uses its training members must do at least as well on the held-out members' tail."""
+    scn = full_scn
+    lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
+    base = controllers.HybridParams(jnp.asarray(0.5), presets.paper_pid("hybrid_pid"),
+                                    L.design_lqr(lin, *presets.paper_lqr_weights()))
+    ev = tuning.Evaluator(scn, controllers.hybrid(), chunk=11)
+    w1, w2 = scn.weights
+    alphas = np.linspace(0, 1, 11)
+    nominal = float(alphas[np.argmin(tuning.alpha_grid_search(ev, base, alphas).J(w1, w2))])
+    spec = scn.config.ensemble
+    train, test = ensemble.pair(scn)
+    res = ensemble.alpha_study(ev, train, test, {"Hybrid": base._replace(alpha=jnp.asarray(nominal))}, base, spec,
+                               w1, w2)
+    risk = {n: ensemble.training_risk(c, w1, w2, spec.cvar_level, spec.fall_penalty)
+            for n, c in res.test_costs.items()}
+    assert risk["Hybrid (ensemble alpha*)"] <= risk["Hybrid"], (nominal, res.alpha_star, risk)
+    # The tuner never sees the test members: another test ensemble leaves alpha* and its curve as they were.
+    other = ensemble.sample(scn, spec, 99)
+    again = ensemble.alpha_study(ev, train, other, {}, base, spec, w1, w2)
+    assert again.alpha_star == res.alpha_star
+    np.testing.assert_array_equal(again.training_risk, res.training_risk)
+    assert set(res.test_costs) >= {"Hybrid", "Hybrid (ensemble alpha*)", "Hybrid (alpha(mass, stature))"}
+    assert 0.0 <= res.adaptive.alpha(80.0, 1.8) <= 1.0

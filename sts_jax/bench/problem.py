@@ -170,8 +170,7 @@ def setup(cfg: BenchConfig) -> Problem:
     """
     from sts_jax import scenario
     from sts_jax.config import loader as config_mod
-    from sts_jax.controllers import linearize as L
-    from sts_jax.controllers import presets
+    from sts_jax.controllers import linearize, presets
     from sts_jax.controllers.pid_lqr import HybridParams
     from sts_jax.loop.rollout import Trajectory
     from sts_jax.plant import simulator
@@ -198,9 +197,9 @@ def setup(cfg: BenchConfig) -> Problem:
             skipped[name] = f"{type(e).__name__}: {e}"
     if not sims:
         raise ValueError(f"no backend available: {skipped}")
-    lin = L.linearize(next(iter(sims.values())), scn.plant_params, scn.q_op)
+    lin = linearize.linearize(next(iter(sims.values())), scn.plant_params, scn.q_op)
     q11, q22, r = presets.paper_lqr_weights()
-    lqr = L.design_lqr(lin, q11, q22, r)
+    lqr = linearize.design_lqr(lin, q11, q22, r)
     pid = presets.paper_pid("hybrid_pid")
     alpha = jnp.asarray(cfg.alpha, dtype=lqr.K.dtype)
     base = HybridParams(alpha, pid, lqr)
@@ -246,13 +245,13 @@ def alpha_cost_fn(problem: Problem, backend: str, checkpoint: bool = False) -> C
 
 def gains_cost_fn(problem: Problem, backend: str, checkpoint: bool = False) -> Callable[[GainTheta], Any]:
     """``GainTheta -> J``: the LQR designed inside (differentiable Riccati solve) from Q11, Q22, R."""
-    from sts_jax.controllers import linearize as L
+    from sts_jax.controllers import linearize
     from sts_jax.controllers.pid_lqr import HybridParams, PIDParams
     from sts_jax.loop.rollout import composite_cost
 
     def J(th: GainTheta):
-        params = HybridParams(th.alpha, PIDParams(th.kp, th.ki, th.kd), L.design_lqr(problem.lin, th.q11, th.q22,
-                                                                                     th.r))
+        lqr = linearize.design_lqr(problem.lin, th.q11, th.q22, th.r)
+        params = HybridParams(th.alpha, PIDParams(th.kp, th.ki, th.kd), lqr)
         return composite_cost(rollout(problem, backend, params, checkpoint), problem.w1, problem.w2)
 
     return J

@@ -33,7 +33,7 @@ from jax import Array, lax
 from jax.scipy.linalg import expm
 from jax.typing import ArrayLike
 
-from sts_jax.controllers import linearize as L
+from sts_jax.controllers import linearize
 from sts_jax.controllers.linearize import Linearization
 from sts_jax.controllers.pid_lqr import LQRParams
 from sts_jax.controllers.riccati import dlqr_gain, solve_discrete_are
@@ -107,9 +107,9 @@ def design_dlqr(lin: Linearization, q11: ArrayLike, q22: ArrayLike, r: ArrayLike
         ValueError: On concrete values only (inside jit a failed design shows as NaN gains): weights not
             finite or not positive, ``dt`` not a positive scalar, or the DARE solve failed.
     """
-    L._check_weights(q11, q22, r)
+    linearize._check_weights(q11, q22, r)
     _check_dt(dt)
-    Q, R = L.lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
+    Q, R = linearize.lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
     A_d, B_d = zoh(lin.A, lin.B, dt)
     K, _ = dlqr_gain(A_d, B_d, Q * dt, R * dt)
     if not isinstance(K, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(K))):
@@ -200,7 +200,7 @@ def design_dtvlqr_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike
     if final not in DISCRETE_FINAL_COSTS:
         raise ValueError(f"unknown discrete TVLQR final cost {final!r}; final costs are "
                          f"{', '.join(DISCRETE_FINAL_COSTS)}")
-    L._check_weights(q11, q22, r)
+    linearize._check_weights(q11, q22, r)
     t = jnp.asarray(t)
     if not isinstance(t, jax.core.Tracer):
         tn = np.asarray(t, dtype=float)
@@ -208,7 +208,7 @@ def design_dtvlqr_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike
         if tn.ndim != 1 or tn.size < 2 or np.any(h <= 0) or not np.allclose(h, h[0], rtol=1e-6, atol=0):
             raise ValueError("t must be a uniform, increasing grid of at least two control samples")
     dt = t[1] - t[0]
-    Q, R = L.lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
+    Q, R = linearize.lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
     A_d, B_d = zoh(A, B, dt)
     Q_d, R_d = Q * dt, R * dt
     P_N = solve_discrete_are(A_d[-1], B_d[-1], Q_d, R_d)

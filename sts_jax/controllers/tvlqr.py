@@ -47,8 +47,7 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from sts_jax.controllers import linearize as L
-from sts_jax.controllers import pid_lqr as C
+from sts_jax.controllers import linearize, pid_lqr
 from sts_jax.controllers.base import Controller, Observation, PIDState
 from sts_jax.controllers.pid_lqr import LQRParams, PIDParams
 from sts_jax.controllers.riccati import solve_continuous_are
@@ -128,7 +127,7 @@ def tvlqr() -> Controller[TVLQRParams, tuple[()]]:
         return ()
 
     def torque(params: TVLQRParams, state: tuple[()], obs: Observation) -> tuple[Array, tuple[()]]:
-        return C.lqr().torque(_at(params, obs.step), state, obs)
+        return pid_lqr.lqr().torque(_at(params, obs.step), state, obs)
 
     return Controller(init, torque)
 
@@ -142,7 +141,7 @@ def tvlqr_hybrid() -> Controller[TVLQRHybridParams, PIDState]:
         return PIDState(jnp.zeros_like(params.pid.ki))
 
     def torque(params: TVLQRHybridParams, state: PIDState, obs: Observation) -> tuple[Array, PIDState]:
-        return C.blend(params.alpha, _at(params.tvlqr, obs.step), params.pid, state, obs)
+        return pid_lqr.blend(params.alpha, _at(params.tvlqr, obs.step), params.pid, state, obs)
 
     return Controller(init, torque)
 
@@ -159,14 +158,14 @@ def constant(lqr: LQRParams, n: int) -> TVLQRParams:
 def feedforward(sim: Simulator, params: PlantParams, q: Array, qd: Array, qdd: Array) -> Array:
     """Inverse-dynamics torque along a reference, N m, (T, 6): tau = M(q) q'' + gravity, Coriolis and damping
     torques (:func:`sts_jax.controllers.linearize.inverse_dynamics`; q rad, qd rad/s, qdd rad/s^2, each (T, 6))."""
-    return L.inverse_dynamics(sim, params, q, qd, qdd)
+    return linearize.inverse_dynamics(sim, params, q, qd, qdd)
 
 
 @functools.partial(jax.jit, static_argnums=0)
 def linearize_along(sim: Simulator, params: PlantParams, q: Array, qd: Array, u: Array) -> tuple[Array, Array]:
     """A(t) = df/dx (T, 12, 12) and B(t) = df/du (T, 12, 6) of x' = f(x, u) at every sample (q, qd, u) of a
     trajectory (rad, rad/s, N m; each (T, 6)): ``jax.jacfwd`` vmapped over the samples."""
-    f = L.continuous_dynamics(sim, params)
+    f = linearize.continuous_dynamics(sim, params)
     x = jnp.concatenate([q, qd], axis=-1)
     return jax.vmap(jax.jacfwd(f, argnums=(0, 1)))(x, u)
 
@@ -232,7 +231,7 @@ def design_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike, q22: 
                 max_steps: int = 100_000) -> tuple[TVLQRParams, Array, Array]:
     """TVLQR gains from a linearisation along the control samples (A (N,12,12), B (N,12,6), u_ff (N,6) N m)
     and per-joint weights (Q = diag(q11, q22), R = diag(r), each (6,)). Returns (params, P, ODE steps)."""
-    Q, R = L.lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
+    Q, R = linearize.lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
     P_T = final_cost(final, A[-1], B[-1], Q, R)
     P, steps = riccati_backward(t, A, B, Q, R, P_T, rtol=rtol, atol=atol, max_steps=max_steps)
     return TVLQRParams(gains(B, R, P), jnp.asarray(u_ff)), P, steps

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
-from sts_jax.controllers import linearize as L
+from sts_jax.controllers import linearize
 from sts_jax.plant.model import PlantParams
 from sts_jax.plant.simulator import Simulator
 
@@ -35,10 +35,10 @@ def wearer_torque(sim: Simulator, params: PlantParams, q: ArrayLike, qd: ArrayLi
                   fraction: ArrayLike) -> Array:
     """tau_wearer = fraction x inverse dynamics along the reference (q rad, qd rad/s, qdd rad/s^2; (T, 6)),
     N m, (T, 6). Traceable in ``params`` and ``fraction`` (a population of wearers vmaps over both)."""
-    return jnp.asarray(fraction) * L.inverse_dynamics(sim, params, q, qd, qdd)
+    return jnp.asarray(fraction) * linearize.inverse_dynamics(sim, params, q, qd, qdd)
 
 
-def exo_linearization(lin: L.Linearization, fraction: ArrayLike) -> L.Linearization:
+def exo_linearization(lin: linearize.Linearization, fraction: ArrayLike) -> linearize.Linearization:
     """The linearisation the exoskeleton designs with when the wearer supplies ``fraction`` of the torque:
     A and B unchanged (the wearer's torque is a function of time, not of the state), the equilibrium input
     u_op scaled by (1 - fraction) (at the resting operating pose the wearer holds that fraction of gravity)."""

@@ -29,14 +29,16 @@ import numpy as np
 
 from sts_jax import scenario
 from sts_jax.config.loader import Config
-from sts_jax.controllers import linearize as L
+from sts_jax.controllers import discrete, linearize
 from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, hybrid
 from sts_jax.conventions import JOINT_TYPES
+from sts_jax.loop import margins as margins_mod
 from sts_jax.loop.rollout import Rollout
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_report, alpha_summary
 from sts_jax.studies.contract import Clock, Output
+from sts_jax.tuning import ensemble as ensemble_mod
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -47,6 +49,25 @@ class PresetResult:
     scenario: Scenario
     rollouts: dict[str, Rollout]
     K_position_diag: np.ndarray
+
+
+@dataclasses.dataclass
+class DiscreteLQR:
+    """The LQR designed by the DARE at the control rate beside the CARE design (same Q, R, operating pose).
+
+    Attributes:
+        gains: The discrete design (same law u = u_op - K (x - x_ref)).
+        dt: Control step, s.
+        K_rel_diff: ||K_DARE - K_CARE|| / ||K_CARE|| (Frobenius).
+        nominal: Its nominal costs (one rollout).
+        test: Its per-member outcomes on the test ensemble (None without an ensemble).
+    """
+
+    gains: LQRParams
+    dt: float
+    K_rel_diff: float
+    nominal: tuning.Costs
+    test: ensemble_mod.MemberCosts | None
 
 
 @dataclasses.dataclass
@@ -67,12 +88,17 @@ class StudyResult:
         rollouts: Full rollouts of those controllers.
         presets: The paper's presets per plant.
         timings: Wall time of each stage, s.
+        pd_stability: Sampled-loop PD stability of the PID gains and the Hybrid's PID part.
+        ensemble: Every controller on the held-out test ensemble, and alpha tuned on the training ensemble.
+        discrete_lqr: The DARE design beside the CARE one, nominal and on the test ensemble.
+        margins: Sampled-loop margins (:mod:`sts_jax.loop.margins`) of every tuned controller at the
+            standing operating pose and at the seated start, ``{pose: {controller: Margins}}``.
         pd_stability: Sampled-loop stability of the PID gains and of the Hybrid's PID part at the operating
             pose (:func:`~sts_jax.controllers.linearize.sampled_pd_stability`).
     """
 
     scenario: Scenario
-    lin: L.Linearization
+    lin: linearize.Linearization
     pid_search: tuning.PIDSearch
     lqr_weights: tuple[Any, Any, Any]
     lqr_scale: float
@@ -89,7 +115,10 @@ class StudyResult:
     rollouts: dict[str, Rollout]
     presets: dict[str, PresetResult]
     timings: dict[str, float]
-    pd_stability: dict[str, L.SampledPDStability] = dataclasses.field(default_factory=dict)
+    pd_stability: dict[str, linearize.SampledPDStability] = dataclasses.field(default_factory=dict)
+    ensemble: ensemble_mod.AlphaEnsemble | None = None
+    discrete_lqr: DiscreteLQR | None = None
+    margins: dict[str, dict[str, margins_mod.Margins]] = dataclasses.field(default_factory=dict)
 
     @property
     def J_grid(self) -> np.ndarray:
@@ -120,7 +149,7 @@ def paper_presets(scn: Scenario, ev: tuning.Evaluator | None = None) -> PresetRe
     ev = evaluator(scn) if ev is None else ev
     p = scn.presets
     lin = scn.linearization()
-    lqr = L.design_lqr(lin, *p.lqr_weights)
+    lqr = linearize.design_lqr(lin, *p.lqr_weights)
     ctrls = {
         "PID": tuning.as_hybrid(0.0, p.pid, lqr),
         "LQR": tuning.as_hybrid(1.0, p.pid, lqr),
@@ -148,7 +177,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
     mark("setup_s")
 
     lqr_w = tuning.lqr_weights_by_rule(scn, cfg.lqr.rule)
-    lqr0 = L.design_lqr(lin, *lqr_w)
+    lqr0 = linearize.design_lqr(lin, *lqr_w)
     if cfg.pid_tuning.enabled:
         pid_search = tuning.tune_pid(ev, lambda g: tuning.as_hybrid(0.0, g, lqr0), cfg.pid_tuning.kp_scale,
                                      cfg.pid_tuning.kd_scale, cfg.pid_tuning.passes, w1, w2,
@@ -163,7 +192,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
             progress)
     else:  # nothing to choose: no rollouts spent
         q_scale = float(cfg.lqr.q_scale[0])
-        lqr_gains = L.design_lqr(lin, q_scale * lqr_w[0], q_scale * lqr_w[1], lqr_w[2])
+        lqr_gains = linearize.design_lqr(lin, q_scale * lqr_w[0], q_scale * lqr_w[1], lqr_w[2])
         lqr_J = np.full(1, np.nan)
     mark("lqr_tuning_s")
 
@@ -197,12 +226,34 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
         else:
             preset_results[name] = paper_presets(scn.with_model(name))
     mark("paper_presets_s")
-    dt_c = scn.sim.dt * scn.loop.physics_substeps
-    stability = {name: L.sampled_pd_stability(scn.sim, scn.plant_params, scn.q_op, g.kp, g.kd, dt_c)
+    dt_c = float(scn.sim.dt * scn.loop.physics_substeps)
+    stability = {name: linearize.sampled_pd_stability(scn.sim, scn.plant_params, scn.q_op, g.kp, g.kd, dt_c)
                  for name, g in (("PID", pid_search.gains), ("Hybrid PID part", pid_part))}
+    ens = None
+    if cfg.ensemble.size > 0:
+        train, test = ensemble_mod.pair(scn)
+        ens = ensemble_mod.alpha_study(ev, train, test, tuned, base, cfg.ensemble, w1, w2, progress)
+    mark("ensemble_s")
+    lqr_d = discrete.design_dlqr(lin, q_scale * lqr_w[0], q_scale * lqr_w[1], lqr_w[2], dt_c)
+    K_c, K_d = np.asarray(lqr_gains.K), np.asarray(lqr_d.K)
+    as_lqr = tuning.as_hybrid(1.0, pid_search.gains, lqr_d)
+    dlqr = DiscreteLQR(lqr_d, dt_c, float(np.linalg.norm(K_d - K_c) / np.linalg.norm(K_c)),
+                       ev.costs(tuning.stack([as_lqr])),
+                       None if ens is None else ensemble_mod.evaluate(ev, ens.test, as_lqr))
+    mark("discrete_lqr_s")
+    lag = cfg.actuation.time_constant_s if cfg.actuation.model == "motor" and cfg.actuation.time_constant_s > 0 \
+        else None
+    gains = {**tuned, "LQR (DARE)": as_lqr}
+    if ens is not None:
+        gains["Hybrid (ensemble alpha*)"] = base._replace(alpha=jnp.asarray(ens.alpha_star, dtype=base.lqr.K.dtype))
+    poses = {"standing (operating pose)": lin, "seated (t = 0)": linearize.linearize(scn.sim, scn.plant_params,
+                                                                            scn.trajectory.q[0])}
+    margin = {pose: {n: margins_mod.margins(lz, g, dt_c, cfg.loop.delay_samples, lag) for n, g in gains.items()}
+              for pose, lz in poses.items()}
+    mark("margins_s")
     return StudyResult(scn, lin, pid_search, lqr_w, q_scale, lqr_gains, lqr_J, pid_part, alphas, grid,
                        alpha_grid, paths, ratios, alpha_vs_ratio, tuned, rollouts, preset_results, timings,
-                       stability)
+                       stability, ens, dlqr, margin)
 
 
 def run(cfg: Config, config_path: str | Path | None = None, progress: tuning.ProgressFn = tuning.no_progress,

@@ -77,7 +77,7 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         scenario_line(summary),
         "",
         f"Weights: w1 = {w['w1_per_rad']:g} 1/rad, w2 = {w['w2_per_N2m2s']:g} 1/(N^2 m^2 s). "
-        f"alpha* (grid) = {a['alpha_star_grid']:.3f}; alpha* (gradient descent, per start) = "
+        f"alpha* (grid) = {_alpha(a['alpha_star_grid'], 3)}; alpha* (gradient descent, per start) = "
         + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"]) + f"; paper: {a['paper_alpha']}.",
         "",
         "## Controllers (as tuned by this study)",
@@ -89,6 +89,8 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         "",
         report.markdown_table(outcomes.table_rows(summary["outcomes"])) if "outcomes" in summary else "n/a",
         "",
+        ensemble_markdown(summary),
+        margins_markdown(summary),
         "## Every metric per joint",
         "",
         report.markdown_table(report.metrics_table(ctrl)),
@@ -103,6 +105,56 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
     for plant_name, res in summary["paper_presets"].items():
         lines += [f"### {plant_name}", "", report.markdown_table(report.summary_table(res["controllers"])), "",
                   report.markdown_table(report.metrics_table(res["controllers"])), ""]
+    return "\n".join(lines) + "\n"
+
+
+def ensemble_rows(ens: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """One row per controller on the held-out test ensemble (deg, N m, fractions)."""
+    level = ens["cvar_level"]
+    rows = []
+    for name, r in ens["test_results"].items():
+        rows.append({"controller": name, "stand rate": f"{r['stand_rate']:.0%} ({r['members'] - r['falls']}/"
+                                                        f"{r['members']})",
+                     "J median": report.format_value(r["J"]["median"], ".4g"),
+                     f"J CVaR {level:g}": report.format_value(r["J"][f"cvar_{level:g}"], ".4g"),
+                     "J worst": report.format_value(r["J"]["worst"], ".4g"),
+                     "RMSE median (deg)": f"{r['rmse_total_deg']['median']:.3g}",
+                     f"RMSE CVaR {level:g} (deg)": f"{r['rmse_total_deg'][f'cvar_{level:g}']:.3g}",
+                     "peak torque worst (N m)": f"{r['peak_torque_Nm']['worst']:.4g}",
+                     "saturated (mean / worst)": f"{r['saturated_fraction']['mean']:.1%} / "
+                                                 f"{r['saturated_fraction']['worst']:.1%}"})
+    return rows
+
+
+def ensemble_markdown(summary: Mapping[str, Any]) -> str:
+    """The held-out ensemble section of an alpha study's tables (empty without one)."""
+    ens = summary.get("ensemble")
+    if not ens:
+        return ""
+    t, a = ens["test"], summary["alpha"]
+    lines = [
+        "## On the held-out test ensemble (beside the nominal numbers above)", "",
+        f"{t['members']} members (seed {t['seed']}; the tuners saw only the training ensemble, seed "
+        f"{ens['train']['seed']}): body mass {t['body_mass_kg'][0]:.0f}-{t['body_mass_kg'][1]:.0f} kg, stature "
+        f"{t['height_m'][0]:.2f}-{t['height_m'][1]:.2f} m, asymmetry {100 * t['asymmetry'][0]:+.0f} to "
+        f"{100 * t['asymmetry'][1]:+.0f} %, actual effort {t['effort_fraction_actual'][0]:.2f}-"
+        f"{t['effort_fraction_actual'][1]:.2f} (assumed {t['effort_fraction_assumed']:g}), delay "
+        f"{t['delay_samples'][0]:g}-{t['delay_samples'][1]:g} samples, angle noise "
+        f"{t['noise_std_deg'][0]:.3f}-{t['noise_std_deg'][1]:.3f} deg rms, motor lag "
+        f"{1e3 * t['motor_lag_s'][0]:.1f}-{1e3 * t['motor_lag_s'][1]:.1f} ms. Fall: {ens['fall_criterion']}.", "",
+        f"alpha* nominal (grid) = {_alpha(a['alpha_star_grid'], 3)}; alpha* on the training ensemble (CVaR "
+        f"{ens['cvar_level']:g} of J + fall penalty, grid step {ens['alpha_grid']['alphas'][1]:g}) = "
+        f"{ens['alpha_star_ensemble']:.3f}.", "",
+        report.markdown_table(ensemble_rows(ens)), "",
+    ]
+    d = summary.get("discrete_lqr")
+    if d:
+        te = d["test_ensemble"]
+        cvar_key = f"cvar_{ens['cvar_level']:g}"
+        lines += [f"LQR from the DARE at {1e3 * d['dt_s']:g} ms (K differs from the CARE design by "
+                  f"{100 * d['K_rel_diff_vs_care']:.2f} %): nominal J = {report.format_value(d['nominal']['J'], '.4g')}"
+                  + ("" if te is None else f"; test ensemble stand rate {te['stand_rate']:.0%}, J CVaR "
+                     f"{report.format_value(te['J'][cvar_key], '.4g')}") + ".", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -180,7 +232,42 @@ def headline(summary: Mapping[str, Any]) -> dict[str, Any]:
                             "rmse_total_deg": c["rmse_total_deg"], "effort_N2m2s": c["effort_N2m2s"], "J": c["J"],
                             "diverged": c["diverged"]}
                         for n, c in ctrl.items()},
+        **({"ensemble": ensemble_headline(summary["ensemble"])} if summary.get("ensemble") else {}),
+        **({"margins": {n: {k: r[k] for k in ("spectral_radius", "delay_margin_samples", "gain_margin")}
+                        for n, r in summary["margins"][MARGIN_POSE].items()}} if summary.get("margins") else {}),
     }
+
+
+MARGIN_POSE = "standing (operating pose)"
+"""The pose whose margins the headlines carry."""
+
+
+def margins_markdown(summary: Mapping[str, Any]) -> str:
+    """The margins table of an alpha study (empty without margins)."""
+    m = summary.get("margins")
+    if not m:
+        return ""
+    lines = ["## Stability margins of the sampled loop", "", m["note"] + ".", "",
+             "| pose | controller | spectral radius | delay margin (samples) | gain margin (low / high) |",
+             "|---|---|---|---|---|"]
+    for pose, per in m.items():
+        if pose == "note":
+            continue
+        for name, r in per.items():
+            dm = "unstable" if r["delay_margin_samples"] < 0 else str(r["delay_margin_samples"])
+            gm = ("unstable" if r["gain_margin"] != r["gain_margin"]
+                  else f"{r['gain_margin_low']:.3g} / {r['gain_margin']:.3g}")
+            lines.append(f"| {pose} | {name} | {r['spectral_radius']:.6f} | {dm} | {gm} |")
+    return "\n".join(lines) + "\n\n"
+
+
+def ensemble_headline(ens: Mapping[str, Any]) -> dict[str, Any]:
+    """alpha* on the training ensemble and, per controller, stand rate and CVaR J on the test ensemble."""
+    level = ens["cvar_level"]
+    return {"alpha_star_ensemble": ens["alpha_star_ensemble"], "members": ens["test"]["members"],
+            "cvar_level": level,
+            "controllers": {n: {"stand_rate": r["stand_rate"], "J_cvar": r["J"][f"cvar_{level:g}"],
+                                "J_median": r["J"]["median"]} for n, r in ens["test_results"].items()}}
 
 
 def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
@@ -192,10 +279,22 @@ def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
     for name, s in summaries.items():
         a, w = s["alpha"], s["weights"]
         band = a["weight_sweep"].get("band_0.60_0.70")
-        lines.append(f"| {name} | {w['w1_per_rad']:g} | {w['w2_per_N2m2s']:g} | {a['alpha_star_grid']:.2f} | "
+        lines.append(f"| {name} | {w['w1_per_rad']:g} | {w['w2_per_N2m2s']:g} | {_alpha(a['alpha_star_grid'], 2)} | "
                      + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
                      + f" | {'none' if band is None else f'{band[0]:.3g} to {band[1]:.3g}'} | "
                      f"{'yes' if a['weight_sweep'].get('reaches_0.65') else 'no'} |")
+    ens = {n: s["ensemble"] for n, s in summaries.items() if s.get("ensemble")}
+    if ens:
+        lines += ["", "On each study's held-out test ensemble (stand rate; CVaR of J):", "",
+                  "| study | alpha* nominal | alpha* ensemble | " + " | ".join(
+                      next(iter(ens.values()))["test_results"]) + " |",
+                  "|---|---|---|" + "---|" * len(next(iter(ens.values()))["test_results"])]
+        for name, e in ens.items():
+            level = e["cvar_level"]
+            cells = [f"{r['stand_rate']:.0%}; {report.format_value(r['J'][f'cvar_{level:g}'], '.4g')}"
+                     for r in e["test_results"].values()]
+            lines.append(f"| {name} | {_alpha(summaries[name]['alpha']['alpha_star_grid'], 2)} | "
+                         f"{e['alpha_star_ensemble']:.2f} | " + " | ".join(cells) + " |")
     lines += ["", "RMSE per joint type (deg, sides averaged) beside the paper's (Table 4):", "",
               "| controller | joint | Kumbhar et al. 2026 | " + " | ".join(summaries) + " |",
               "|---|---|---|" + "---|" * len(summaries)]
@@ -244,7 +343,8 @@ def realism_markdown(summary: Mapping[str, Any]) -> str:
             def rm(n, c=c):
                 return " / ".join(f"{c[n]['rmse_deg'][jt]:.2f}" for jt in JOINT_TYPES)
 
-            lines.append(f"| {run} | {h['alpha_star_grid']:.2f} | " + ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"])
+            gd = ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"])
+            lines.append(f"| {run} | {_alpha(h['alpha_star_grid'], 2)} | " + gd
                          + " | " + " | ".join(report.format_value(c[n]["J"], ".4g") for n in CONTROLLER_NAMES)
                          + " | " + " | ".join(rm(n) for n in CONTROLLER_NAMES) + " |")
         for key, label in (("noise", "angle noise (deg rms)"), ("delay", "delay (control samples)")):
@@ -277,3 +377,8 @@ def realism_files(summary: Mapping[str, Any], studies: Mapping[str, Any]) -> dic
             {n: (st.delay.levels, st.delay.alpha_star) for n, st in studies.items()},
             "command delay (control samples of 1 ms)", path=p),
     }
+
+
+def _alpha(value: float | None, digits: int) -> str:
+    """alpha* for a table or a line: ``none (every rollout fell)`` where no alpha kept the wearer up."""
+    return "none (every rollout fell)" if value is None else f"{value:.{digits}f}"

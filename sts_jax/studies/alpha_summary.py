@@ -20,6 +20,7 @@ from sts_jax.conventions import JOINT_TYPES, JOINTS
 from sts_jax.loop import metrics, outcomes
 from sts_jax.loop.rollout import Rollout, composite_cost
 from sts_jax.report import tables as report
+from sts_jax.tuning import ensemble
 from sts_jax.tuning import evaluator as tuning
 
 if TYPE_CHECKING:  # alpha.py builds its summary here: no import at run time
@@ -74,6 +75,19 @@ def machine() -> dict[str, Any]:
             "mujoco": mujoco.__version__}
 
 
+def _discrete_summary(d: Any, w1: float, w2: float, level: float) -> dict[str, Any]:
+    n = d.gains.K.shape[0]
+    K = np.asarray(d.gains.K)
+    return {"note": "LQR from the DARE of the zero-order-hold discretisation at the control rate (Q dt, R dt), "
+                    "beside the CARE design of the same weights",
+            "dt_s": d.dt, "K_rel_diff_vs_care": d.K_rel_diff,
+            "K_position_diag_Nm_per_rad": _per_type(np.diag(K[:, :n])),
+            "nominal": {"rmse_total_deg": float(np.rad2deg(d.nominal.rmse_total[0])),
+                        "effort_N2m2s": float(d.nominal.effort[0]), "J": float(d.nominal.J(w1, w2)[0]),
+                        "diverged": bool(d.nominal.diverged[0])},
+            "test_ensemble": None if d.test is None else ensemble.summary(d.test, w1, w2, level)}
+
+
 def build(res: StudyResult, config_path: str | None = None, quick: bool = False,
           posture_rendered: bool = False) -> dict[str, Any]:
     """The complete summary of an alpha study (what ``summary.json`` holds; the caller adds ``total_s``).
@@ -92,6 +106,8 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False,
     q11, q22, r = res.lqr_weights
     J_grid = res.J_grid
     ctrl = controller_summaries(res.rollouts, t_end, w1, w2)
+    # Every grid rollout fell: there is no alpha*, and the summary says so (null), not 0.0.
+    alpha_grid = None if bool(np.all(res.alpha_costs.diverged)) else res.alpha_grid
     presets = {
         name: {"controllers": controller_summaries(p.rollouts, p.scenario.t_motion_end, w1, w2),
                "K_position_diag_Nm_per_rad": _per_type(p.K_position_diag)}
@@ -135,11 +151,11 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False,
             "grid": {"alphas": res.alphas.tolist(), "J": J_grid.tolist(),
                      "rmse_total_deg": np.rad2deg(res.alpha_costs.rmse_total).tolist(),
                      "effort_N2m2s": res.alpha_costs.effort.tolist(),
-                     "diverged": res.alpha_costs.diverged.tolist(), "alpha_star": res.alpha_grid},
+                     "diverged": res.alpha_costs.diverged.tolist(), "alpha_star": alpha_grid},
             "gradient_descent": [{"start": float(s), "alpha": p.alpha.tolist(), "J": p.J.tolist(),
                                   "alpha_star": p.best_alpha, "alpha_last": float(p.alpha[-1])}
                                  for s, p in zip(cfg.gradient.starts, res.gd_paths)],
-            "alpha_star_grid": res.alpha_grid,
+            "alpha_star_grid": alpha_grid,
             "alpha_star_gd": res.alpha_gd,
             "grid_gd_agree_within_0.02": bool(all(abs(a - res.alpha_grid) <= 0.02 for a in res.alpha_gd)),
             "paper_alpha": paper.PAPER_ALPHA,
@@ -158,4 +174,14 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False,
         "rmse_reduction_pct": {b: report.rmse_reduction(ctrl, b) for b in ("PID", "LQR")},
         "paper_rmse_reduction_pct": dict(report.PAPER_RMSE_REDUCTION_PCT),
         "posture_render": posture_rendered,
+        "ensemble": None if res.ensemble is None else ensemble.alpha_summary(res.ensemble, w1, w2,
+                                                                             cfg.ensemble.cvar_level),
+        "discrete_lqr": None if res.discrete_lqr is None else _discrete_summary(res.discrete_lqr, w1, w2,
+                                                                               cfg.ensemble.cvar_level),
+        "margins": {
+            "note": "linearised plant sampled at the control rate (zero-order hold), the loop's delay as states, "
+                    "the PID integrator as a state; spectral radius < 1 is stable; delay margin: the largest "
+                    "delay (control samples) stable at every delay up to it; gain margin: the largest scale of "
+                    "tau - u_op that stays stable (gain_margin_low: the smallest)",
+            **{pose: {n: m.to_dict() for n, m in per.items()} for pose, per in res.margins.items()}},
     }

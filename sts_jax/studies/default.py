@@ -47,6 +47,8 @@ def run(cfg: Config | None, config_path: str | Path | None = None, progress: tun
         files[f"{name}/summary.json"] = _json_file(s)
     files.update(alpha_report.combined_files(summaries, results))
     top = {"studies": {n: alpha_report.headline(s) for n, s in summaries.items()}, "quick": quick,
+           "seeds": {c.scenario.name: {"run": c.run.seed, "ensemble_train": c.ensemble.train_seed,
+                                       "ensemble_test": c.ensemble.test_seed} for _, c in plan},
            "machine": alpha_summary.machine(),
            "wall_time_s": {"total_s": clock.total(), **{n: s["wall_time_s"]["total_s"] for n, s in summaries.items()}}}
     return Output(top, files, summaries)

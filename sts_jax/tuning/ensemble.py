@@ -158,10 +158,11 @@ def pair(scn: Scenario, cfg: Config | None = None) -> tuple[Ensemble, Ensemble]:
     return sample(scn, spec, spec.train_seed), sample(scn, spec, spec.test_seed)
 
 
-def cases(ens: Ensemble, ctrl: Any) -> tuning.Case:
-    """One :class:`~sts_jax.tuning.evaluator.Case` per member, all with controller parameters ``ctrl``."""
-    return tuning.Case(tuning.broadcast(ctrl, ens.size), loop=ens.loop_params, plant=ens.wearers.params,
-                       tau_wearer=ens.tau_wearer, key=ens.keys)
+def cases(ens: Ensemble, ctrl: Any, per_member: bool = False) -> tuning.Case:
+    """One :class:`~sts_jax.tuning.evaluator.Case` per member, all with controller parameters ``ctrl`` (or,
+    with ``per_member``, ``ctrl`` already stacked with one row per member)."""
+    return tuning.Case(ctrl if per_member else tuning.broadcast(ctrl, ens.size), loop=ens.loop_params,
+                       plant=ens.wearers.params, tau_wearer=ens.tau_wearer, key=ens.keys)
 
 
 class MemberCosts(NamedTuple):
@@ -204,12 +205,13 @@ def _member_costs(batch: tuning.Case, plant_params: Any, trajectory: Any, key: A
     return jax.vmap(one)(batch)
 
 
-def evaluate(ev: tuning.Evaluator, ens: Ensemble, ctrl: Any) -> MemberCosts:
-    """Every member's outcome with controller parameters ``ctrl`` (``ev``'s simulator and controller; the
-    ensemble's loop), in one vmapped batch sharded over the devices."""
+def evaluate(ev: tuning.Evaluator, ens: Ensemble, ctrl: Any, per_member: bool = False) -> MemberCosts:
+    """Every member's outcome with controller parameters ``ctrl`` (one set for all, or with ``per_member`` one
+    row per member; ``ev``'s simulator and controller, the ensemble's loop), in one vmapped batch sharded over
+    the devices."""
     sc = ev.scenario
     static = tuning.Static(sc.sim, ev.controller, ens.loop, ev.checkpoint)
-    batch = cases(ens, ctrl)
+    batch = cases(ens, ctrl, per_member)
     n_dev = tuning.batch_sharding().mesh.size
     n = ens.size
     padded = -(-n // n_dev) * n_dev
@@ -273,6 +275,41 @@ def describe(ens: Ensemble) -> dict[str, Any]:
             "noise_std_deg": rng(ens.noise_std_deg), "motor_lag_s": rng(ens.motor_lag_s)}
 
 
+class AdaptiveAlpha(NamedTuple):
+    """alpha(m, h) = clip(c0 + c1 (m - 75 kg) + c2 (h - 1.75 m), 0, 1), least squares on the training members'
+    own best alphas (each member's argmin over the grid of J + P x fell).
+
+    Attributes:
+        coef: (c0, c1 per kg, c2 per m).
+        train_best: Each training member's best alpha on the grid, (N,).
+        r2: Coefficient of determination of the fit on the training members.
+    """
+
+    coef: np.ndarray
+    train_best: np.ndarray
+    r2: float
+
+    def alpha(self, body_mass_kg: Any, height_m: Any) -> np.ndarray:
+        """The fitted alpha for wearers of these masses (kg) and statures (m), in [0, 1]."""
+        c = self.coef
+        return np.clip(c[0] + c[1] * (np.asarray(body_mass_kg) - 75.0) + c[2] * (np.asarray(height_m) - 1.75),
+                       0.0, 1.0)
+
+
+def fit_adaptive_alpha(alphas: np.ndarray, grid_costs: list[MemberCosts], train: Ensemble, w1: float, w2: float,
+                       penalty: float) -> AdaptiveAlpha:
+    """Fit :class:`AdaptiveAlpha` on the training members (``grid_costs``: their outcomes at each alpha)."""
+    J = np.stack([np.asarray(metrics.composite_index(c.rmse_total, c.effort, w1, w2)) + penalty * c.diverged
+                  for c in grid_costs])  # (A, N)
+    best = alphas[np.argmin(J, axis=0)]
+    m, h = np.asarray(train.wearers.body_mass_kg), np.asarray(train.wearers.height_m)
+    X = np.column_stack([np.ones_like(m), m - 75.0, h - 1.75])
+    coef, *_ = np.linalg.lstsq(X, best, rcond=None)
+    resid = best - X @ coef
+    ss = float(np.sum((best - best.mean()) ** 2))
+    return AdaptiveAlpha(coef, best, 1.0 - float(np.sum(resid**2)) / ss if ss > 0 else 1.0)
+
+
 class AlphaEnsemble(NamedTuple):
     """The alpha study on the ensembles: every controller on the test members, and alpha tuned on the
     training members' risk beside the nominal alpha*.
@@ -285,6 +322,8 @@ class AlphaEnsemble(NamedTuple):
         alpha_star: The grid's argmin of the training risk (a step that fells more training members than the
             best one is never chosen: ties in the risk go to the most members standing).
         test_costs: Per-member outcomes on the test ensemble by controller name.
+        adaptive: alpha as a function of body mass and stature fitted on the training members
+            (:func:`fit_adaptive_alpha`), judged on the test members as ``"Hybrid (alpha(mass, stature))"``.
     """
 
     train: Ensemble
@@ -294,6 +333,7 @@ class AlphaEnsemble(NamedTuple):
     training_stand_rate: np.ndarray
     alpha_star: float
     test_costs: dict[str, MemberCosts]
+    adaptive: AdaptiveAlpha | None = None
 
 
 def alpha_study(ev: tuning.Evaluator, train: Ensemble, test: Ensemble, controllers: dict[str, Any], base: Any,
@@ -312,11 +352,16 @@ def alpha_study(ev: tuning.Evaluator, train: Ensemble, test: Ensemble, controlle
     tuned = {**controllers, "Hybrid (ensemble alpha*)": base._replace(alpha=jnp.asarray(alpha_star,
                                                                                          dtype=base.lqr.K.dtype))}
     test_costs = {}
-    progress("ensemble test members", 0, len(tuned))
+    progress("ensemble test members", 0, len(tuned) + 1)
     for i, (name, params) in enumerate(tuned.items()):
         test_costs[name] = evaluate(ev, test, params)
-        progress("ensemble test members", i + 1, len(tuned))
-    return AlphaEnsemble(train, test, alphas, train_risk, stand, alpha_star, test_costs)
+        progress("ensemble test members", i + 1, len(tuned) + 1)
+    adaptive = fit_adaptive_alpha(alphas, grid_costs, train, w1, w2, spec.fall_penalty)
+    a_test = adaptive.alpha(test.wearers.body_mass_kg, test.wearers.height_m)
+    per_member = tuning.stack([base._replace(alpha=jnp.asarray(a, dtype=base.lqr.K.dtype)) for a in a_test])
+    test_costs["Hybrid (alpha(mass, stature))"] = evaluate(ev, test, per_member, per_member=True)
+    progress("ensemble test members", len(tuned) + 1, len(tuned) + 1)
+    return AlphaEnsemble(train, test, alphas, train_risk, stand, alpha_star, test_costs, adaptive)
 
 
 FALL_CRITERION = ("a member falls when its rollout leaves a joint's range of motion or a joint speed exceeds "
@@ -331,6 +376,12 @@ def alpha_summary(res: AlphaEnsemble, w1: float, w2: float, level: float) -> dic
         "train": describe(res.train), "test": describe(res.test),
         "test_results": {name: summary(c, w1, w2, level) for name, c in res.test_costs.items()},
         "alpha_star_ensemble": res.alpha_star,
+        "adaptive_alpha": None if res.adaptive is None else {
+            "model": "alpha = clip(c0 + c1 (mass - 75 kg) + c2 (stature - 1.75 m), 0, 1), least squares on the "
+                     "training members' own best alphas",
+            "c0": float(res.adaptive.coef[0]), "c1_per_kg": float(res.adaptive.coef[1]),
+            "c2_per_m": float(res.adaptive.coef[2]), "r2_train": res.adaptive.r2,
+            "train_best_alpha": res.adaptive.train_best.tolist()},
         "alpha_grid": {"alphas": res.alphas.tolist(), "training_risk": res.training_risk.tolist(),
                        "training_stand_rate": res.training_stand_rate.tolist()},
     }
