@@ -14,7 +14,7 @@ import numpy as np
 
 from sts_jax.controllers.registry import CONTROLLER_NAMES
 from sts_jax.conventions import JOINT_TYPES
-from sts_jax.loop import outcomes
+from sts_jax.loop import margins, outcomes
 from sts_jax.report import figures, posture
 from sts_jax.report import tables as report
 from sts_jax.report.write import Renderer
@@ -108,6 +108,11 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _J(value: float) -> str:
+    """A J statistic; +inf where a member who fell counts (CVaR and worst when any member falls)."""
+    return "inf (falls)" if value == float("inf") else report.format_value(value, ".4g")
+
+
 def ensemble_rows(ens: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row per controller on the held-out test ensemble (deg, N m, fractions)."""
     level = ens["cvar_level"]
@@ -115,9 +120,8 @@ def ensemble_rows(ens: Mapping[str, Any]) -> list[dict[str, Any]]:
     for name, r in ens["test_results"].items():
         rows.append({"controller": name, "stand rate": f"{r['stand_rate']:.0%} ({r['members'] - r['falls']}/"
                                                         f"{r['members']})",
-                     "J median": report.format_value(r["J"]["median"], ".4g"),
-                     f"J CVaR {level:g}": report.format_value(r["J"][f"cvar_{level:g}"], ".4g"),
-                     "J worst": report.format_value(r["J"]["worst"], ".4g"),
+                     "J median": _J(r["J"]["median"]), f"J CVaR {level:g}": _J(r["J"][f"cvar_{level:g}"]),
+                     "J worst": _J(r["J"]["worst"]),
                      "RMSE median (deg)": f"{r['rmse_total_deg']['median']:.3g}",
                      f"RMSE CVaR {level:g} (deg)": f"{r['rmse_total_deg'][f'cvar_{level:g}']:.3g}",
                      "peak torque worst (N m)": f"{r['peak_torque_Nm']['worst']:.4g}",
@@ -154,7 +158,7 @@ def ensemble_markdown(summary: Mapping[str, Any]) -> str:
         lines += [f"LQR from the DARE at {1e3 * d['dt_s']:g} ms (K differs from the CARE design by "
                   f"{100 * d['K_rel_diff_vs_care']:.2f} %): nominal J = {report.format_value(d['nominal']['J'], '.4g')}"
                   + ("" if te is None else f"; test ensemble stand rate {te['stand_rate']:.0%}, J CVaR "
-                     f"{report.format_value(te['J'][cvar_key], '.4g')}") + ".", ""]
+                     f"{_J(te['J'][cvar_key])}") + ".", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -254,9 +258,11 @@ def margins_markdown(summary: Mapping[str, Any]) -> str:
         if pose == "note":
             continue
         for name, r in per.items():
-            dm = "unstable" if r["delay_margin_samples"] < 0 else str(r["delay_margin_samples"])
-            gm = ("unstable" if r["gain_margin"] != r["gain_margin"]
-                  else f"{r['gain_margin_low']:.3g} / {r['gain_margin']:.3g}")
+            d = r["delay_margin_samples"]
+            dm = "unstable" if d < 0 else (f">= {d}" if d >= margins.D_MAX else str(d))
+            at_cap = r["gain_margin"] >= margins.K_MAX * (1 - 1e-6)
+            high = f">= {r['gain_margin']:.3g}" if at_cap else f"{r['gain_margin']:.3g}"
+            gm = "unstable" if r["gain_margin"] != r["gain_margin"] else f"{r['gain_margin_low']:.3g} / {high}"
             lines.append(f"| {pose} | {name} | {r['spectral_radius']:.6f} | {dm} | {gm} |")
     return "\n".join(lines) + "\n\n"
 
