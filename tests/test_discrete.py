@@ -219,11 +219,10 @@ def test_discrete_tvlqr_is_a_swap_in_for_the_continuous_one():
 # ---------------------------------------------------------------- the real plant
 
 
-def test_plant_discrete_lqr_at_1khz():
-    from sts_jax import scenario
+def test_plant_discrete_lqr_at_1khz(planar_scenario):
     from sts_jax.controllers import presets
 
-    scn = scenario.build()
+    scn = planar_scenario
     lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
     w = presets.paper_lqr_weights()
     dt = 1e-3

@@ -199,10 +199,8 @@ def test_input_checks():
 
 
 @pytest.fixture(scope="module")
-def real():
-    from sts_jax import scenario
-
-    scn = scenario.build()
+def real(planar_scenario):
+    scn = planar_scenario
     lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
     lqr = L.design_lqr(lin, *presets.paper_lqr_weights())
     pid = presets.paper_pid("pid")
