@@ -12,7 +12,6 @@ checkout.
 
 from __future__ import annotations
 
-import importlib.resources
 from pathlib import Path
 
 from sts_jax import scenario, studies
@@ -32,13 +31,8 @@ class InputError(ValueError):
     """Bad input found before the first rollout; the message names the file and the key."""
 
 
-def config_dir() -> Path:
-    """The folder of the shipped tuning configs: ``tuning/`` of a checkout, else the installed copy."""
-    repo = Path(__file__).resolve().parent.parent / "tuning"
-    if (repo / DEFAULT_STUDIES[0]).is_file():
-        return repo
-    # files() of a data-only package may be a MultiplexedPath; a file inside it is a real path.
-    return Path(str(importlib.resources.files("sts_jax.configs").joinpath(DEFAULT_STUDIES[0]))).parent
+config_dir = config_mod.config_dir
+"""The folder of the shipped tuning configs (:func:`sts_jax.config.loader.config_dir`)."""
 
 
 def default_configs(quick: bool = False, seed: int | None = None,

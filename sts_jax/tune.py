@@ -108,18 +108,14 @@ _OUT_DIR: list[Path] = []
 
 
 def _shipped() -> list[str]:
-    from sts_jax.job import config_dir
-
-    return sorted(p.stem for p in config_dir().glob("*.toml"))
+    return sorted(p.stem for p in config_mod.config_dir().glob("*.toml"))
 
 
 def _resolve_config(path: Path) -> Path:
     """A config given by path, or the shipped config of that name (``robust`` or ``robust.toml``)."""
     if path.exists() or path.parent != Path("."):
         return path
-    from sts_jax.job import config_dir
-
-    shipped = config_dir() / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
+    shipped = config_mod.config_dir() / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
     return shipped if shipped.is_file() else path
 
 

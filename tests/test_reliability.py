@@ -242,3 +242,13 @@ def test_reference_sign_and_units_come_from_the_config(tmp_path):
                                          "reference_flip": ["knee"]}})
     back = scenario.load_reference(cfg)
     assert back.q[:, 1].max() > np.deg2rad(80)
+
+
+def test_the_cli_resolves_configs_before_it_imports_mujoco():
+    """MuJoCo picks its rendering backend when first imported: the CLI must parse, list and resolve configs
+    first (the posture render needs the EGL backend chosen before the import)."""
+    code = ("import sys; from pathlib import Path; from sts_jax import tune; tune._parser(); "
+            "tune._resolve_config(Path('robust')); assert 'mujoco' not in sys.modules, 'mujoco imported'")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.returncode == 0, out.stderr[-1500:]

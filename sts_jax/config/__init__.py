@@ -9,19 +9,19 @@ from sts_jax._exports import lazy
 
 _EXPORTS = {
     "base": "", "errors": "", "loader": "", "sections": "", "studies": "",
+    "Section": "base", "coarser": "base", "check_choices": "base", "check_positive": "base",
+    "check_at_least_one": "base", "check_members": "base", "divides_unit": "base", "MAX_SEED": "base",
+    "check_seed": "base",
     "ConfigError": "errors",
-    "Section": "base", "check_choices": "base", "check_positive": "base", "check_at_least_one": "base",
-    "check_members": "base", "divides_unit": "base",
-    "Scenario": "sections", "Wearer": "sections", "Weights": "sections", "Loop": "sections", "Sensing": "sections",
-    "Actuation": "sections", "PIDTuning": "sections", "LQR": "sections", "Hybrid": "sections",
-    "AlphaGrid": "sections", "Gradient": "sections", "WeightSweep": "sections", "Run": "sections",
-    "Realism": "sections", "LQR_RULES": "sections",
-    "Experiment": "studies", "FullGain": "studies", "Population": "studies", "Robust": "studies", "TVLQR": "studies",
-    "PhaseAlpha": "studies", "WearerEffort": "studies", "Ensemble": "sections", "FULL_GAIN_METHODS": "studies",
-    "FULL_GAIN_GROUPS": "studies", "ROBUST_GROUPS": "studies",
-    "Config": "loader", "SECTIONS": "loader", "CHOICES": "loader", "QUICK": "loader", "INFINITE_ALLOWED": "loader",
-    "CROSS_CHECKS": "loader", "PATH_SUFFIXES": "loader", "load": "loader", "from_dict": "loader",
-    "apply_quick": "loader", "resolve_paths": "loader", "to_dict": "loader", "with_seed": "loader",
+    "Scenario": "loader", "Wearer": "loader", "Weights": "loader", "Loop": "loader", "Sensing": "loader",
+    "Actuation": "loader", "PIDTuning": "loader", "LQR": "loader", "Hybrid": "loader", "AlphaGrid": "loader",
+    "Gradient": "loader", "WeightSweep": "loader", "Run": "loader", "Realism": "loader", "Experiment": "loader",
+    "FullGain": "loader", "Population": "loader", "Robust": "loader", "TVLQR": "loader", "PhaseAlpha": "loader",
+    "WearerEffort": "loader", "Ensemble": "loader", "Config": "loader", "SECTIONS": "loader", "CHOICES": "loader",
+    "QUICK": "loader", "INFINITE_ALLOWED": "loader", "LQR_RULES": "loader", "FULL_GAIN_METHODS": "loader",
+    "FULL_GAIN_GROUPS": "loader", "ROBUST_GROUPS": "loader", "CROSS_CHECKS": "loader", "PATH_SUFFIXES": "loader",
+    "config_dir": "loader", "from_dict": "loader", "apply_quick": "loader", "load": "loader",
+    "resolve_paths": "loader", "to_dict": "loader", "with_seed": "loader",
 }
 __getattr__, __dir__ = lazy(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)

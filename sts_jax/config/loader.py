@@ -13,6 +13,7 @@ classes and the tables derived from them are re-exported here.
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import math
 import tomllib
 from collections.abc import Callable
@@ -58,7 +59,7 @@ __all__ = [
     "LQR", "Hybrid", "AlphaGrid", "Gradient", "WeightSweep", "Run", "Realism", "Experiment", "FullGain",
     "Population", "Robust", "TVLQR", "PhaseAlpha", "WearerEffort", "Ensemble", "Config", "SECTIONS", "CHOICES", "QUICK",
     "INFINITE_ALLOWED", "LQR_RULES", "FULL_GAIN_METHODS", "FULL_GAIN_GROUPS", "ROBUST_GROUPS", "CROSS_CHECKS",
-    "PATH_SUFFIXES", "from_dict", "apply_quick", "load", "resolve_paths", "to_dict", "with_seed",
+    "PATH_SUFFIXES", "config_dir", "from_dict", "apply_quick", "load", "resolve_paths", "to_dict", "with_seed",
 ]
 
 
@@ -189,6 +190,17 @@ def apply_quick(cfg: Config) -> Config:
     out = dataclasses.replace(cfg, **{name: getattr(cfg, name).quick() for name in SECTIONS})
     _validate(out)
     return out
+
+
+def config_dir() -> Path:
+    """The folder of the shipped configs: ``tuning/`` of a checkout, else the installed copy
+    (``sts_jax.configs``). Light: it imports nothing heavy, so the CLI can list and resolve configs before it
+    picks MuJoCo's rendering backend."""
+    repo = Path(__file__).resolve().parents[2] / "tuning"
+    if (repo / "paper.toml").is_file():
+        return repo
+    # files() of a data-only package may be a MultiplexedPath; a file inside it is a real path.
+    return Path(str(importlib.resources.files("sts_jax.configs").joinpath("paper.toml"))).parent
 
 
 def load(path: str | Path, quick: bool = False) -> Config:
