@@ -83,6 +83,25 @@ def test_each_member_sees_its_own_noise_seed(scn, gains):
     assert c.rmse_total[0] != c.rmse_total[1] and same.rmse_total[0] == same.rmse_total[1]
 
 
+def _alpha_of_logit(theta, base):
+    return base._replace(alpha=jax.nn.sigmoid(theta))
+
+
+def test_the_ensemble_descent_scores_the_members_as_evaluate_does(scn, gains):
+    """The descent's objective at its start is the training risk of :func:`ensemble.evaluate`'s per-member
+    costs: the same wearers, wearer torques, loops and noise keys, through the gradient's rollouts."""
+    ev = tuning.Evaluator(scn, controllers.hybrid(), chunk=1)
+    train, _ = ensemble.pair(scn)
+    spec = scn.config.ensemble
+    w1, w2 = 1.0, 1e-6
+    path = ensemble.descend(ev, _alpha_of_logit, jnp.asarray(0.5), gains, train, spec, w1, w2, 0.1, 1)
+    costs = ensemble.evaluate(ev, train, _alpha_of_logit(jnp.asarray(0.5), gains))
+    expected = ensemble.training_risk(costs, w1, w2, spec.cvar_level, spec.fall_penalty)
+    assert path.objective[0] == pytest.approx(expected, rel=1e-9)
+    assert path.fall_rate[0] == pytest.approx(float(np.mean(costs.diverged)))
+    assert path.objective[path.best_index] <= path.objective[0]
+
+
 def test_ensemble_config_errors_name_the_key():
     for bad, match in [({"size": 0}, "ensemble.size must be >= 1"),
                        ({"train_seed": 3, "test_seed": 3}, "ensemble.train_seed and ensemble.test_seed must differ"),
@@ -95,7 +114,8 @@ def test_ensemble_config_errors_name_the_key():
 @pytest.fixture(scope="module")
 def full_scn():
     cfg = config.from_dict({"scenario": {"backend": "planar"},
-                            "ensemble": {"size": 8, "alpha_step": 0.1, "body_mass_kg": [60.0, 90.0], "delay_samples": [3.0, 6.0]}})
+                            "ensemble": {"size": 8, "alpha_step": 0.1, "body_mass_kg": [60.0, 90.0],
+                                         "delay_samples": [3.0, 6.0]}})
     return scenario.build(cfg)
 
 

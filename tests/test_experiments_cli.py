@@ -10,6 +10,44 @@ import numpy as np
 
 from sts_jax import tune
 
+QUICK_MEMBERS = 8  # [ensemble] size under --quick
+
+
+def _run(tmp_path, config: str) -> dict:
+    out = tmp_path / config
+    assert tune.main(["--config", f"tuning/{config}.toml", "--quick", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert "held-out test ensemble" in (out / "tables.md").read_text()
+    return s
+
+
+def _check_part(part: dict, controllers: set[str]) -> None:
+    """One test ensemble: its members, and a stand rate in [0, 1] for every controller the study compares."""
+    assert part["test"]["members"] == QUICK_MEMBERS
+    assert set(part["test_results"]) == controllers
+    for r in part["test_results"].values():
+        assert 0.0 <= r["stand_rate"] <= 1.0 and r["members"] == QUICK_MEMBERS
+        assert r["falls"] == round((1.0 - r["stand_rate"]) * QUICK_MEMBERS)
+
+
+def _check_ensemble(s: dict, controllers: set[str]) -> dict:
+    ens = s["ensemble"]
+    assert ens["fall_criterion"] and 0.0 <= ens["cvar_level"] < 1.0
+    if "test_results" in ens:
+        _check_part(ens, controllers)
+    return ens
+
+
+def _check_margins(s: dict, controllers: set[str]) -> None:
+    m = s["margins"]
+    assert m["note"]
+    poses = [p for p in m if p != "note"]
+    assert poses
+    for pose in poses:
+        assert controllers <= set(m[pose]), (pose, set(m[pose]))
+        for r in m[pose].values():
+            assert r["spectral_radius"] >= 0.0 and r["delay_margin_samples"] >= -1
+
 
 def test_phase_alpha_experiment_runs_and_is_no_worse_than_the_single_alpha(tmp_path):
     out = tmp_path / "phase"
@@ -25,6 +63,13 @@ def test_phase_alpha_experiment_runs_and_is_no_worse_than_the_single_alpha(tmp_p
     for f in ("phase_alpha.png", "tables.md", "controllers.csv"):
         assert (out / f).stat().st_size > 0
     assert set(s["outcomes"]) == {"single alpha", "phase alpha"}
+    names = {"single alpha", "phase alpha", "single alpha (ensemble alpha*)", "phase alpha (ensemble-tuned)"}
+    ens = _check_ensemble(s, names)
+    assert ens["train"]["seed"] != ens["test"]["seed"]
+    # The ensemble descent keeps its best iterate: never worse on the training risk than where it started.
+    for start in ens["tuning"]["starts"].values():
+        assert start["training_risk_best"] <= start["training_risk_start"]
+    _check_margins(s, names)
 
 
 def test_wearer_effort_experiment_sweeps_the_fraction(tmp_path):
@@ -38,3 +83,37 @@ def test_wearer_effort_experiment_sweeps_the_fraction(tmp_path):
     u0, u1 = (np.asarray(lv["u_op_Nm"]) for lv in s["levels"])
     np.testing.assert_allclose(u1, 0.5 * u0, rtol=1e-9)  # the exo holds the rest of gravity
     assert (out / "wearer_effort.png").stat().st_size > 0 and (out / "levels.csv").stat().st_size > 0
+    ens = _check_ensemble(s, set())
+    assert [lv["effort_fraction"] for lv in ens["levels"]] == fr
+    for lv in ens["levels"]:  # each level's controllers on a test ensemble drawn around its own fraction
+        _check_part(lv, {"PID", "LQR", "Hybrid", "Hybrid (ensemble alpha*)"})
+        f, (lo, hi) = lv["effort_fraction"], lv["test"]["effort_fraction_actual"]
+        assert lv["test"]["effort_fraction_assumed"] == f
+        assert max(0.0, f - 0.1) - 1e-12 <= lo <= hi <= f + 0.1 + 1e-12
+    _check_margins(s, {"PID", "LQR", "Hybrid"})
+
+
+def test_full_gain_experiment_scores_its_gains_on_the_test_ensemble(tmp_path):
+    s = _run(tmp_path, "full_gain")
+    names = {"paper presets (alpha 0.65)", "alpha-only (gradient)", "full-gain gradient"}
+    ens = _check_ensemble(s, names)
+    _check_part(ens["realistic_loop"], names)
+    _check_margins(s, names)
+
+
+def test_robust_experiment_keeps_its_population_and_adds_the_test_ensemble(tmp_path):
+    s = _run(tmp_path, "robust")
+    names = {"paper", "nominal", "mean", "cvar"}
+    assert set(s["test"]) == names | {"per-member alpha*"}  # the [population] test population is still there
+    _check_ensemble(s, names)
+    assert isinstance(s["tail_claim_ensemble"]["holds"], bool)
+    _check_margins(s, names)
+
+
+def test_tvlqr_experiment_scores_every_law_on_the_test_ensemble(tmp_path):
+    s = _run(tmp_path, "tvlqr")
+    names = {f"{n} ({rule} Q,R)" for n in ("LQR", "LQR+u_ff", "TVLQR", "Hybrid", "TVLQR-Hybrid")
+             for rule in ("paper", "inertia_scaled")}
+    ens = _check_ensemble(s, names)
+    _check_part(ens["realistic_loop"], names)
+    _check_margins(s, names - {"LQR+u_ff (paper Q,R)", "LQR+u_ff (inertia_scaled Q,R)"})

@@ -130,6 +130,17 @@ def ensemble_rows(ens: Mapping[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def ensemble_ranges(t: Mapping[str, Any]) -> str:
+    """What an ensemble's members span (:func:`sts_jax.tuning.ensemble.describe`), in words."""
+    return (f"body mass {t['body_mass_kg'][0]:.0f}-{t['body_mass_kg'][1]:.0f} kg, stature "
+            f"{t['height_m'][0]:.2f}-{t['height_m'][1]:.2f} m, asymmetry {100 * t['asymmetry'][0]:+.0f} to "
+            f"{100 * t['asymmetry'][1]:+.0f} %, actual effort {t['effort_fraction_actual'][0]:.2f}-"
+            f"{t['effort_fraction_actual'][1]:.2f} (assumed {t['effort_fraction_assumed']:g}), delay "
+            f"{t['delay_samples'][0]:g}-{t['delay_samples'][1]:g} samples, angle noise "
+            f"{t['noise_std_deg'][0]:.3f}-{t['noise_std_deg'][1]:.3f} deg rms, motor lag "
+            f"{1e3 * t['motor_lag_s'][0]:.1f}-{1e3 * t['motor_lag_s'][1]:.1f} ms.")
+
+
 def ensemble_markdown(summary: Mapping[str, Any]) -> str:
     """The held-out ensemble section of an alpha study's tables (empty without one)."""
     ens = summary.get("ensemble")
@@ -139,13 +150,7 @@ def ensemble_markdown(summary: Mapping[str, Any]) -> str:
     lines = [
         "## On the held-out test ensemble (beside the nominal numbers above)", "",
         f"{t['members']} members (seed {t['seed']}; the tuners saw only the training ensemble, seed "
-        f"{ens['train']['seed']}): body mass {t['body_mass_kg'][0]:.0f}-{t['body_mass_kg'][1]:.0f} kg, stature "
-        f"{t['height_m'][0]:.2f}-{t['height_m'][1]:.2f} m, asymmetry {100 * t['asymmetry'][0]:+.0f} to "
-        f"{100 * t['asymmetry'][1]:+.0f} %, actual effort {t['effort_fraction_actual'][0]:.2f}-"
-        f"{t['effort_fraction_actual'][1]:.2f} (assumed {t['effort_fraction_assumed']:g}), delay "
-        f"{t['delay_samples'][0]:g}-{t['delay_samples'][1]:g} samples, angle noise "
-        f"{t['noise_std_deg'][0]:.3f}-{t['noise_std_deg'][1]:.3f} deg rms, motor lag "
-        f"{1e3 * t['motor_lag_s'][0]:.1f}-{1e3 * t['motor_lag_s'][1]:.1f} ms. Fall: {ens['fall_criterion']}.", "",
+        f"{ens['train']['seed']}): {ensemble_ranges(t)} Fall: {ens['fall_criterion']}.", "",
         f"alpha* nominal (grid) = {_alpha(a['alpha_star_grid'], 3)}; alpha* on the training ensemble (CVaR "
         f"{ens['cvar_level']:g} of J + fall penalty, grid step {ens['alpha_grid']['alphas'][1]:g}) = "
         f"{ens['alpha_star_ensemble']:.3f}.", "",

@@ -75,6 +75,13 @@ def machine() -> dict[str, Any]:
             "mujoco": mujoco.__version__}
 
 
+MARGINS_NOTE = ("linearised plant sampled at the control rate (zero-order hold), the loop's delay as states, "
+                "the PID integrator as a state; spectral radius < 1 is stable; delay margin: the largest "
+                "delay (control samples) stable at every delay up to it; gain margin: the largest scale of "
+                "tau - u_op that stays stable (gain_margin_low: the smallest)")
+"""What every summary's ``"margins"`` section says they are (:mod:`sts_jax.loop.margins`)."""
+
+
 def _discrete_summary(d: Any, w1: float, w2: float, level: float) -> dict[str, Any]:
     n = d.gains.K.shape[0]
     K = np.asarray(d.gains.K)
@@ -179,9 +186,6 @@ def build(res: StudyResult, config_path: str | None = None, quick: bool = False,
         "discrete_lqr": None if res.discrete_lqr is None else _discrete_summary(res.discrete_lqr, w1, w2,
                                                                                cfg.ensemble.cvar_level),
         "margins": {
-            "note": "linearised plant sampled at the control rate (zero-order hold), the loop's delay as states, "
-                    "the PID integrator as a state; spectral radius < 1 is stable; delay margin: the largest "
-                    "delay (control samples) stable at every delay up to it; gain margin: the largest scale of "
-                    "tau - u_op that stays stable (gain_margin_low: the smallest)",
+            "note": MARGINS_NOTE,
             **{pose: {n: m.to_dict() for n, m in per.items()} for pose, per in res.margins.items()}},
     }

@@ -12,6 +12,11 @@ With ``experiment.realistic_loop`` set, all of it is repeated on that loop (tune
 ``budget_rollouts_realistic``), and the gains tuned on the ideal loop are evaluated on the realistic one.
 Writes ``summary.json`` (every number and trace), ``tables.md``, ``full_gain.csv`` and ``convergence.png``
 (best J against rollouts and against wall time).
+
+Beside the nominal numbers, each loop's gain sets (the presets and each search's answer) are scored on the
+held-out test ensemble of that loop's scenario (``[ensemble]``; ``"ensemble"``, the realistic loop's under
+``"realistic_loop"``) and their sampled-loop margins are reported at the standing and seated poses
+(``"margins"``).
 """
 
 from __future__ import annotations
@@ -103,6 +108,34 @@ def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn
     return LoopResult(scn, base, ev, budget, searches, rows)
 
 
+def controllers(lr: LoopResult) -> dict[str, Any]:
+    """Every row's Hybrid parameters of one loop by label: the paper presets and each search's answer."""
+    points = {"preset": {}, **{m: s.theta for m, s in lr.searches.items()}}
+    return {LABELS[m]: gain_space.to_params(theta, lr.base) for m, theta in points.items()}
+
+
+def ensemble_and_margins(loops: dict[str, LoopResult],
+                         progress: tuning.ProgressFn) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Each loop's controllers on the held-out test ensemble of that loop's scenario (the ideal loop's at the top
+    of the section, the realistic loop's under ``"realistic_loop"``) and their sampled-loop margins on it."""
+    ens: dict[str, Any] = {}
+    margins: dict[str, Any] = {"note": common.margins_note("each loop's controllers with that loop's control "
+                                                           "period, delay and motor lag")}
+    for label, lr in loops.items():
+        named = controllers(lr)
+        test = common.held_out(lr.scn)
+        costs = common.ensemble_costs(lr.ev, test, named, progress, f"{label}: ensemble test members")
+        part = common.ensemble_part(test, costs, *lr.scn.weights, lr.scn.config.ensemble)
+        if label == "ideal":
+            ens.update({**common.ensemble_header(lr.scn.config.ensemble), **part})
+        else:
+            ens[f"{label}_loop"] = {**part, "note": f"the {label} loop's scenario with the ensemble's loop "
+                                                    "perturbations added to it; its own tuned gains"}
+        for pose, lin in common.poses(lr.scn).items():
+            margins[f"{pose}, {label} loop"] = common.margins_at(lr.scn, lin, named)
+    return ens, margins
+
+
 def _transfer_rows(ideal: LoopResult, real: LoopResult) -> list[dict[str, Any]]:
     """The gains tuned on the ideal loop (their own HybridParams, LQR from the ideal design) on the realistic
     loop: do they survive it?"""
@@ -159,7 +192,7 @@ def _gain_rows(loops: dict[str, LoopResult]) -> list[dict[str, Any]]:
     return rows
 
 
-def _headline(loops: dict[str, LoopResult], transfer: list[dict[str, Any]]) -> list[str]:
+def _headline(loops: dict[str, LoopResult], transfer: list[dict[str, Any]], ens: dict[str, Any]) -> list[str]:
     out = []
     for label, lr in loops.items():
         parts = []
@@ -170,6 +203,12 @@ def _headline(loops: dict[str, LoopResult], transfer: list[dict[str, Any]]) -> l
     for r in transfer:
         out.append(f"{r['controller']} on the realistic loop: J {r['J']:.4f}"
                    + (" (diverged)" if r["diverged"] else ""))
+    key = common.penalized_key(ens["cvar_level"])
+    ens_parts = {"ideal loop": ens, **{k.replace("_", " "): v for k, v in ens.items() if k.endswith("_loop")}}
+    for label, part in ens_parts.items():
+        out.append(f"held-out test ensemble, {label} (N = {part['test']['members']}): stand rate, penalised "
+                   f"CVaR_{ens['cvar_level']:g}: " + "; ".join(f"{n} {100 * r['stand_rate']:.0f}%, {r[key]:.4g}"
+                                                               for n, r in part["test_results"].items()))
     return out
 
 
@@ -194,6 +233,8 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         loops["realistic"] = _tune_loop(common.realistic(cfg), "realistic", fc.budget_rollouts_realistic, progress)
         transfer = _transfer_rows(loops["ideal"], loops["realistic"])
         clock.mark("realistic_s")
+    ens, margins = ensemble_and_margins(loops, progress)
+    clock.mark("ensemble_and_margins_s")
     rows = [r for lr in loops.values() for r in lr.rows] + transfer
     gains = _gain_rows(loops)
     w2 = cfg.weights.w2_per_N2m2s
@@ -202,7 +243,7 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
                 if r["diverged"] and r["tuned_on"] == r["loop"]]
     summary = {
         **common.header(cfg, config_path, quick),
-        "headline": _headline(loops, transfer),
+        "headline": _headline(loops, transfer, ens),
         "failures": failures,
         "rows": rows,
         "gains": {label: {"preset": gain_space.describe({}, lr.base),
@@ -212,6 +253,8 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         "traces": {label: {m: s.trace() for m, s in lr.searches.items()} for label, lr in loops.items()},
         "budgets": {label: lr.budget for label, lr in loops.items()},
         "what_bounds_the_gains": note,
+        "ensemble": ens,
+        "margins": margins,
         "notes": [
             "One rollout is counted per gradient evaluation (a reverse-mode pass costs several forward rollouts' "
             "wall time: compare wall_s); CMA-ES spends generations x population_size rollouts.",
@@ -232,7 +275,12 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
               f"effort; budgets (rollouts per method): {summary['budgets']}.\n\n"
               + report.markdown_table(rows, columns, fmt) + f"\n{note}\n\n## Tuned gains\n\n"
               "kp N m/rad, ki N m/(rad s), kd N m s/rad; q11, q22, r the LQR weights.\n\n"
-              + report.markdown_table(gains, float_fmt=".4g"))
+              + report.markdown_table(gains, float_fmt=".4g") + "\n"
+              + common.ensemble_markdown(ens, "## On the held-out test ensemble (ideal loop)") + "\n"
+              + "".join(f"## On the held-out test ensemble ({label.replace('_', ' ')})\n\n{part['note'].capitalize()}."
+                        f"\n\n{common.ensemble_table(part, ens['cvar_level'])}\n"
+                        for label, part in ens.items() if label.endswith("_loop"))
+              + common.margins_markdown(margins))
     summary["wall_time_s"] = {**clock.marks, "total_s": clock.total()}
     return output(summary, tables, {"convergence.png": plot_convergence(loops)},
                  {"full_gain.csv": rows, "gains.csv": gains})

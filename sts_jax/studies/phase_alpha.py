@@ -5,6 +5,10 @@
    alphas (``phase_alpha.grid_step``; (1/step + 1)^3 rollouts in one vmapped batch) and gradient descent on
    the three logits (forward mode: three parameters) from the single alpha* and from the grid's best point.
 3. Both controllers' full rollouts: J, RMSE per phase, outcome metrics; a figure of alpha(t) and the error.
+4. Beside those nominal numbers (``"ensemble"``, :func:`ensemble_study`): the three alphas tuned again on the
+   training ensemble's risk (``[ensemble]``: CVaR of J + a fall penalty, gradient descent), and the single
+   alpha*, the phase alphas, the single ensemble alpha* and the ensemble-tuned phase alphas on the held-out
+   test ensemble; the sampled-loop margins of each at the seated and standing poses (``"margins"``).
 """
 
 from __future__ import annotations
@@ -21,12 +25,14 @@ from scipy.special import expit
 from sts_jax import conventions, scenario
 from sts_jax.config.loader import Config
 from sts_jax.controllers import phase_hybrid as pa
+from sts_jax.controllers.pid_lqr import HybridParams
 from sts_jax.loop import outcomes
 from sts_jax.loop.rollout import Rollout, composite_cost
 from sts_jax.report import tables as report
 from sts_jax.studies import alpha as study
 from sts_jax.studies import common
 from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.tuning import ensemble as ensemble_mod
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -101,6 +107,10 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     outs = ev.trajectories(tuning.stack([single_p, phased]))
     rolls = {name: Rollout(*(x[i] for x in outs)) for i, name in enumerate(("single alpha", "phase alpha"))}
     clock.mark("evaluation_s")
+    ens, named = ensemble_study(ev, scn, single, p0, phased, progress)
+    clock.mark("ensemble_s")
+    margins = phase_margins(scn, named)
+    clock.mark("margins_s")
 
     t_end = scn.t_motion_end
     rows, outc = [], {}
@@ -135,6 +145,7 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
             "alphas": np.asarray(phased.alphas).tolist(), "chosen_by": how,
         },
         "controllers": rows, "outcomes": outc, "J_reduction_pct": improvement,
+        "ensemble": ens, "margins": margins,
         "wall_time_s": {**clock.marks, "total_s": clock.total()},
     })
     a = np.asarray(phased.alphas)
@@ -142,14 +153,120 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         f"single alpha* = {single.alpha_grid:.3f}: J = {J_single:.5g}",
         f"phase alphas = {a[0]:.3f} / {a[1]:.3f} / {a[2]:.3f} (by {how}): J = {J_phase:.5g} "
         f"({improvement:+.1f} % vs single)",
+        *ensemble_headline(ens),
     ]
     summary["failures"] = [f"the {r['controller']} Hybrid diverged" for r in rows if r["diverged"]]
     md = "\n".join([
         "# Phase-scheduled alpha", "", outputs_line(summary), "",
         report.markdown_table(rows, float_fmt=".4g"), "",
         "## Sit-to-stand outcomes", "", report.markdown_table(outcomes.table_rows(outc), float_fmt=".3g"), "",
+        common.ensemble_markdown(ens), ensemble_tuning_line(ens), "", common.margins_markdown(margins),
     ]) + "\n"
     return output(summary, md, {"phase_alpha.png": fig}, {"controllers.csv": rows})
+
+
+NOMINAL_START = "phase alpha"
+ENSEMBLE_TUNED = "phase alpha (ensemble-tuned)"
+
+
+def ensemble_study(ev: tuning.Evaluator, scn: scenario.Scenario, single: study.StudyResult,
+                   p0: pa.PhaseHybridParams, phased: pa.PhaseHybridParams,
+                   progress: tuning.ProgressFn) -> tuple[dict[str, Any], dict[str, pa.PhaseHybridParams]]:
+    """The phase alphas tuned on the training ensemble's risk (:func:`sts_jax.tuning.ensemble.descend`: CVaR of
+    J + P x fell over the training members, forward-mode gradient on the three logits, ``[phase_alpha]`` steps
+    and learning rate) from the nominal phase alphas and from the single alpha study's ensemble alpha*; the
+    best kept iterate of the two with the lower training risk is the answer. Then the single alpha*, the
+    nominal phase alphas, the single ensemble alpha* and the ensemble-tuned phase alphas on the held-out test
+    ensemble. Returns the summary's ``"ensemble"`` section and the four controllers by name."""
+    cfg, spec, (w1, w2) = scn.config, scn.config.ensemble, scn.weights
+    if single.ensemble is not None:  # the alpha study drew the same pair
+        train, test, alpha_ens = single.ensemble.train, single.ensemble.test, single.ensemble.alpha_star
+    else:
+        (train, test), alpha_ens = ensemble_mod.pair(scn), None
+    dtype = p0.lqr.K.dtype
+    starts = {"nominal phase alphas": np.asarray(phased.alphas)}
+    if alpha_ens is not None:
+        starts["single ensemble alpha*"] = np.full(3, alpha_ens)
+    paths = {}
+    for label, a in starts.items():
+        a = np.clip(a, 1e-3, 1 - 1e-3)
+        paths[label] = ensemble_mod.descend(ev, pa.with_logits, jnp.asarray(np.log(a) - np.log1p(-a), dtype), p0,
+                                            train, spec, w1, w2, cfg.phase_alpha.learning_rate, cfg.phase_alpha.steps,
+                                            cfg.gradient.optimizer, progress,
+                                            f"phase alphas on the training ensemble (from the {label})")
+    chosen = min(paths, key=lambda k: paths[k].objective[paths[k].best_index])
+    tuned = p0._replace(alphas=jnp.asarray(expit(np.asarray(paths[chosen].best_theta)), dtype))
+    named = {"single alpha": p0, NOMINAL_START: phased}
+    if alpha_ens is not None:
+        named["single alpha (ensemble alpha*)"] = p0._replace(alphas=jnp.full(3, alpha_ens, dtype))
+    named[ENSEMBLE_TUNED] = tuned
+    ens = common.ensemble_section(ev, scn, named, w1, w2, progress, test)
+    ens["train"] = ensemble_mod.describe(train)
+    key = common.penalized_key(spec.cvar_level)
+    r = ens["test_results"]
+    ens["tuning"] = {
+        "objective": f"CVaR_{spec.cvar_level:g} of J + {spec.fall_penalty:g} x fell over the {train.size} training "
+                     f"members (seed {train.seed}), gradient descent on the three alpha logits",
+        "starts": {label: {"alphas_start": expit(np.asarray(p.theta[0])).tolist(),
+                           "alphas_best": expit(np.asarray(p.best_theta)).tolist(),
+                           "training_risk_start": float(p.objective[0]),
+                           "training_risk_best": float(p.objective[p.best_index]),
+                           "training_fall_rate_start": float(p.fall_rate[0]),
+                           "training_fall_rate_best": float(p.fall_rate[p.best_index]),
+                           "steps": len(p.objective) - 1, "rejected_steps": int((~p.accepted).sum())}
+                   for label, p in paths.items()},
+        "chosen_start": chosen, "alphas": np.asarray(tuned.alphas).tolist(),
+        "claim": {"statement": f"the ensemble-tuned phase alphas beat the nominal-tuned ones on the test members' "
+                               f"penalised CVaR_{spec.cvar_level:g} of J (the tuner's objective)",
+                  "holds": bool(r[ENSEMBLE_TUNED][key] < r[NOMINAL_START][key]),
+                  "ensemble_tuned": r[ENSEMBLE_TUNED][key], "nominal_tuned": r[NOMINAL_START][key],
+                  "stand_rate": {"ensemble_tuned": r[ENSEMBLE_TUNED]["stand_rate"],
+                                 "nominal_tuned": r[NOMINAL_START]["stand_rate"]},
+                  "note": "where the tail's members fall under both controllers, the penalised CVaR compares the "
+                          "J of their rollouts frozen at the fall: read it beside the stand rate"},
+    }
+    return ens, named
+
+
+def phase_margins(scn: scenario.Scenario, named: dict[str, pa.PhaseHybridParams]) -> dict[str, Any]:
+    """Margins of each phase-scheduled controller as the Hybrid it is at each pose: alpha(0) (the first
+    phase's alpha) at the seated start, alpha at the end of the motion (the extension phase's, held after it)
+    at the standing operating pose."""
+    def at(p: pa.PhaseHybridParams, t: float) -> HybridParams:
+        return HybridParams(pa.alpha_at(p, t), p.pid, p.lqr)
+
+    lins = common.poses(scn)
+    times = {common.STANDING: scn.t_motion_end, common.SEATED: 0.0}
+    return {"note": common.margins_note("a phase-scheduled alpha is a time-varying law: each pose is scored as "
+                                        "the fixed Hybrid at alpha(t) of its time (seated: t = 0, phase 1; "
+                                        "standing: the end of the motion, phase 3 and the hold)"),
+            **{pose: common.margins_at(scn, lins[pose], {n: at(p, t) for n, p in named.items()})
+               for pose, t in times.items()}}
+
+
+def ensemble_headline(ens: dict[str, Any]) -> list[str]:
+    """The ensemble lines of the headline: stand rates and penalised CVaR on the test members, the claim."""
+    key = common.penalized_key(ens["cvar_level"])
+    c = ens["tuning"]["claim"]
+    return [f"held-out test ensemble (N = {ens['test']['members']}): stand rate, penalised CVaR_{ens['cvar_level']:g}: "
+            + "; ".join(f"{n} {100 * r['stand_rate']:.0f}%, {r[key]:.4g}" for n, r in ens["test_results"].items()),
+            "ensemble-tuned phase alphas " + "/".join(f"{x:.3f}" for x in ens["tuning"]["alphas"])
+            + f" vs nominal-tuned on the test members: penalised CVaR {c['ensemble_tuned']:.4g} vs "
+            f"{c['nominal_tuned']:.4g} ({'better' if c['holds'] else 'NOT better'}), stand rate "
+            f"{100 * c['stand_rate']['ensemble_tuned']:.0f}% vs {100 * c['stand_rate']['nominal_tuned']:.0f}%"]
+
+
+def ensemble_tuning_line(ens: dict[str, Any]) -> str:
+    """How the ensemble-tuned phase alphas were found, and the claim, for the tables."""
+    t = ens["tuning"]
+    starts = "; ".join(f"from the {k} " + "/".join(f"{x:.3f}" for x in v["alphas_start"])
+                       + f": training risk {v['training_risk_start']:.4g} -> {v['training_risk_best']:.4g}"
+                       for k, v in t["starts"].items())
+    return (f"Ensemble-tuned phase alphas: {t['objective']}; {starts}; chosen: from the {t['chosen_start']}, "
+            + "/".join(f"{x:.3f}" for x in t["alphas"]) + f". Claim: {t['claim']['statement']}: "
+            f"**{'holds' if t['claim']['holds'] else 'does not hold'}** (stand rate "
+            f"{t['claim']['stand_rate']['ensemble_tuned']:.0%} ensemble-tuned vs "
+            f"{t['claim']['stand_rate']['nominal_tuned']:.0%} nominal-tuned; {t['claim']['note']}).")
 
 
 def outputs_line(summary: dict[str, Any]) -> str:

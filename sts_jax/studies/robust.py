@@ -16,6 +16,11 @@ size (seed ``run.seed + 1``): success rate (members who do not fall), the distri
 CVaR. Beside it, each test member's own alpha* with the base gains (a vmapped alpha grid) against body mass:
 the paper's "adaptive tuning for user variability", and what a controller that knew each wearer's alpha*
 would score (``per-member alpha*``: an oracle, not a controller the exoskeleton can run).
+
+Beside the ``[population]`` test population, every controller but the oracle is also scored on the held-out
+``[ensemble]`` test ensemble (wearers with other segment masses and effort, and perturbed loops: delay,
+encoder noise, motor lag; ``"ensemble"``, with the tail claim again on it), and its sampled-loop margins are
+reported at the standing and seated poses (``"margins"``).
 """
 
 from __future__ import annotations
@@ -247,6 +252,13 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     grid = alpha_grid(ev, ctrls["paper"], batches["test"], alphas, progress)
     alpha_star, oracle, alpha_hold = per_member_optimum(grid, alphas, w1, w2)
     clock.mark("alpha_grid_s")
+    ens = common.ensemble_section(ev, scn, ctrls, w1, w2, progress)
+    ens["note"] = ("the [ensemble] test members (wearers, segment masses, effort error and loops) beside the "
+                   f"[population] test population; the {ORACLE} oracle is not scored (it is not a controller: "
+                   "one alpha per wearer, chosen on that wearer's own rollouts)")
+    clock.mark("ensemble_s")
+    margins = common.margins_section(scn, ctrls, f"the {ORACLE} oracle has no margins (not one controller)")
+    clock.mark("margins_s")
 
     level, pen = rb.cvar_level, rb.fall_penalty
     shown = {**test_costs, ORACLE: oracle}
@@ -283,6 +295,9 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         "tail_claim": {"statement": f"{tail}-tuned beats nominal-tuned on the test population's penalised "
                                     f"CVaR_{level:g} of J", "holds": bool(holds),
                        tail: dist[tail][cv], "nominal": dist["nominal"][cv]},
+        "ensemble": ens,
+        "tail_claim_ensemble": _ensemble_claim(ens, tail),
+        "margins": margins,
         "notes": ["J is +inf for a member who fell: null in this file, inf in tables.md",
                   "quantiles are members' own values (inverted CDF); rmse_deg_* over members who stood",
                   "J_penalized_*: the tuner's objective terms, J_i + fall_penalty for a fall (finite RMSE and "
@@ -299,6 +314,12 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         f"per 10 kg (r = {fits['alpha_star'].get('pearson_r_mass', float('nan')):.2f}); "
         f"{out['alpha_star_test']['members_never_held']} members fall at every alpha",
         f"tail claim ({tail}-tuned < nominal-tuned on test CVaR): {'holds' if holds else 'does NOT hold'}",
+        f"[ensemble] test ensemble (N = {ens['test']['members']}, seed {ens['test']['seed']}): stand rate " + fmt(
+            f"{n} {100 * r['stand_rate']:.0f}%" for n, r in ens["test_results"].items())
+        + f"; penalised CVaR_{ens['cvar_level']:g} " + fmt(
+            f"{n} {r[common.penalized_key(ens['cvar_level'])]:.4g}" for n, r in ens["test_results"].items()),
+        f"tail claim on the [ensemble] test ensemble: "
+        f"{'holds' if out['tail_claim_ensemble']['holds'] else 'does NOT hold'}",
     ]
     out["failures"] = [f"tuner {n}: no step lowered its objective ({pt.objective[0]:.4g})"
                        for n, pt in paths.items() if pt.best_index == 0 and rb.steps > 1]
@@ -309,6 +330,18 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
             "robust_vs_mass.png": plot_vs_mass(test, alpha_star, alpha_hold, test_costs, fits)}
     csv = _member_rows(test, alpha_star, alpha_hold, shown, w1, w2)
     return output(out, tables(out, level), figs, {"test_members.csv": csv})
+
+
+def _ensemble_claim(ens: dict[str, Any], tail: str) -> dict[str, Any]:
+    """The tail claim again on the ``[ensemble]`` test members (its own CVaR level and fall penalty)."""
+    key = common.penalized_key(ens["cvar_level"])
+    r = ens["test_results"]
+    return {"statement": f"{tail}-tuned beats nominal-tuned on the [ensemble] test members' penalised "
+                         f"CVaR_{ens['cvar_level']:g} of J (fall penalty {ens['fall_penalty']:g})",
+            "holds": bool(r[tail][key] < r["nominal"][key]), tail: r[tail][key], "nominal": r["nominal"][key],
+            "stand_rate": {tail: r[tail]["stand_rate"], "nominal": r["nominal"]["stand_rate"]},
+            "note": "where the tail's members fall under both controllers, the penalised CVaR compares the J of "
+                    "their rollouts frozen at the fall: read it beside the stand rate"}
 
 
 def _tuner_summary(pt: robust_tuning.RobustPath, objective: str, on: str, base: gain_space.GainBase) -> dict:
@@ -389,4 +422,11 @@ def tables(s: dict[str, Any], level: float) -> str:
         "smallest alpha of the grid that holds the member; rmse_deg_*: RMSE of members who stood. Joint fit "
         "coefficients per 10 kg body mass, 0.1 m stature, 10 % |asymmetry| and 0.1 effort fraction.", "",
         report.markdown_table(fits, float_fmt=".4g"), "",
+        common.ensemble_markdown(s["ensemble"], "## On the held-out test ensemble ([ensemble]: wearers and loops)"),
+        f"{s['ensemble']['note'][0].upper()}{s['ensemble']['note'][1:]}.", "",
+        f"Tail claim on these members: {s['tail_claim_ensemble']['statement']}: "
+        f"**{'holds' if s['tail_claim_ensemble']['holds'] else 'does not hold'}** (stand rate "
+        + ", ".join(f"{k} {v:.0%}" for k, v in s["tail_claim_ensemble"]["stand_rate"].items())
+        + f"; {s['tail_claim_ensemble']['note']}).", "",
+        common.margins_markdown(s["margins"]),
     ]) + "\n"

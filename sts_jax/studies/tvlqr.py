@@ -17,6 +17,12 @@ controllers designed for the nominal wearer run on wearers of ``tvlqr.mismatch_b
 feed-forward is then model-mismatched: an honest bound on what the exact-model feed-forward buys); and, when
 ``experiment.realistic_loop`` names a preset, the whole comparison again on that loop (designs redone, alpha
 re-tuned by the same grid).
+
+Beside the nominal numbers: every rule's five controllers (LQR, LQR+u_ff, TVLQR, Hybrid, TVLQR-Hybrid, as
+designed for the nominal wearer) on the held-out test ensemble of each loop's scenario (``[ensemble]``: other
+body masses, statures, segment masses, effort and loops, so TVLQR's inverse-dynamics feed-forward is the
+nominal model's, wrong for every member; ``"ensemble"``), and the sampled-loop margins at the standing pose,
+TVLQR's from its K at the end of the motion (``"margins"``, :data:`MARGINS_NOTE`).
 """
 
 from __future__ import annotations
@@ -251,6 +257,69 @@ def wearer_cases(scn: Scenario, res: dict[str, Any], evs: dict[str, tuning.Evalu
     return rows
 
 
+ENSEMBLE_ORDER = ("LQR", ABLATION, "TVLQR", "Hybrid", "TVLQR-Hybrid")
+"""The order of each rule's controllers in the ensemble tables (fixed gain, its feed-forward ablation, TVLQR,
+then the two Hybrids)."""
+
+
+def ensemble_part(scn: Scenario, results: dict[str, dict[str, Any]], evs: dict[str, tuning.Evaluator],
+                  progress: tuning.ProgressFn) -> dict[str, Any]:
+    """Every rule's five controllers, designed for the nominal wearer, on ``scn``'s held-out test ensemble (each
+    through its own law: ``evs`` by :data:`ON_EVALUATOR`). The members' masses differ from the design's, so
+    TVLQR's inverse-dynamics feed-forward is the nominal model's, wrong for them."""
+    test = common.held_out(scn)
+    costs = {}
+    for rule, res in results.items():
+        per: dict[str, Any] = {}
+        for ev_name, names in ON_EVALUATOR.items():
+            per.update(common.ensemble_costs(evs[ev_name], test, {n: res["params"][n] for n in names}, progress,
+                                             f"{rule} Q,R: ensemble test members ({ev_name} law)"))
+        costs.update({f"{n} ({rule} Q,R)": per[n] for n in ENSEMBLE_ORDER})
+    return common.ensemble_part(test, costs, *scn.weights, scn.config.ensemble)
+
+
+def end_of_motion_lqr(scn: Scenario, design: TV.TVLQRDesign) -> controllers.LQRParams:
+    """TVLQR's K(t) and u_ff(t) at the last control sample of the motion, as a fixed :class:`LQRParams` (the
+    margins' frozen-time view of the time-varying law where it meets the standing operating pose)."""
+    t = np.asarray(design.t)
+    k = min(int(np.searchsorted(t, scn.t_motion_end - 1e-9)), t.size - 1)
+    return controllers.LQRParams(design.params.K[k], design.params.u_ff[k])
+
+
+def margin_params(scn: Scenario, res: dict[str, Any]) -> dict[str, Any]:
+    """Each rule's controllers as the fixed-gain parameters :func:`sts_jax.loop.margins.margins` takes (TVLQR at
+    the end of the motion; the ablation, whose feedback is the fixed LQR's, left out)."""
+    p = res["params"]
+    k_end = end_of_motion_lqr(scn, res["design"])
+    tvh = p["TVLQR-Hybrid"]
+    return {f"LQR ({res['rule']} Q,R)": p["LQR"], f"TVLQR ({res['rule']} Q,R)": k_end,
+            f"Hybrid ({res['rule']} Q,R)": p["Hybrid"],
+            f"TVLQR-Hybrid ({res['rule']} Q,R)": controllers.HybridParams(tvh.alpha, tvh.pid, k_end)}
+
+
+def ensemble_headline(ens: dict[str, Any], rules: list[str]) -> list[str]:
+    """Per loop and rule: each controller's stand rate and penalised CVaR on the held-out test ensemble."""
+    key = common.penalized_key(ens["cvar_level"])
+    parts = {"": ens, **({", realistic loop": ens["realistic_loop"]} if "realistic_loop" in ens else {})}
+    out = []
+    for loop, part in parts.items():
+        r = part["test_results"]
+        out += [f"[{rule} Q,R{loop}] held-out test ensemble (N = {part['test']['members']}): stand rate, penalised "
+                f"CVaR_{ens['cvar_level']:g}: " + "; ".join(f"{n} {100 * r[f'{n} ({rule} Q,R)']['stand_rate']:.0f}%, "
+                                                          f"{r[f'{n} ({rule} Q,R)'][key]:.4g}" for n in ENSEMBLE_ORDER)
+                for rule in rules]
+    return out
+
+
+MARGINS_NOTE = ("standing operating pose only; TVLQR and TVLQR-Hybrid: K(t) and u_ff(t) at the end of the motion "
+                "(standing, where the linearisation is taken) frozen as a fixed LQR, a frozen-time view, not a "
+                "proof of stability of the time-varying loop (with final_cost = \"care\" the Riccati ODE starts "
+                "from the fixed LQR's CARE solution, so K there is close to the fixed LQR's K); no seated margins "
+                "(K(t) there belongs to the seated pose of the reference, not to one fixed law); "
+                f"{ABLATION} is left out: its feedback is the fixed LQR's K (the feed-forward does not enter the "
+                "margins), so its margins are the LQR's")
+
+
 def ablation_row(label: str, nominal: dict[str, Any]) -> dict[str, Any]:
     """LQR, the fixed K with u_ff(t) and TVLQR side by side, from a :func:`wearer_cases` row."""
     return {"rule": label, **{f"{n} {k}": nominal[f"{n} {k}"] for n in ("LQR", ABLATION, "TVLQR")
@@ -294,6 +363,23 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
             ablation.append(ablation_row(f"{rule} (realistic loop)", nominal))
         clock.mark("realistic_ablation_s")
 
+    ens = {**common.ensemble_header(cfg.ensemble), **ensemble_part(scn, results, evs, progress),
+           "note": "the controllers designed for the nominal wearer (gains, feed-forward, alpha*) on wearers of "
+                   "other masses, statures, segment masses and effort, and perturbed loops: TVLQR's feed-forward "
+                   "u_ff(t) is the nominal model's inverse dynamics, wrong for every member"}
+    margins = {"note": common.margins_note(MARGINS_NOTE),
+               f"{common.STANDING}, ideal loop": {n: m for res in results.values()
+                                                  for n, m in common.margins_at(scn, scn.linearization(),
+                                                                                margin_params(scn, res)).items()}}
+    if realistic:
+        ens["realistic_loop"] = {**ensemble_part(scn_r, realistic, evs_r, progress),
+                                 "note": "the realistic loop's designs (alpha re-tuned there) on its scenario with "
+                                         "the ensemble's loop perturbations added"}
+        margins[f"{common.STANDING}, realistic loop"] = {
+            n: m for res in realistic.values()
+            for n, m in common.margins_at(scn_r, scn_r.linearization(), margin_params(scn_r, res)).items()}
+    clock.mark("ensemble_and_margins_s")
+
     out = common.header(cfg, config_path, quick)
     rows, studies, figs = [], {}, {}
     for rule, res in results.items():
@@ -319,7 +405,7 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
                              "studies": {rule: {"alpha_star": res["alpha_star"], "controllers": res["summaries"]}
                                          for rule, res in realistic.items()}}
     out.update({"studies": studies, "feedforward_only_ablation": ablation, "model_mismatch": mism,
-                "wall_time_s": {**clock.marks, "total_s": clock.total()}})
+                "ensemble": ens, "margins": margins, "wall_time_s": {**clock.marks, "total_s": clock.total()}})
     def rmse(s: dict[str, Any], name: str) -> str:
         return f"{s[name]['rmse_total_deg']:.4g} deg" + (" (falls)" if s[name]["diverged"] else "")
 
@@ -352,6 +438,7 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         headline.append(f"[{rule} Q,R, realistic loop] RMSE_total: TVLQR {rmse(s, 'TVLQR')} vs fixed LQR "
                         f"{rmse(s, 'LQR')}; Hybrid {rmse(s, 'Hybrid')} (alpha* {res['alpha_star']['Hybrid']:.2f}), "
                         f"TVLQR-Hybrid {rmse(s, 'TVLQR-Hybrid')} (alpha* {res['alpha_star']['TVLQR-Hybrid']:.2f})")
+    headline += ensemble_headline(ens, list(results))
     out["headline"], out["failures"] = headline, failures
     sc = out["scenario"]
     md = [f"# Time-varying LQR along the reference{' (quick run)' if quick else ''}", "",
@@ -373,6 +460,13 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
                f"substeps, {lc.loop.delay_samples}-sample delay, sensing {lc.sensing.model}, actuation "
                f"{lc.actuation.model}; designs redone, alpha re-tuned by the same grid)", "",
                report.markdown_table(rows_r, float_fmt=".4g"), ""]
+    md += [common.ensemble_markdown(ens, "## On the held-out test ensemble (ideal loop)"),
+           f"{ens['note'][0].upper()}{ens['note'][1:]}.", ""]
+    if realistic:
+        part = ens["realistic_loop"]
+        md += ["## On the held-out test ensemble (realistic loop)", "", f"{part['note'][0].upper()}{part['note'][1:]}.",
+               "", common.ensemble_table(part, ens["cvar_level"])]
+    md += [common.margins_markdown(margins)]
     csvs = {"controllers.csv": [{"loop": "ideal", **r} for r in rows] + [{"loop": "realistic", **r} for r in rows_r],
             "model_mismatch.csv": mism}
     return output(out, "\n".join(md) + "\n", figs, csvs)

@@ -22,7 +22,7 @@ _EXPORTS = {
     "RISKS": "risk", "check_level": "risk", "cvar": "risk", "one_hot": "risk", "mixture": "risk",
     "quantiles": "risk",
     "PopulationCosts": "robust_descent", "population_costs": "robust_descent", "Objective": "robust_descent",
-    "RobustPath": "robust_descent", "tune": "robust_descent",
+    "RobustPath": "robust_descent", "tune": "robust_descent", "member_cases": "robust_descent",
     "Theta": "search", "BatchFitness": "search", "Search": "search", "batch_objective": "search",
     "ranking_fitness": "search", "cmaes_minimize": "search", "start_points": "search", "tune_gradient": "search",
     "tune_cmaes": "search", "tune_alpha": "search", "adam_minimize": "search", "at_log_bound": "search",

@@ -38,6 +38,7 @@ from sts_jax.plant import model
 from sts_jax.scenario import Scenario
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning import population, risk
+from sts_jax.tuning import robust_descent as robust_tuning
 
 
 class Ensemble(NamedTuple):
@@ -233,6 +234,25 @@ def grid(ev: tuning.Evaluator, ens: Ensemble, batch: Any, progress: tuning.Progr
         out.append(evaluate(ev, ens, jax.tree.map(lambda x, i=i: x[i], batch)))
         progress(stage, i + 1, n)
     return out
+
+
+def member_cases(ens: Ensemble) -> tuning.Case:
+    """The members as a batch of :class:`~sts_jax.tuning.evaluator.Case` without a controller (wearer, wearer
+    torque, loop parameters and noise key each), for :func:`sts_jax.tuning.robust_descent.tune`."""
+    return tuning.Case(None, loop=ens.loop_params, plant=ens.wearers.params, tau_wearer=ens.tau_wearer, key=ens.keys)
+
+
+def descend(ev: tuning.Evaluator, to_params: Any, theta0: Any, extra: Any, ens: Ensemble, spec: EnsembleSpec,
+            w1: float, w2: float, learning_rate: float, steps: int, optimizer: str = "rprop",
+            progress: tuning.ProgressFn = tuning.no_progress,
+            stage: str = "gradient descent (training ensemble)") -> robust_tuning.RobustPath:
+    """Gradient descent of :func:`training_risk` (CVaR_level of J + P x fell over ``ens``'s members, the
+    ``[ensemble]`` level and penalty) over ``to_params(theta, extra)`` from ``theta0``: the robust tuner
+    (:func:`sts_jax.tuning.robust_descent.tune`, a step that fells more members is rolled back) on an
+    ensemble's wearers and loops, with ``ev``'s simulator and controller."""
+    objective = robust_tuning.Objective("cvar", spec.cvar_level, spec.fall_penalty)
+    return robust_tuning.tune(ev, to_params, theta0, extra, member_cases(ens), objective, w1, w2, learning_rate,
+                              steps, optimizer, progress, reject_new_falls=True, stage=stage, loop=ens.loop)
 
 
 def training_risk(costs: MemberCosts, w1: float, w2: float, level: float, penalty: float) -> float:

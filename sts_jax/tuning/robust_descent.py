@@ -85,22 +85,28 @@ class Objective(NamedTuple):
     penalty: float = 1.0
 
 
+def member_cases(members: Members) -> tuning.Case:
+    """A population's members as a batch of :class:`~sts_jax.tuning.evaluator.Case` without a controller
+    (``ctrl`` None: :func:`tune` puts the point's parameters in): each member's plant and wearer torque."""
+    return tuning.Case(None, plant=members.params, tau_wearer=members.tau_wearer)
+
+
 @functools.partial(jax.jit, static_argnames=("static", "to_params", "mode"))
-def _risk_value_and_grad(theta: Any, extra: Any, members: Members, w1: Any, w2: Any, risk_weights: Any,
+def _risk_value_and_grad(theta: Any, extra: Any, members: tuning.Case, w1: Any, w2: Any, risk_weights: Any,
                          level: Any, penalty: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any,
                          *, static: tuning.Static, to_params: Callable[..., Any],
                          mode: str) -> tuple[tuple[Array, tuple[Array, Array, Array]], Any]:
-    """``((risk, (rmse, effort, fell)), d risk / d theta)`` of one parameter point over the members: the
-    risk of the penalised J (units of J), each member's RMSE (rad), effort (N^2 m^2 s) and fall flag, (N,)."""
+    """``((risk, (rmse, effort, fell)), d risk / d theta)`` of one parameter point over the members (a batch
+    of cases without a controller): the risk of the penalised J (units of J), each member's RMSE (rad),
+    effort (N^2 m^2 s) and fall flag, (N,)."""
     def value(th):
         ctrl = to_params(th, extra)
 
-        def one(params, tau):
-            case = tuning.Case(ctrl, plant=params, tau_wearer=tau)
-            r = tuning.rollout_case(static, case, loop_params, plant_params, trajectory, key)
+        def one(member: tuning.Case):
+            r = tuning.rollout_case(static, member._replace(ctrl=ctrl), loop_params, plant_params, trajectory, key)
             return r.rmse_total, r.effort, r.diverged
 
-        rmse, effort, fell = jax.vmap(one)(members.params, members.tau_wearer)
+        rmse, effort, fell = jax.vmap(one)(members)
         J = metrics.composite_index(rmse, effort, w1, w2) + penalty * fell
         return risk.mixture(J, risk_weights, level), (rmse, effort, fell)
 
@@ -133,17 +139,20 @@ class RobustPath(NamedTuple):
         return jax.tree.map(lambda x: x[self.best_index], self.theta)
 
 
-def tune(ev: tuning.Evaluator, to_params: Callable[..., Any], theta0: Any, extra: Any, members: Members,
-         objective: Objective, w1: float, w2: float, learning_rate: float, steps: int, optimizer: str = "rprop",
-         progress: tuning.ProgressFn = tuning.no_progress, mode: str = "auto", reject_new_falls: bool = True,
-         stage: str = "robust descent") -> RobustPath:
+def tune(ev: tuning.Evaluator, to_params: Callable[..., Any], theta0: Any, extra: Any,
+         members: Members | tuning.Case, objective: Objective, w1: float, w2: float, learning_rate: float,
+         steps: int, optimizer: str = "rprop", progress: tuning.ProgressFn = tuning.no_progress, mode: str = "auto",
+         reject_new_falls: bool = True, stage: str = "robust descent", loop: Any = None) -> RobustPath:
     """Minimise ``objective`` over the population ``members`` by optax from one start ``theta0``.
 
     The controller parameters are ``to_params(theta, extra)`` (a module-level function, e.g.
     :func:`sts_jax.tuning.gain_space.to_params`
     with ``extra`` its :class:`~sts_jax.tuning.gain_space.GainBase`), the same
     for every member. ``ev`` supplies the simulator, controller, loop and scenario (its loop parameters and
-    key; its own plant and reference torque are replaced by each member's).
+    key; its own plant and reference torque are replaced by each member's). ``members`` may also be a batch of
+    :class:`~sts_jax.tuning.evaluator.Case` without a controller (e.g. an evaluation ensemble's members,
+    :func:`sts_jax.tuning.ensemble.member_cases`), whose loop parameters and noise keys then replace the
+    scenario's too; ``loop`` is then the loop structure they need (default: the scenario's).
 
     A step to a non-finite value or gradient is rolled back and retried at half its size (as
     :func:`sts_jax.tuning.evaluator.gradient_descent` does); with ``reject_new_falls``, so is a step after which more
@@ -156,10 +165,12 @@ def tune(ev: tuning.Evaluator, to_params: Callable[..., Any], theta0: Any, extra
     mode = tuning.gradient_mode(theta0, mode)
     risk_weights = risk.one_hot(objective.kind)
     risk.check_level(objective.level)
+    batch = member_cases(members) if isinstance(members, Members) else members
+    static = ev.static if loop is None else ev.static._replace(loop=loop)
 
     def value_and_grad(theta):
-        return _risk_value_and_grad(theta, extra, members, w1, w2, risk_weights, objective.level, objective.penalty,
-                                    sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=ev.static,
+        return _risk_value_and_grad(theta, extra, batch, w1, w2, risk_weights, objective.level, objective.penalty,
+                                    sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=static,
                                     to_params=to_params, mode=mode)
 
     opt = tuning.make_optimizer(optimizer, learning_rate, steps)
