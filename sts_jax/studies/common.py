@@ -18,7 +18,7 @@ from typing import Any
 
 from sts_jax.config import loader as config_mod
 from sts_jax.config.loader import Config
-from sts_jax.controllers import linearize as L
+from sts_jax.controllers import linearize
 from sts_jax.loop import margins as margins_mod
 from sts_jax.report import tables as report
 from sts_jax.scenario import Scenario
@@ -147,12 +147,12 @@ STANDING, SEATED = "standing (operating pose)", "seated (t = 0)"
 """The poses margins are reported at (the alpha study's, :data:`sts_jax.studies.alpha_report.MARGIN_POSE`)."""
 
 
-def poses(scn: Scenario) -> dict[str, L.Linearization]:
+def poses(scn: Scenario) -> dict[str, linearize.Linearization]:
     """The linearisations margins are taken at: the scenario's operating pose and the seated start."""
-    return {STANDING: scn.linearization(), SEATED: L.linearize(scn.sim, scn.plant_params, scn.trajectory.q[0])}
+    return {STANDING: scn.linearization(), SEATED: linearize.linearize(scn.sim, scn.plant_params, scn.trajectory.q[0])}
 
 
-def margins_at(scn: Scenario, lin: L.Linearization, named_params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+def margins_at(scn: Scenario, lin: linearize.Linearization, named_params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """:func:`sts_jax.loop.margins.margins` of each named controller (PID, LQR or Hybrid parameters) at ``lin``
     with the scenario's control period, command delay and motor lag (delays searched up to
     :data:`DELAY_SEARCH_SAMPLES`)."""

@@ -37,8 +37,7 @@ from sts_jax.scenario import Scenario
 from sts_jax.studies import common
 from sts_jax.studies.contract import Clock, Output, output
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import gain_space
-from sts_jax.tuning import search as fg
+from sts_jax.tuning import gain_space, search
 from sts_jax.tuning.gain_space import GainBase
 
 LABELS = {"preset": "paper presets (alpha 0.65)", "alpha": "alpha-only (gradient)",
@@ -54,7 +53,7 @@ class LoopResult:
     base: GainBase
     ev: tuning.Evaluator
     budget: int
-    searches: dict[str, fg.Search]
+    searches: dict[str, search.Search]
     rows: list[dict[str, Any]]
 
 
@@ -86,14 +85,14 @@ def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn
     def prog(stage: str, done: int, total: int) -> None:
         progress(f"{label}: {stage}", done, total)
 
-    searches = {"alpha": fg.tune_alpha(ev, base, gc.starts, w1, w2, gc.learning_rate, gc.steps, gc.optimizer, prog)}
+    searches = {"alpha": search.tune_alpha(ev, base, gc.starts, w1, w2, gc.learning_rate, gc.steps, gc.optimizer, prog)}
     for method in fc.methods:
         if method == "gradient":
             ev_grad = tuning.Evaluator(scn, hybrid(), chunk=fc.population_size, checkpoint=True)
-            searches[method] = fg.tune_gradient(ev_grad, base, theta0, w1, w2, budget, fc.learning_rate,
+            searches[method] = search.tune_gradient(ev_grad, base, theta0, w1, w2, budget, fc.learning_rate,
                                                 fc.optimizer, fc.gradient_starts, fc.sigma_init, cfg.run.seed, prog)
         else:
-            searches[method] = fg.tune_cmaes(ev, base, theta0, w1, w2, budget, fc.population_size, fc.sigma_init,
+            searches[method] = search.tune_cmaes(ev, base, theta0, w1, w2, budget, fc.population_size, fc.sigma_init,
                                              cfg.run.seed, prog)
     points = {"preset": {}, **{m: s.theta for m, s in searches.items()}}
     evals = _evaluate(ev, base, points)
@@ -104,7 +103,8 @@ def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn
                      **evals[name], "alpha": float(gain_space.to_params(theta, base).alpha),
                      "rollouts": int(s.rollouts[-1]) if s else 0,
                      "wall_s": float(s.wall_s[-1]) if s else 0.0, "compile_s": s.compile_s if s else 0.0,
-                     "bound_use": fg.bound_use(theta, base), "at_log_bound": ", ".join(fg.at_log_bound(theta, base))})
+                     "bound_use": search.bound_use(theta, base),
+                     "at_log_bound": ", ".join(search.at_log_bound(theta, base))})
     return LoopResult(scn, base, ev, budget, searches, rows)
 
 
@@ -147,8 +147,8 @@ def _transfer_rows(ideal: LoopResult, real: LoopResult) -> list[dict[str, Any]]:
              "J": float(J[i]), "rmse_total_deg": float(np.rad2deg(c.rmse_total[i])),
              "effort_N2m2s": float(c.effort[i]), "diverged": bool(c.diverged[i]),
              "alpha": float(params[i].alpha), "rollouts": None,
-             "wall_s": None, "compile_s": None, "bound_use": fg.bound_use(ideal.searches[m].theta, ideal.base),
-             "at_log_bound": ", ".join(fg.at_log_bound(ideal.searches[m].theta, ideal.base))}
+             "wall_s": None, "compile_s": None, "bound_use": search.bound_use(ideal.searches[m].theta, ideal.base),
+             "at_log_bound": ", ".join(search.at_log_bound(ideal.searches[m].theta, ideal.base))}
             for i, m in enumerate(names)]
 
 

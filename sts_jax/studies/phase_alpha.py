@@ -24,7 +24,7 @@ from scipy.special import expit
 
 from sts_jax import conventions, scenario
 from sts_jax.config.loader import Config
-from sts_jax.controllers import phase_hybrid as pa
+from sts_jax.controllers import phase_hybrid
 from sts_jax.controllers.pid_lqr import HybridParams
 from sts_jax.loop import outcomes
 from sts_jax.loop.rollout import Rollout, composite_cost
@@ -77,8 +77,8 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     t1, t2 = (float(x) for x in scn.reference.phase_times)
     phase_times = (t1, t2)
     ph = cfg.phase_alpha
-    p0 = pa.from_hybrid(base, base.alpha, phase_times, ph.blend_s)
-    ev = tuning.Evaluator(scn, pa.phase_hybrid(), chunk=cfg.run.batch_chunk)
+    p0 = phase_hybrid.from_hybrid(base, base.alpha, phase_times, ph.blend_s)
+    ev = tuning.Evaluator(scn, phase_hybrid.phase_hybrid(), chunk=cfg.run.batch_chunk)
 
     levels = np.linspace(0.0, 1.0, int(round(1.0 / ph.grid_step)) + 1)
     combos = np.array(list(itertools.product(levels, repeat=3)))
@@ -93,8 +93,8 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     s = np.clip(np.array(starts), 1e-3, 1 - 1e-3)
     theta0 = jnp.asarray(np.log(s) - np.log1p(-s), base.lqr.K.dtype)
     g = cfg.gradient
-    paths = tuning.gradient_descent(ev, pa.with_logits, theta0, w1, w2, ph.learning_rate, ph.steps, g.optimizer,
-                                    progress, extra=p0)
+    paths = tuning.gradient_descent(ev, phase_hybrid.with_logits, theta0, w1, w2, ph.learning_rate, ph.steps,
+                                    g.optimizer, progress, extra=p0)
     clock.mark("phase_gradient_s")
     best_path = min(paths, key=lambda p: p.J[p.best_index])
     alphas_gd = expit(best_path.theta[best_path.best_index])
@@ -126,7 +126,8 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     J_single, J_phase = rows[0]["J"], rows[1]["J"]
     improvement = 100.0 * (1.0 - J_phase / J_single) if np.isfinite(J_single) and J_single > 0 else float("nan")
     t = np.asarray(rolls["single alpha"].t)
-    schedules = {"single alpha": np.asarray(pa.alpha_at(p0, t)), "phase alpha": np.asarray(pa.alpha_at(phased, t))}
+    schedules = {"single alpha": np.asarray(phase_hybrid.alpha_at(p0, t)),
+                 "phase alpha": np.asarray(phase_hybrid.alpha_at(phased, t))}
     errors = {n: np.rad2deg(np.sqrt(np.mean((np.asarray(r.q_ref) - np.asarray(r.q)) ** 2, axis=1)))
               for n, r in rolls.items()}
     fig = plot(t, schedules, errors, phase_times, t_end)
@@ -170,8 +171,8 @@ ENSEMBLE_TUNED = "phase alpha (ensemble-tuned)"
 
 
 def ensemble_study(ev: tuning.Evaluator, scn: scenario.Scenario, single: study.StudyResult,
-                   p0: pa.PhaseHybridParams, phased: pa.PhaseHybridParams,
-                   progress: tuning.ProgressFn) -> tuple[dict[str, Any], dict[str, pa.PhaseHybridParams]]:
+                   p0: phase_hybrid.PhaseHybridParams, phased: phase_hybrid.PhaseHybridParams,
+                   progress: tuning.ProgressFn) -> tuple[dict[str, Any], dict[str, phase_hybrid.PhaseHybridParams]]:
     """The phase alphas tuned on the training ensemble's risk (:func:`sts_jax.tuning.ensemble.descend`: CVaR of
     J + P x fell over the training members, forward-mode gradient on the three logits, ``[phase_alpha]`` steps
     and learning rate) from the nominal phase alphas and from the single alpha study's ensemble alpha*; the
@@ -190,7 +191,8 @@ def ensemble_study(ev: tuning.Evaluator, scn: scenario.Scenario, single: study.S
     paths = {}
     for label, a in starts.items():
         a = np.clip(a, 1e-3, 1 - 1e-3)
-        paths[label] = ensemble_mod.descend(ev, pa.with_logits, jnp.asarray(np.log(a) - np.log1p(-a), dtype), p0,
+        logits = jnp.asarray(np.log(a) - np.log1p(-a), dtype)
+        paths[label] = ensemble_mod.descend(ev, phase_hybrid.with_logits, logits, p0,
                                             train, spec, w1, w2, cfg.phase_alpha.learning_rate, cfg.phase_alpha.steps,
                                             cfg.gradient.optimizer, progress,
                                             f"phase alphas on the training ensemble (from the {label})")
@@ -228,12 +230,12 @@ def ensemble_study(ev: tuning.Evaluator, scn: scenario.Scenario, single: study.S
     return ens, named
 
 
-def phase_margins(scn: scenario.Scenario, named: dict[str, pa.PhaseHybridParams]) -> dict[str, Any]:
+def phase_margins(scn: scenario.Scenario, named: dict[str, phase_hybrid.PhaseHybridParams]) -> dict[str, Any]:
     """Margins of each phase-scheduled controller as the Hybrid it is at each pose: alpha(0) (the first
     phase's alpha) at the seated start, alpha at the end of the motion (the extension phase's, held after it)
     at the standing operating pose."""
-    def at(p: pa.PhaseHybridParams, t: float) -> HybridParams:
-        return HybridParams(pa.alpha_at(p, t), p.pid, p.lqr)
+    def at(p: phase_hybrid.PhaseHybridParams, t: float) -> HybridParams:
+        return HybridParams(phase_hybrid.alpha_at(p, t), p.pid, p.lqr)
 
     lins = common.poses(scn)
     times = {common.STANDING: scn.t_motion_end, common.SEATED: 0.0}

@@ -39,9 +39,8 @@ from matplotlib.figure import Figure
 
 from sts_jax import scenario
 from sts_jax.config.loader import Config
-from sts_jax.controllers import linearize as L
+from sts_jax.controllers import linearize, tvlqr
 from sts_jax.controllers import pid_lqr as controllers
-from sts_jax.controllers import tvlqr as TV
 from sts_jax.conventions import JOINT_TYPES, joint_index
 from sts_jax.loop.rollout import Rollout
 from sts_jax.report import figures
@@ -78,14 +77,14 @@ def _best_of(f, repeats: int = 3) -> tuple[Any, float]:
     return out, min(times)
 
 
-def timed_design(scn: Scenario, weights, tv) -> tuple[TV.TVLQRDesign, dict[str, Any]]:
+def timed_design(scn: Scenario, weights, tv) -> tuple[tvlqr.TVLQRDesign, dict[str, Any]]:
     """The TVLQR design with its wall times (s): the first call (compiles, or loads from the persistent cache),
     then warm (best of 3) the whole design, its linearisation part (feed-forward + jacfwd) and its Riccati part
     (terminal CARE + ODE + gains). Also K's relative deviation from a solve at a hundredth of the tolerances."""
     opts = dict(final=tv.final_cost, rtol=tv.rtol, atol=tv.atol, max_steps=tv.max_steps)
 
-    def design_full(**o: Any) -> TV.TVLQRDesign:
-        return TV.design_full(scn.sim, scn.plant_params, scn.trajectory, scn.reference_qdd(), *weights,
+    def design_full(**o: Any) -> tvlqr.TVLQRDesign:
+        return tvlqr.design_full(scn.sim, scn.plant_params, scn.trajectory, scn.reference_qdd(), *weights,
                               physics_substeps=scn.loop.physics_substeps, **o)
 
     t0 = time.perf_counter()
@@ -97,11 +96,11 @@ def timed_design(scn: Scenario, weights, tv) -> tuple[TV.TVLQRDesign, dict[str, 
     qdd = jnp.asarray(scn.reference.qdd[: scn.trajectory.q.shape[0]])[::n_sub]
 
     def linearisation():
-        u = TV.feedforward(scn.sim, scn.plant_params, q, qd, qdd)
-        return TV.linearize_along(scn.sim, scn.plant_params, q, qd, u)
+        u = tvlqr.feedforward(scn.sim, scn.plant_params, q, qd, qdd)
+        return tvlqr.linearize_along(scn.sim, scn.plant_params, q, qd, u)
 
     _, lin = _best_of(linearisation)
-    _, ric = _best_of(lambda: TV.design_from(d.t, d.A, d.B, d.params.u_ff, *weights, **opts))
+    _, ric = _best_of(lambda: tvlqr.design_from(d.t, d.A, d.B, d.params.u_ff, *weights, **opts))
     fine = design_full(**{**opts, "rtol": tv.rtol / 100, "atol": tv.atol / 100})
     K, K_fine = np.asarray(d.params.K), np.asarray(fine.params.K)
     timing = {"samples": int(K.shape[0]), "design_first_call_s": round(cold, 3), "design_warm_s": round(warm, 4),
@@ -144,7 +143,7 @@ def controller_row(name: str, alpha: float | None, s: dict[str, Any]) -> dict[st
     return row
 
 
-def plot(rule: str, rollouts: dict[str, Rollout], design: TV.TVLQRDesign, lqr: controllers.LQRParams,
+def plot(rule: str, rollouts: dict[str, Rollout], design: tvlqr.TVLQRDesign, lqr: controllers.LQRParams,
          t_motion_end: float, side: str = "r") -> Figure:
     """Top: tracking error q_ref - q (deg, symmetric-log axis) per joint of one side for the four controllers;
     middle: TVLQR's position-gain diagonal K_jj(t) against the fixed LQR's; bottom: u_ff(t) against u_op."""
@@ -203,13 +202,13 @@ def study_rule(scn: Scenario, rule: str, cfg: Config, evs: dict[str, tuning.Eval
     tv = cfg.tvlqr
     w1, w2 = scn.weights
     weights = lqr_weights(scn, rule, tv.inertia_q_scale)
-    lqr = L.design_lqr(scn.linearization(), *weights)
+    lqr = linearize.design_lqr(scn.linearization(), *weights)
     design, timing = timed_design(scn, weights, tv)
     pid = controllers.check_pid(tuning.hybrid_pid_part(scn.presets.pid, cfg.hybrid.pid_part))
     alphas = np.linspace(0.0, 1.0, int(round(1.0 / tv.alpha_step)) + 1)
     dtype = lqr.K.dtype
     bases: dict[str, Any] = {"Hybrid": tuning.as_hybrid(1.0, pid, lqr),
-                             "TVLQR-Hybrid": TV.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid, design.params)}
+                             "TVLQR-Hybrid": tvlqr.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid, design.params)}
     grids, best, rollouts, params = {}, {}, {}, {}
     for name, fixed in (("Hybrid", "LQR"), ("TVLQR-Hybrid", "TVLQR")):
         batch = grid_rollouts(evs[name], bases[name], alphas, progress, f"{rule} Q,R: {name} alpha grid")
@@ -223,8 +222,8 @@ def study_rule(scn: Scenario, rule: str, cfg: Config, evs: dict[str, tuning.Eval
         params[name] = bases[name]._replace(alpha=jnp.asarray(alphas[i], dtype))
     rollouts = {n: rollouts[n] for n in NAMES}
     n_ctrl = design.params.K.shape[0]
-    params[ABLATION] = TV.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid,
-                                            TV.TVLQRParams(TV.constant(lqr, n_ctrl).K, design.params.u_ff))
+    params[ABLATION] = tvlqr.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid,
+                                            tvlqr.TVLQRParams(tvlqr.constant(lqr, n_ctrl).K, design.params.u_ff))
     t_end = scn.t_motion_end
     sums = {n: summary.controller_summary(r, t_end, w1, w2) for n, r in rollouts.items()}
     alpha_of = {"LQR": 1.0, "TVLQR": 1.0, "Hybrid": best["Hybrid"], "TVLQR-Hybrid": best["TVLQR-Hybrid"]}
@@ -278,7 +277,7 @@ def ensemble_part(scn: Scenario, results: dict[str, dict[str, Any]], evs: dict[s
     return common.ensemble_part(test, costs, *scn.weights, scn.config.ensemble)
 
 
-def end_of_motion_lqr(scn: Scenario, design: TV.TVLQRDesign) -> controllers.LQRParams:
+def end_of_motion_lqr(scn: Scenario, design: tvlqr.TVLQRDesign) -> controllers.LQRParams:
     """TVLQR's K(t) and u_ff(t) at the last control sample of the motion, as a fixed :class:`LQRParams` (the
     margins' frozen-time view of the time-varying law where it meets the standing operating pose)."""
     t = np.asarray(design.t)
@@ -334,7 +333,7 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     scn = scenario.build(cfg)
     chunk = cfg.run.batch_chunk
     evs = {"Hybrid": tuning.Evaluator(scn, controllers.hybrid(), chunk=chunk),
-           "TVLQR-Hybrid": tuning.Evaluator(scn, TV.tvlqr_hybrid(), chunk=chunk)}
+           "TVLQR-Hybrid": tuning.Evaluator(scn, tvlqr.tvlqr_hybrid(), chunk=chunk)}
     masses = (cfg.wearer.body_mass_kg, *cfg.tvlqr.mismatch_body_mass_kg)  # the nominal wearer first
     n_cases = max(len(v) for v in ON_EVALUATOR.values()) * len(masses)  # (controller, wearer) pairs per batch
     case_evs = {k: dataclasses.replace(ev, chunk=n_cases) for k, ev in evs.items()}
