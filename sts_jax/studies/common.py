@@ -152,7 +152,8 @@ def poses(scn: Scenario) -> dict[str, linearize.Linearization]:
     return {STANDING: scn.linearization(), SEATED: linearize.linearize(scn.sim, scn.plant_params, scn.trajectory.q[0])}
 
 
-def margins_at(scn: Scenario, lin: linearize.Linearization, named_params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+def margins_at(scn: Scenario, lin: linearize.Linearization,
+               named_params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """:func:`sts_jax.loop.margins.margins` of each named controller (PID, LQR or Hybrid parameters) at ``lin``
     with the scenario's control period, command delay and motor lag (delays searched up to
     :data:`DELAY_SEARCH_SAMPLES`)."""
