@@ -2,11 +2,10 @@
 that imports in a fresh process."""
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "sts_jax"
 
@@ -111,13 +110,19 @@ def test_no_two_modules_of_one_name_in_one_role():
         seen[key] = p
 
 
-@pytest.mark.parametrize("package", ["sts_jax", "sts_jax.plant", "sts_jax.controllers", "sts_jax.loop",
-                                     "sts_jax.tuning", "sts_jax.report", "sts_jax.config", "sts_jax.bench",
-                                     "sts_jax.studies", "sts_jax.reference"])
-def test_every_public_name_imports_in_a_fresh_process(package):
-    code = (f"import importlib; m = importlib.import_module({package!r}); "
-            "missing = [n for n in m.__all__ if getattr(m, n, None) is None]; assert not missing, missing; "
-            "print(len(m.__all__))")
+PACKAGES = ["sts_jax", "sts_jax.plant", "sts_jax.controllers", "sts_jax.loop", "sts_jax.tuning", "sts_jax.report",
+            "sts_jax.config", "sts_jax.bench", "sts_jax.studies", "sts_jax.reference"]
+
+
+def test_every_public_name_imports_in_a_fresh_process():
+    """One fresh interpreter imports every name each package lists in ``__all__`` (lazy exports resolve)."""
+    code = ("import importlib, json; out = {}\n"
+            f"for package in {PACKAGES!r}:\n"
+            "    m = importlib.import_module(package)\n"
+            "    out[package] = [n for n in m.__all__ if getattr(m, n, None) is None] or len(m.__all__)\n"
+            "print(json.dumps(out))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert int(out.stdout.strip()) > 0
+    counts = json.loads(out.stdout.strip().splitlines()[-1])
+    for package in PACKAGES:
+        assert isinstance(counts[package], int) and counts[package] > 0, (package, counts[package])
