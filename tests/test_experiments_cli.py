@@ -86,7 +86,7 @@ def test_wearer_effort_experiment_sweeps_the_fraction(tmp_path):
     ens = _check_ensemble(s, set())
     assert [lv["effort_fraction"] for lv in ens["levels"]] == fr
     for lv in ens["levels"]:  # each level's controllers on a test ensemble drawn around its own fraction
-        _check_part(lv, {"PID", "LQR", "Hybrid", "Hybrid (ensemble alpha*)"})
+        _check_part(lv, {"PID", "LQR", "Hybrid", "Hybrid (ensemble alpha*)", "Hybrid (alpha(mass, stature))"})
         f, (lo, hi) = lv["effort_fraction"], lv["test"]["effort_fraction_actual"]
         assert lv["test"]["effort_fraction_assumed"] == f
         assert max(0.0, f - 0.1) - 1e-12 <= lo <= hi <= f + 0.1 + 1e-12
