@@ -1,16 +1,17 @@
 """Tests run in float64: the physics checks compare against native MuJoCo (double precision).
 
-The persistent compilation cache (which the CLI tests switch on in this process) lives in a folder of this
-test session, so a suite never shares cache files with another process writing the user's cache at once.
+The CLI tests call ``tune.main``, which switches JAX's persistent compilation cache on for the rest of the
+process. The suite runs with it off (``STS_JAX_CACHE=0``): tests then never depend on, or write into, a cache
+left by another run, and JAX's cache writer (which aborted the whole process here while serialising a
+gradient executable) is never called.
 """
 
 import os
-import tempfile
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
-os.environ.setdefault("STS_JAX_CACHE_DIR", tempfile.mkdtemp(prefix="sts_jax-test-cache-"))
+os.environ["STS_JAX_CACHE"] = "0"
 
 
 import pytest  # noqa: E402
