@@ -25,3 +25,12 @@ def planar_scenario():
     from sts_jax.config import loader as config
 
     return scenario.build(config.from_dict({"scenario": {"backend": "planar"}}))
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_code():
+    """Drop JAX's compiled executables after each test module: one process runs the whole suite, and the
+    accumulated executables grew it until XLA crashed late in a run (an abort while saving, a segfault while
+    compiling). Fixtures are module-scoped, so nothing compiled is reused across modules anyway."""
+    yield
+    jax.clear_caches()
