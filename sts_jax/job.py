@@ -35,16 +35,24 @@ config_dir = config_mod.config_dir
 """The folder of the shipped tuning configs (:func:`sts_jax.config.loader.config_dir`)."""
 
 
-def default_configs(quick: bool = False, seed: int | None = None,
-                    backend: str | None = None) -> list[tuple[Path, Config]]:
+def default_configs(
+    quick: bool = False, seed: int | None = None, backend: str | None = None
+) -> list[tuple[Path, Config]]:
     """The default job's configs (``--quick``, ``--seed`` and ``--backend`` applied)."""
-    return [(config_dir() / name,
-             config_mod.with_seed(config_mod.load(config_dir() / name, quick=quick), seed, backend))
-            for name in DEFAULT_STUDIES]
+    return [
+        (config_dir() / name, config_mod.with_seed(config_mod.load(config_dir() / name, quick=quick), seed, backend))
+        for name in DEFAULT_STUDIES
+    ]
 
 
-def preflight(cfg: Config | None, config_path: Path | None, out_dir: Path, quick: bool = False,
-              seed: int | None = None, backend: str | None = None) -> list[tuple[Path, Config]]:
+def preflight(
+    cfg: Config | None,
+    config_path: Path | None,
+    out_dir: Path,
+    quick: bool = False,
+    seed: int | None = None,
+    backend: str | None = None,
+) -> list[tuple[Path, Config]]:
     """Check everything a run needs before its first rollout; return the configs it will run.
 
     Checks: the output folder can be written (its staging folder is made and removed); every plant (``scenario.model``,
@@ -62,8 +70,9 @@ def preflight(cfg: Config | None, config_path: Path | None, out_dir: Path, quick
             raise InputError(str(e)) from None
     elif cfg.realism.studies:
         try:
-            plan = [(p, config_mod.with_seed(c, seed, backend))
-                    for p, c in realism.study_configs(cfg, config_path or ".")]
+            plan = [
+                (p, config_mod.with_seed(c, seed, backend)) for p, c in realism.study_configs(cfg, config_path or ".")
+            ]
         except config_mod.ConfigError as e:
             raise InputError(f"{config_path}: realism.studies: {e}") from None
     else:
@@ -86,7 +95,8 @@ def _check_inputs(path: Path, cfg: Config) -> None:
 
     plants = {}
     for key, name in [("scenario.model", cfg.scenario.model)] + [
-            ("run.paper_preset_plants", n) for n in cfg.run.paper_preset_plants]:
+        ("run.paper_preset_plants", n) for n in cfg.run.paper_preset_plants
+    ]:
         try:
             plants[name] = model.load(name)
         except (ValueError, FileNotFoundError, mujoco.FatalError) as e:
@@ -111,16 +121,22 @@ def failures(out: Output) -> list[str]:
     lines = list(out.summary.get("failures", []))
     for name, s in alpha_studies.items():
         if all(s["alpha"]["grid"]["diverged"]):
-            lines.append(f"study {name}: every rollout of the alpha grid diverged (the wearer fell); alpha* is "
-                         "meaningless")
+            lines.append(
+                f"study {name}: every rollout of the alpha grid diverged (the wearer fell); alpha* is meaningless"
+            )
         elif s["controllers"]["Hybrid"]["diverged"]:
             lines.append(f"study {name}: the tuned Hybrid (alpha* = {s['alpha']['alpha_star_grid']:.2f}) diverged")
     return lines
 
 
-def run(cfg: Config | None, config_path: str | Path | None, out_dir: Path,
-        progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
-        plan: list[tuple[Path, Config]] | None = None) -> Output:
+def run(
+    cfg: Config | None,
+    config_path: str | Path | None,
+    out_dir: Path,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: list[tuple[Path, Config]] | None = None,
+) -> Output:
     """Run the study of ``cfg`` (``None``: the default job) and write it into ``out_dir`` in one staged swap;
     returns its output. ``plan``: the configs :func:`preflight` returned (built here when None)."""
     if plan is None:

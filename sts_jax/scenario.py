@@ -66,8 +66,9 @@ class Presets(NamedTuple):
 
 def paper_presets() -> Presets:
     """The paper's presets (:mod:`sts_jax.controllers.presets`)."""
-    return Presets(presets.paper_pid("pid"), presets.paper_pid("hybrid_pid"), presets.paper_lqr_weights(),
-                   presets.PAPER_ALPHA)
+    return Presets(
+        presets.paper_pid("pid"), presets.paper_pid("hybrid_pid"), presets.paper_lqr_weights(), presets.PAPER_ALPHA
+    )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -133,8 +134,10 @@ class Scenario:
         n = self.trajectory.q.shape[0]
         t_ref = self.reference.t
         if t_ref.size < n or not np.allclose(t_ref[:n], np.asarray(self.trajectory.t), rtol=0, atol=1e-9):
-            raise ValueError("the scenario's trajectory is not (a prefix of) its reference at the physics rate; "
-                             "q'' comes from the reference")
+            raise ValueError(
+                "the scenario's trajectory is not (a prefix of) its reference at the physics rate; "
+                "q'' comes from the reference"
+            )
         return self.reference.qdd[:n]
 
     def with_model(self, name: str) -> Scenario:
@@ -146,9 +149,13 @@ class Scenario:
 def wearer_params(plant: Plant, wearer: Wearer) -> PlantParams:
     """Plant parameters of a wearer (body mass kg, stature m, joint damping N m s/rad)."""
     p = model.default_params(plant)
-    return model.check_params(p._replace(body_mass=jnp.asarray(wearer.body_mass_kg),
-                                         height_scale=jnp.asarray(wearer.height_m / plant.nominal_height),
-                                         joint_damping=jnp.full(plant.joints.n, wearer.joint_damping_Nms_per_rad)))
+    return model.check_params(
+        p._replace(
+            body_mass=jnp.asarray(wearer.body_mass_kg),
+            height_scale=jnp.asarray(wearer.height_m / plant.nominal_height),
+            joint_damping=jnp.full(plant.joints.n, wearer.joint_damping_Nms_per_rad),
+        )
+    )
 
 
 def load_reference(cfg: Config) -> reference.Reference:
@@ -158,12 +165,19 @@ def load_reference(cfg: Config) -> reference.Reference:
     if name.lower().endswith(reference.FILE_SUFFIXES) or "/" in name:
         sc = cfg.scenario
         units = {"auto": None, "deg": True, "rad": False}[sc.reference_units]
-        return reference.load_file(name, hold_s=hold_s, duration=sc.motion_duration_s or None,
-                                   cutoff_hz=sc.reference_cutoff_hz, in_degrees=units,
-                                   signs={j: -1.0 for j in sc.reference_flip})
+        return reference.load_file(
+            name,
+            hold_s=hold_s,
+            duration=sc.motion_duration_s or None,
+            cutoff_hz=sc.reference_cutoff_hz,
+            in_degrees=units,
+            signs={j: -1.0 for j in sc.reference_flip},
+        )
     if cfg.scenario.motion_duration_s and abs(cfg.scenario.motion_duration_s - MOTION_DURATION_S) > 1e-12:
-        raise ValueError(f"scenario.motion_duration_s = {cfg.scenario.motion_duration_s} applies to a reference "
-                         f"file; the shipped reference {name!r} is {MOTION_DURATION_S} s")
+        raise ValueError(
+            f"scenario.motion_duration_s = {cfg.scenario.motion_duration_s} applies to a reference "
+            f"file; the shipped reference {name!r} is {MOTION_DURATION_S} s"
+        )
     return reference.load(name, hold_s=hold_s)
 
 
@@ -180,16 +194,21 @@ def loop_from_config(cfg: Config, n_joints: int, max_delay: int | None = None) -
     if se.model == "encoder":
         sen_model = sensing.ENCODER
         sen_params = sensing.SensorParams(
-            noise_std_rad=float(np.deg2rad(se.noise_std_deg)) * ones, counts_per_rev=se.counts_per_rev * ones,
+            noise_std_rad=float(np.deg2rad(se.noise_std_deg)) * ones,
+            counts_per_rev=se.counts_per_rev * ones,
             estimate_velocity=jnp.asarray(1.0 if se.estimate_velocity else 0.0),
-            velocity_cutoff_hz=se.velocity_cutoff_hz * ones)
+            velocity_cutoff_hz=se.velocity_cutoff_hz * ones,
+        )
     act_model: actuation.Actuation = actuation.IDEAL
     act_params: Any = ()
     if ac.model == "motor":
         act_model = actuation.MOTOR
         act_params = actuation.ActuatorParams(
-            time_constant_s=ac.time_constant_s * ones, rate_limit_Nm_per_s=ac.rate_limit_Nm_per_s * ones,
-            gear_ratio=ac.gear_ratio * ones, rotor_inertia_kgm2=ac.rotor_inertia_kgm2 * ones)
+            time_constant_s=ac.time_constant_s * ones,
+            rate_limit_Nm_per_s=ac.rate_limit_Nm_per_s * ones,
+            gear_ratio=ac.gear_ratio * ones,
+            rotor_inertia_kgm2=ac.rotor_inertia_kgm2 * ones,
+        )
     buf = lc.delay_samples if max_delay is None else max(max_delay, lc.delay_samples)
     loop = Loop(sensing=sen_model, actuation=act_model, physics_substeps=lc.physics_substeps, max_delay=buf)
     return loop, LoopParams(sen_params, act_params, jnp.asarray(lc.delay_samples))
@@ -201,16 +220,19 @@ def physics_reference(ref: reference.Reference, physics_hz: float, substeps: int
     if abs(ref.fs - physics_hz) > 1e-9 * physics_hz:
         ref = reference.resample(ref, physics_hz)
     n = (ref.t.size // substeps) * substeps
-    return ref if n == ref.t.size else dataclasses.replace(ref, t=ref.t[:n], q=ref.q[:n], qd=ref.qd[:n],
-                                                           qdd=ref.qdd[:n])
+    return (
+        ref if n == ref.t.size else dataclasses.replace(ref, t=ref.t[:n], q=ref.q[:n], qd=ref.qd[:n], qdd=ref.qdd[:n])
+    )
 
 
 def _check_precision(cfg: Config) -> None:
     want64 = cfg.scenario.precision == "float64"
     if bool(jax.config.read("jax_enable_x64")) != want64:
-        raise ValueError(f"scenario.precision = {cfg.scenario.precision!r} but jax_enable_x64 is "
-                         f"{not want64}; call jax.config.update('jax_enable_x64', {want64}) "
-                         "before building the scenario")
+        raise ValueError(
+            f"scenario.precision = {cfg.scenario.precision!r} but jax_enable_x64 is "
+            f"{not want64}; call jax.config.update('jax_enable_x64', {want64}) "
+            "before building the scenario"
+        )
 
 
 def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
@@ -235,13 +257,25 @@ def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
     ref = physics_reference(loaded, physics_hz, lc.physics_substeps)
     traj = Trajectory.from_reference(ref)
     if cfg.wearer.effort_fraction > 0:  # 0 keeps the passive wearer's loop exactly (no torque added)
-        traj = traj._replace(tau_wearer=wearer_effort.wearer_torque(sim, params, traj.q, traj.qd, jnp.asarray(ref.qdd),
-                                                             cfg.wearer.effort_fraction))
+        traj = traj._replace(
+            tau_wearer=wearer_effort.wearer_torque(
+                sim, params, traj.q, traj.qd, jnp.asarray(ref.qdd), cfg.wearer.effort_fraction
+            )
+        )
     q_op = traj.q[-1] if sc.operating_point == "end" else traj.q[0]
     loop, loop_params = loop_from_config(cfg, plant.joints.n)
     scn = Scenario(
-        config=cfg, plant=plant, sim=sim, plant_params=params, reference=ref, trajectory=traj, q_op=q_op,
-        weights=Weights(cfg.weights.w1_per_rad, cfg.weights.w2_per_N2m2s), loop=loop,
-        loop_params=loop_params, key=jax.random.key(cfg.run.seed), presets=paper_presets(),
+        config=cfg,
+        plant=plant,
+        sim=sim,
+        plant_params=params,
+        reference=ref,
+        trajectory=traj,
+        q_op=q_op,
+        weights=Weights(cfg.weights.w1_per_rad, cfg.weights.w2_per_N2m2s),
+        loop=loop,
+        loop_params=loop_params,
+        key=jax.random.key(cfg.run.seed),
+        presets=paper_presets(),
     )
     return dataclasses.replace(scn, **overrides) if overrides else scn

@@ -36,21 +36,46 @@ from sts_jax.conventions import BACKENDS
 
 def _parser() -> argparse.ArgumentParser:
     first = (__doc__ or "").splitlines()[0].replace("``", "")
-    parser = argparse.ArgumentParser(prog="python -m sts_jax.tune", description=first,
-                                     epilog="shipped configs (--config NAME): " + ", ".join(_shipped()))
-    parser.add_argument("--config", type=Path, default=None,
-                        help="a TOML config to run alone, a path or a shipped config's name (e.g. robust); "
-                             "default: the paper and retuned studies side by side")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="output folder (default: results/ for the default job, results/<name>/ for --config)")
-    parser.add_argument("--quick", action="store_true",
-                        help="coarse grids and few gradient steps (config.QUICK, applied after validation)")
-    parser.add_argument("--backend", choices=BACKENDS, default=None,
-                        help="override scenario.backend: mjx (MuJoCo MJX, the reference) or planar (closed form)")
-    parser.add_argument("--seed", type=int, default=None,
-                        help="override run.seed: it seeds the sensing noise (ideal sensing draws none)")
-    parser.add_argument("--list-controllers", action="store_true",
-                        help="print the registered control laws (sts_jax.controllers.registry) and exit")
+    parser = argparse.ArgumentParser(
+        prog="python -m sts_jax.tune",
+        description=first,
+        epilog="shipped configs (--config NAME): " + ", ".join(_shipped()),
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="a TOML config to run alone, a path or a shipped config's name (e.g. robust); "
+        "default: the paper and retuned studies side by side",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: results/ for the default job, results/<name>/ for --config)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="coarse grids and few gradient steps (config.QUICK, applied after validation)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="override scenario.backend: mjx (MuJoCo MJX, the reference) or planar (closed form)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="override run.seed: it seeds the sensing noise (ideal sensing draws none)",
+    )
+    parser.add_argument(
+        "--list-controllers",
+        action="store_true",
+        help="print the registered control laws (sts_jax.controllers.registry) and exit",
+    )
     return parser
 
 
@@ -127,8 +152,10 @@ def _run(args: argparse.Namespace) -> int:
         if args.config is not None:
             args.config = _resolve_config(args.config)
             if args.config.is_file() and _sets_nothing(args.config):
-                print(f"note: {args.config} sets no key: running the built-in defaults (those of "
-                      "tuning/retuned.toml)", file=sys.stderr)
+                print(
+                    f"note: {args.config} sets no key: running the built-in defaults (those of tuning/retuned.toml)",
+                    file=sys.stderr,
+                )
             cfg = config_mod.with_seed(config_mod.load(args.config, quick=args.quick), args.seed, args.backend)
     except config_mod.ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -179,9 +206,12 @@ def _run(args: argparse.Namespace) -> int:
         for name, st in s["studies"].items():
             for run in ("ideal", "realistic"):
                 h = st[run]
-                print(f"[{name} {run}] alpha* grid = {_alpha(h['alpha_star_grid'], 2)}; GD = "
-                      + ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"]) + "   "
-                      + "   ".join(f"J {n} = {h['controllers'][n]['J']:.4g}" for n in CONTROLLER_NAMES))
+                print(
+                    f"[{name} {run}] alpha* grid = {_alpha(h['alpha_star_grid'], 2)}; GD = "
+                    + ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"])
+                    + "   "
+                    + "   ".join(f"J {n} = {h['controllers'][n]['J']:.4g}" for n in CONTROLLER_NAMES)
+                )
     else:
         for line in s.get("headline", []):
             print(f"[{s['study']}] {line}")
@@ -201,8 +231,9 @@ def _tqdm_progress():
         bar = bars.get(stage)
         if bar is None:
             unit = "step" if stage.startswith("gradient") else "rollout"
-            bar = bars[stage] = tqdm(total=total, desc=stage, unit=unit, leave=True, file=sys.stderr,
-                                     dynamic_ncols=True)
+            bar = bars[stage] = tqdm(
+                total=total, desc=stage, unit=unit, leave=True, file=sys.stderr, dynamic_ncols=True
+            )
         bar.update(done - bar.n)
         if done >= total:
             bar.close()
@@ -222,8 +253,10 @@ def _print_study(name: str, s: dict[str, Any], controller_names) -> None:
     from sts_jax.conventions import JOINT_TYPES, JOINTS
 
     a = s["alpha"]
-    print(f"[{name}] alpha* grid = {_alpha(a['alpha_star_grid'], 3)}; GD = "
-          + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"]))
+    print(
+        f"[{name}] alpha* grid = {_alpha(a['alpha_star_grid'], 3)}; GD = "
+        + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
+    )
     for ctrl in controller_names:
         c = s["controllers"][ctrl]
         rm = [c["joints"][j]["rmse_deg"] for j in JOINTS[: len(JOINT_TYPES)]]
@@ -232,11 +265,14 @@ def _print_study(name: str, s: dict[str, Any], controller_names) -> None:
     ens = s.get("ensemble")
     if ens:
         level = ens["cvar_level"]
-        print(f"[{name}] held-out ensemble ({ens['test']['members']} members): alpha* = "
-              f"{ens['alpha_star_ensemble']:.2f} (nominal {_alpha(a['alpha_star_grid'], 2)}); "
-              f"stand rate, CVaR_{level:g} J: "
-              + "; ".join(f"{n} {r['stand_rate']:.0%}, {r['J'][f'cvar_{level:g}']:.4g}"
-                          for n, r in ens["test_results"].items()))
+        print(
+            f"[{name}] held-out ensemble ({ens['test']['members']} members): alpha* = "
+            f"{ens['alpha_star_ensemble']:.2f} (nominal {_alpha(a['alpha_star_grid'], 2)}); "
+            f"stand rate, CVaR_{level:g} J: "
+            + "; ".join(
+                f"{n} {r['stand_rate']:.0%}, {r['J'][f'cvar_{level:g}']:.4g}" for n, r in ens["test_results"].items()
+            )
+        )
 
 
 def _alpha(value: float | None, digits: int) -> str:
@@ -246,4 +282,3 @@ def _alpha(value: float | None, digits: int) -> str:
 
 if __name__ == "__main__":
     sys.exit(main())
-

@@ -64,8 +64,9 @@ def test_ideal_stages_equal_the_plain_loop_bit_for_bit(scn, hybrid_gains):
     # The realistic stages at their ideal values are the same loop too.
     loop = Loop(sensing=sensing.encoder(), actuation=actuation.motor(), max_delay=3)
     lp = LoopParams(sensing.ideal_params(), actuation.ideal_params(), jnp.asarray(0))
-    real = jax.jit(lambda cp: rollout_closed_loop(scn.sim, ctrl, cp, scn.plant_params, scn.trajectory, loop=loop,
-                                                  loop_params=lp))(hybrid_gains)
+    real = jax.jit(
+        lambda cp: rollout_closed_loop(scn.sim, ctrl, cp, scn.plant_params, scn.trajectory, loop=loop, loop_params=lp)
+    )(hybrid_gains)
     for out in (ideal, real):
         np.testing.assert_array_equal(np.asarray(out.q), np.asarray(q))
         np.testing.assert_array_equal(np.asarray(out.qd), np.asarray(qd))
@@ -96,8 +97,14 @@ def test_a_custom_controller_runs_through_tuning(scn):
     assert costs.J(*scn.weights).shape == (4,) and best >= 0
     # gradient descent on log-gains, from two starts at once
     theta0 = jnp.log(jnp.array([[300.0], [600.0]]))
-    paths = tuning.gradient_descent(ev, lambda th: (jnp.exp(th) * jnp.ones(6), 0.1 * jnp.exp(th) * jnp.ones(6)),
-                                    theta0, *scn.weights, learning_rate=0.3, steps=3)
+    paths = tuning.gradient_descent(
+        ev,
+        lambda th: (jnp.exp(th) * jnp.ones(6), 0.1 * jnp.exp(th) * jnp.ones(6)),
+        theta0,
+        *scn.weights,
+        learning_rate=0.3,
+        steps=3,
+    )
     for p in paths:
         assert p.J.shape == (4,) and p.theta.shape == (4, 1)
         assert p.J.min() < p.J[0]
@@ -126,7 +133,8 @@ def test_scoring_window_comes_from_the_reference(tmp_path, scn, hybrid_gains):
     assert short.t_motion_end == pytest.approx(2.0)
     traj = Trajectory.from_reference(short)
     out = jax.jit(lambda cp: rollout_closed_loop(scn.sim, controllers.hybrid(), cp, scn.plant_params, traj))(
-        hybrid_gains)
+        hybrid_gains
+    )
     from sts_jax.loop import metrics
 
     window_2s = metrics.rmse_total(out.q, out.q_ref, t=out.t, t_motion_end=2.0)
@@ -144,8 +152,9 @@ def test_plant_mass_follows_the_wearer():
     nominal = model.load("human_exo")
     assert float(model.plant_mass(nominal, model.default_params(nominal))) == pytest.approx(78.582, abs=1e-9)
     exo = model.load("exo")
-    assert float(model.plant_mass(exo, model.default_params(exo)._replace(body_mass=jnp.asarray(95.0)))) == \
-        pytest.approx(3.582, abs=1e-9)
+    assert float(
+        model.plant_mass(exo, model.default_params(exo)._replace(body_mass=jnp.asarray(95.0)))
+    ) == pytest.approx(3.582, abs=1e-9)
 
 
 def test_one_registry_of_controller_names():
@@ -172,10 +181,16 @@ def test_the_registry_knows_every_law_and_each_one_steps():
     pid = controllers.PIDParams(z6, z6, z6)
     lqr = controllers.LQRParams(jnp.zeros((6, 12)), z6)
     tv = controllers.TVLQRParams(jnp.zeros((2, 6, 12)), jnp.zeros((2, 6)))
-    params = {"PID": pid, "LQR": lqr, "Hybrid": controllers.HybridParams(jnp.asarray(0.5), pid, lqr), "TVLQR": tv,
-              "TVLQR-Hybrid": controllers.TVLQRHybridParams(jnp.asarray(0.5), pid, tv),
-              "Phase-Hybrid": controllers.PhaseHybridParams(jnp.full(3, 0.5), jnp.array([1.0, 2.0]),
-                                                            jnp.asarray(0.1), pid, lqr)}
+    params = {
+        "PID": pid,
+        "LQR": lqr,
+        "Hybrid": controllers.HybridParams(jnp.asarray(0.5), pid, lqr),
+        "TVLQR": tv,
+        "TVLQR-Hybrid": controllers.TVLQRHybridParams(jnp.asarray(0.5), pid, tv),
+        "Phase-Hybrid": controllers.PhaseHybridParams(
+            jnp.full(3, 0.5), jnp.array([1.0, 2.0]), jnp.asarray(0.1), pid, lqr
+        ),
+    }
     for name in registry.names():
         e = registry.entry(name)
         assert e.description and "\n" not in e.description
@@ -199,14 +214,17 @@ def test_non_physical_plant_parameters_are_refused_or_flagged(scn, hybrid_gains)
         p = scn.plant_params._replace(body_mass=mass)
         from sts_jax.loop.rollout import composite_cost
 
-        return composite_cost(rollout_closed_loop(scn.sim, controllers.hybrid(), hybrid_gains, p, scn.trajectory),
-                              1.0, 1e-6)
+        return composite_cost(
+            rollout_closed_loop(scn.sim, controllers.hybrid(), hybrid_gains, p, scn.trajectory), 1.0, 1e-6
+        )
 
     J_nan, g_nan = jax.jit(jax.value_and_grad(J))(jnp.asarray(float("nan")))
     assert np.isinf(float(J_nan)) and float(g_nan) == 0.0
     assert np.isfinite(float(jax.jit(J)(jnp.asarray(75.0))))
     with pytest.raises(ValueError, match="LQR design failed"):
-        L.design_lqr(L.linearize(scn.sim, scn.plant_params._replace(body_mass=jnp.asarray(-5.0)), scn.q_op),
-                     *presets.paper_lqr_weights())
+        L.design_lqr(
+            L.linearize(scn.sim, scn.plant_params._replace(body_mass=jnp.asarray(-5.0)), scn.q_op),
+            *presets.paper_lqr_weights(),
+        )
     st = L.sampled_pd_stability(scn.sim, scn.plant_params, scn.q_op, jnp.full(6, 1e9), jnp.full(6, 22.0), 1e-3)
     assert not st.stable.any()  # Kp = 1e9 makes the 1 kHz loop unstable

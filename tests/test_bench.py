@@ -35,8 +35,19 @@ def _timing_ok(t: dict) -> None:
 def test_the_json_has_every_section(tiny):
     res, data = tiny
     assert data["schema"] == bench.SCHEMA and data["tiny"] is True and data["dtype"] == "float64"
-    for section in ("config", "machine", "versions", "problem", "throughput", "gradients", "memory", "native",
-                    "ratios", "drift", "wall_time_s"):
+    for section in (
+        "config",
+        "machine",
+        "versions",
+        "problem",
+        "throughput",
+        "gradients",
+        "memory",
+        "native",
+        "ratios",
+        "drift",
+        "wall_time_s",
+    ):
         assert data.get(section), section
     assert data["machine"]["device_kind"] and data["machine"]["cpu_model"] is not None
     for pkg in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy"):
@@ -52,8 +63,15 @@ def test_the_json_has_every_section(tiny):
             assert _positive(v), k
     g = data["gradients"][b]["B1"]
     assert g["n_params_gains"] == bench.N_GAINS
-    for name in ("J_alpha", "alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode", "J_gains",
-                 "gains_reverse", "gains_jvp"):
+    for name in (
+        "J_alpha",
+        "alpha_reverse",
+        "alpha_reverse_checkpoint",
+        "alpha_forward_mode",
+        "J_gains",
+        "gains_reverse",
+        "gains_jvp",
+    ):
         _timing_ok(g[name])
     for k, v in g["ratios_to_forward"].items():
         assert k == "note" or _positive(v), k
@@ -125,6 +143,18 @@ def test_dtype_both_runs_float32_in_a_child_with_its_own_file():
 
     argv = ["--tiny", "--dtype", "both", "--out", "r/x.json", "--batches=1,2"]
     assert bench.float32_child_argv(argv, Path("r/x_float32.json")) == [
-        "--tiny", "--batches=1,2", "--out", "r/x_float32.json", "--dtype", "float32", "--no-drift"]
+        "--tiny",
+        "--batches=1,2",
+        "--out",
+        "r/x_float32.json",
+        "--dtype",
+        "float32",
+        "--no-drift",
+    ]
     assert bench.float32_child_argv(["--dtype=both", "--steps", "10"], None) == [
-        "--steps", "10", "--dtype", "float32", "--no-drift"]
+        "--steps",
+        "10",
+        "--dtype",
+        "float32",
+        "--no-drift",
+    ]

@@ -89,8 +89,9 @@ def test_jacfwd_linearisation_matches_native_finite_differences(model):
     for i in range(6):
         du = np.zeros(6)
         du[i] = h
-        B_fd[6:, i] = (_native_qacc(plant, q_op, np.zeros(6), u_op + du)
-                       - _native_qacc(plant, q_op, np.zeros(6), u_op - du)) / (2 * h)
+        B_fd[6:, i] = (
+            _native_qacc(plant, q_op, np.zeros(6), u_op + du) - _native_qacc(plant, q_op, np.zeros(6), u_op - du)
+        ) / (2 * h)
     np.testing.assert_allclose(np.asarray(lin.A), A_fd, rtol=1e-5, atol=1e-5 * np.abs(A_fd).max())
     np.testing.assert_allclose(np.asarray(lin.B), B_fd, rtol=1e-5, atol=1e-5 * np.abs(B_fd).max())
 
@@ -103,8 +104,9 @@ def test_lqr_gain_matches_scipy_and_is_stabilising(lin, gains):
     K = np.asarray(gains["lqr"].K)
     assert np.linalg.norm(K - K_ref) / np.linalg.norm(K_ref) < 1e-6
     assert bool(is_hurwitz(lin.A - lin.B @ gains["lqr"].K))
-    print("\nLQR position gains (diag, N m/rad):", np.round(np.diag(K[:, :6])[:3], 2),
-          "paper 'K':", presets.PAPER_LQR_K)
+    print(
+        "\nLQR position gains (diag, N m/rad):", np.round(np.diag(K[:, :6])[:3], 2), "paper 'K':", presets.PAPER_LQR_K
+    )
 
 
 @pytest.mark.parametrize("model", ["human_exo", "exo"])
@@ -160,8 +162,7 @@ def test_rollout_records_and_starts_on_the_reference(run, gains, ref):
     assert out.q.shape == (4000, 6) and out.tau.shape == (4000, 6)
     np.testing.assert_array_equal(np.asarray(out.q[0]), np.asarray(ref.q[0]))
     # the running cost terms equal the metrics computed from the full-rate records
-    np.testing.assert_allclose(float(out.rmse_total),
-                               float(metrics.rmse_total(out.q, out.q_ref, t=out.t)), rtol=1e-12)
+    np.testing.assert_allclose(float(out.rmse_total), float(metrics.rmse_total(out.q, out.q_ref, t=out.t)), rtol=1e-12)
     np.testing.assert_allclose(float(out.effort), float(metrics.effort(out.t, out.tau)), rtol=1e-12)
     assert float(jnp.max(jnp.abs(out.tau))) <= 200.0 + 1e-9  # saturated at the motor limits
 
@@ -212,9 +213,16 @@ def test_anti_windup_holds_the_integrator_when_saturated():
     ctrl = C.pid()
     p = C.PIDParams(kp=jnp.full(6, 1000.0), ki=jnp.full(6, 10.0), kd=jnp.zeros(6))
     s = ctrl.init(p)
-    obs = C.Observation(t=jnp.asarray(0.0), step=jnp.asarray(0), q=jnp.zeros(6), qd=jnp.zeros(6),
-                        q_ref=jnp.full(6, 1.0), qd_ref=jnp.zeros(6), tau_limit=jnp.full(6, 100.0),
-                        dt=jnp.asarray(1e-3))
+    obs = C.Observation(
+        t=jnp.asarray(0.0),
+        step=jnp.asarray(0),
+        q=jnp.zeros(6),
+        qd=jnp.zeros(6),
+        q_ref=jnp.full(6, 1.0),
+        qd_ref=jnp.zeros(6),
+        tau_limit=jnp.full(6, 100.0),
+        dt=jnp.asarray(1e-3),
+    )
     tau, s1 = ctrl.torque(p, s, obs)
     np.testing.assert_array_equal(np.asarray(tau), 100.0)
     np.testing.assert_array_equal(np.asarray(s1.integral), 0.0)  # saturated and winding: held

@@ -36,8 +36,8 @@ def test_every_shipped_config_loads():
         ("[alpha_grid]\nstep = -0.1\n", r"alpha_grid\.step"),
         ("[gradient]\nstarts = [0.5, 1.2]\n", r"gradient\.starts values must lie in \(0, 1\)"),
         ("[weights]\nw2_per_N2m2s = -1e-6\n", r"weights\.w2_per_N2m2s must be >= 0"),
-        ("[weights]\nw1_per_rad = \"one\"\n", r"weights\.w1_per_rad must be a number"),
-        ("[scenario]\noperating_point = \"middle\"\n", r"scenario\.operating_point = 'middle' is not one of"),
+        ('[weights]\nw1_per_rad = "one"\n', r"weights\.w1_per_rad must be a number"),
+        ('[scenario]\noperating_point = "middle"\n', r"scenario\.operating_point = 'middle' is not one of"),
         ("[pid_tuning]\nkp_scale = []\n", r"pid_tuning\.kp_scale must be a non-empty list"),
         ("[wearer]\nbody_mass_kg = 0\n", r"wearer\.body_mass_kg must be > 0"),
         ("[weights\n", r"invalid TOML"),
@@ -62,8 +62,9 @@ def test_missing_file_is_a_clear_error(tmp_path):
         config.load(tmp_path / "nope.toml")
 
 
-@pytest.mark.parametrize("study", ["paper", "retuned", "full_gain", "cmaes", "robust", "tvlqr", "phase_alpha",
-                                   "wearer_effort"])
+@pytest.mark.parametrize(
+    "study", ["paper", "retuned", "full_gain", "cmaes", "robust", "tvlqr", "phase_alpha", "wearer_effort"]
+)
 def test_committed_results_were_made_with_the_shipped_configs(study):
     summary = json.loads((ROOT / "results" / study / "summary.json").read_text())
     shipped = report.to_jsonable(config.to_dict(config.load(ROOT / "tuning" / f"{study}.toml")))
@@ -74,9 +75,14 @@ def test_committed_results_were_made_with_the_shipped_configs(study):
     assert summary["config_file"] == f"tuning/{study}.toml" and summary["quick"] is False
 
 
-@pytest.mark.parametrize("text, key", [("[alpha_grid]\nstep = 0\n", "alpha_grid.step"),
-                                       ("[pid_tuning]\nkp_scale = []\n", "pid_tuning.kp_scale"),
-                                       ("[gradient]\nsteps = 0\n", "gradient.steps")])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("[alpha_grid]\nstep = 0\n", "alpha_grid.step"),
+        ("[pid_tuning]\nkp_scale = []\n", "pid_tuning.kp_scale"),
+        ("[gradient]\nsteps = 0\n", "gradient.steps"),
+    ],
+)
 def test_quick_is_applied_after_the_users_values_are_validated(tmp_path, text, key):
     with pytest.raises(config.ConfigError, match=key.replace(".", r"\.")):
         config.load(_write(tmp_path, text), quick=True)

@@ -69,8 +69,9 @@ def test_dare_matches_scipy(n, m, seed):
 
 def test_is_schur_and_batching():
     assert bool(is_schur(0.5 * np.eye(3)))
-    np.testing.assert_array_equal(is_schur(jnp.stack([0.9 * jnp.eye(2), jnp.diag(jnp.array([0.5, 1.0]))])),
-                                  [True, False])
+    np.testing.assert_array_equal(
+        is_schur(jnp.stack([0.9 * jnp.eye(2), jnp.diag(jnp.array([0.5, 1.0]))])), [True, False]
+    )
     systems = [random_system(4, 2, s) for s in range(3)]
     As, Bs, Qs, Rs = (np.stack([s[i] for s in systems]) for i in range(4))
     Pb = solve_discrete_are(As, Bs, Qs, Rs)

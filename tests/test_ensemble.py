@@ -34,8 +34,9 @@ def scn():
 @pytest.fixture(scope="module")
 def gains(scn):
     lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
-    return controllers.HybridParams(jnp.asarray(0.65), presets.paper_pid("hybrid_pid"),
-                                    L.design_lqr(lin, *presets.paper_lqr_weights()))
+    return controllers.HybridParams(
+        jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), L.design_lqr(lin, *presets.paper_lqr_weights())
+    )
 
 
 def test_an_ensemble_of_one_nominal_member_is_the_nominal_rollout_bit_for_bit(scn, gains):
@@ -76,8 +77,7 @@ def test_each_member_sees_its_own_noise_seed(scn, gains):
     w = ensemble.nominal(scn).wearers
     two = jax.tree.map(lambda x: jnp.concatenate([x, x]), w)
     keys = jax.random.split(jax.random.key(3), 2)
-    c = ensemble.evaluate(ev, ensemble.build(scn, two, [0, 0], [0.05, 0.05], [0.0, 0.0], keys),
-                          gains)
+    c = ensemble.evaluate(ev, ensemble.build(scn, two, [0, 0], [0.05, 0.05], [0.0, 0.0], keys), gains)
     one_key = jnp.stack([keys[0], keys[0]])
     same = ensemble.evaluate(ev, ensemble.build(scn, two, [0, 0], [0.05, 0.05], [0.0, 0.0], one_key), gains)
     assert c.rmse_total[0] != c.rmse_total[1] and same.rmse_total[0] == same.rmse_total[1]
@@ -103,19 +103,24 @@ def test_the_ensemble_descent_scores_the_members_as_evaluate_does(scn, gains):
 
 
 def test_ensemble_config_errors_name_the_key():
-    for bad, match in [({"size": 0}, "ensemble.size must be >= 1"),
-                       ({"train_seed": 3, "test_seed": 3}, "ensemble.train_seed and ensemble.test_seed must differ"),
-                       ({"body_mass_kg": [90.0, 50.0]}, r"ensemble.body_mass_kg must be \[lo, hi\] with lo <= hi"),
-                       ({"delay_samples": [0.5, 2.0]}, "ensemble.delay_samples must be whole numbers")]:
+    for bad, match in [
+        ({"size": 0}, "ensemble.size must be >= 1"),
+        ({"train_seed": 3, "test_seed": 3}, "ensemble.train_seed and ensemble.test_seed must differ"),
+        ({"body_mass_kg": [90.0, 50.0]}, r"ensemble.body_mass_kg must be \[lo, hi\] with lo <= hi"),
+        ({"delay_samples": [0.5, 2.0]}, "ensemble.delay_samples must be whole numbers"),
+    ]:
         with pytest.raises(config.ConfigError, match=match):
             config.from_dict({"ensemble": bad})
 
 
 @pytest.fixture(scope="module")
 def full_scn():
-    cfg = config.from_dict({"scenario": {"backend": "planar"},
-                            "ensemble": {"size": 8, "alpha_step": 0.1, "body_mass_kg": [60.0, 90.0],
-                                         "delay_samples": [3.0, 6.0]}})
+    cfg = config.from_dict(
+        {
+            "scenario": {"backend": "planar"},
+            "ensemble": {"size": 8, "alpha_step": 0.1, "body_mass_kg": [60.0, 90.0], "delay_samples": [3.0, 6.0]},
+        }
+    )
     return scenario.build(cfg)
 
 
@@ -124,18 +129,19 @@ def test_ensemble_tuned_alpha_beats_the_nominal_one_on_the_held_out_tail_and_nev
     ensemble tuner that uses its training members must do at least as well on the held-out members' tail."""
     scn = full_scn
     lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
-    base = controllers.HybridParams(jnp.asarray(0.5), presets.paper_pid("hybrid_pid"),
-                                    L.design_lqr(lin, *presets.paper_lqr_weights()))
+    base = controllers.HybridParams(
+        jnp.asarray(0.5), presets.paper_pid("hybrid_pid"), L.design_lqr(lin, *presets.paper_lqr_weights())
+    )
     ev = tuning.Evaluator(scn, controllers.hybrid(), chunk=11)
     w1, w2 = scn.weights
     alphas = np.linspace(0, 1, 11)
     nominal = float(alphas[np.argmin(tuning.alpha_grid_search(ev, base, alphas).J(w1, w2))])
     spec = scn.config.ensemble
     train, test = ensemble.pair(scn)
-    res = ensemble.alpha_study(ev, train, test, {"Hybrid": base._replace(alpha=jnp.asarray(nominal))}, base, spec,
-                               w1, w2)
-    risk = {n: ensemble.training_risk(c, w1, w2, spec.cvar_level, spec.fall_penalty)
-            for n, c in res.test_costs.items()}
+    res = ensemble.alpha_study(
+        ev, train, test, {"Hybrid": base._replace(alpha=jnp.asarray(nominal))}, base, spec, w1, w2
+    )
+    risk = {n: ensemble.training_risk(c, w1, w2, spec.cvar_level, spec.fall_penalty) for n, c in res.test_costs.items()}
     assert risk["Hybrid (ensemble alpha*)"] <= risk["Hybrid"], (nominal, res.alpha_star, risk)
     # The tuner never sees the test members: another test ensemble leaves alpha* and its curve as they were.
     other = ensemble.sample(scn, spec, 99)

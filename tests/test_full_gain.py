@@ -92,8 +92,10 @@ def test_every_gain_stays_positive_and_bounded_for_wild_theta(short):
     rng = np.random.default_rng(0)
     b = float(base.log_bound)
     for scale in (1.0, 30.0, 1e4):
-        theta = {k: jnp.asarray(scale * rng.standard_normal(3)) for k in
-                 ("log_kp", "log_ki", "log_kd", "log_q11", "log_q22", "log_r")}
+        theta = {
+            k: jnp.asarray(scale * rng.standard_normal(3))
+            for k in ("log_kp", "log_ki", "log_kd", "log_q11", "log_q22", "log_r")
+        }
         theta["logit_alpha"] = jnp.asarray(scale * rng.standard_normal())
         d = gain_space.describe(theta, base)
         for key in ("kp", "ki", "kd", "q11", "q22", "r"):
@@ -128,8 +130,9 @@ def test_tuned_J_is_below_the_presets_on_the_same_plant(short):
     ev = tuning.Evaluator(scn, hybrid(), chunk=8)
     preset = float(fg.batch_objective(ev, base, w1, w2)(jax.tree.map(lambda x: x[None], theta0))[0])
     assert np.isfinite(preset)
-    grad = fg.tune_gradient(tuning.Evaluator(scn, hybrid(), chunk=8, checkpoint=True), base, theta0, w1, w2,
-                            budget=6, learning_rate=0.05)
+    grad = fg.tune_gradient(
+        tuning.Evaluator(scn, hybrid(), chunk=8, checkpoint=True), base, theta0, w1, w2, budget=6, learning_rate=0.05
+    )
     assert grad.best_J[0] == pytest.approx(preset, rel=1e-9)  # the first iterate is the preset
     assert grad.J < 0.97 * preset
     assert list(grad.rollouts) == [1, 2, 3, 4, 5, 6] and np.all(np.diff(grad.wall_s) > 0)
@@ -140,8 +143,9 @@ def test_tuned_J_is_below_the_presets_on_the_same_plant(short):
     for k in theta0:
         np.testing.assert_array_equal(np.asarray(es.theta[k]), np.asarray(again.theta[k]))
     # the re-evaluated answer is the J the tuner reported
-    assert float(fg.batch_objective(ev, base, w1, w2)(jax.tree.map(lambda x: x[None], es.theta))[0]) == \
-        pytest.approx(es.J, rel=1e-8)  # batch of 1 vs 8: the CARE differs by ~1e-11
+    assert float(fg.batch_objective(ev, base, w1, w2)(jax.tree.map(lambda x: x[None], es.theta))[0]) == pytest.approx(
+        es.J, rel=1e-8
+    )  # batch of 1 vs 8: the CARE differs by ~1e-11
 
 
 # ---- configs --------------------------------------------------------------------------------------------
@@ -157,16 +161,19 @@ def test_shipped_configs_load_full_and_quick(name):
     assert config.load(TUNING / "cmaes.toml").full_gain.methods == ("cmaes", "gradient")
 
 
-@pytest.mark.parametrize("section, key", [
-    ({"methods": ["gradient", "nelder_mead"]}, "full_gain.methods"),
-    ({"groups": ["pid", "feedforward"]}, "full_gain.groups"),
-    ({"methods": ["cmaes"], "budget_rollouts": 8, "population_size": 16}, "full_gain.budget_rollouts"),
-    ({"budget_rollouts_realistic": 0}, "full_gain.budget_rollouts_realistic"),
-    ({"log_bound": 0.0}, "full_gain.log_bound"),
-    ({"population_size": 2}, "full_gain.population_size"),
-    ({"optimizer": "sgd"}, "full_gain.optimizer"),
-    ({"gradient_starts": 0}, "full_gain.gradient_starts"),
-])
+@pytest.mark.parametrize(
+    "section, key",
+    [
+        ({"methods": ["gradient", "nelder_mead"]}, "full_gain.methods"),
+        ({"groups": ["pid", "feedforward"]}, "full_gain.groups"),
+        ({"methods": ["cmaes"], "budget_rollouts": 8, "population_size": 16}, "full_gain.budget_rollouts"),
+        ({"budget_rollouts_realistic": 0}, "full_gain.budget_rollouts_realistic"),
+        ({"log_bound": 0.0}, "full_gain.log_bound"),
+        ({"population_size": 2}, "full_gain.population_size"),
+        ({"optimizer": "sgd"}, "full_gain.optimizer"),
+        ({"gradient_starts": 0}, "full_gain.gradient_starts"),
+    ],
+)
 def test_config_errors_name_the_key(section, key):
     with pytest.raises(config.ConfigError, match=key.replace(".", r"\.")):
         config.from_dict({"full_gain": section})

@@ -10,9 +10,23 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parent.parent / "sts_jax"
 
 RANK = {
-    "_exports": 0, "conventions": 0, "paper": 0, "fileio": 0, "compile_cache": 0,
-    "config": 1, "plant": 2, "reference": 3, "controllers": 3, "loop": 4, "scenario": 5,
-    "tuning": 6, "report": 6, "studies": 7, "job": 8, "bench": 8, "tune": 9,
+    "_exports": 0,
+    "conventions": 0,
+    "paper": 0,
+    "fileio": 0,
+    "compile_cache": 0,
+    "config": 1,
+    "plant": 2,
+    "reference": 3,
+    "controllers": 3,
+    "loop": 4,
+    "scenario": 5,
+    "tuning": 6,
+    "report": 6,
+    "studies": 7,
+    "job": 8,
+    "bench": 8,
+    "tune": 9,
 }
 """The floors of the package, bottom up: a room imports only rooms on its own floor or below."""
 
@@ -44,8 +58,12 @@ def _imports(path: Path) -> set[str]:
             if mod.startswith("sts_jax"):
                 for alias in node.names:
                     full = f"{mod}.{alias.name}"
-                    out.add(full if (PKG.parent / full.replace(".", "/")).with_suffix(".py").exists()
-                            or (PKG.parent / full.replace(".", "/")).is_dir() else mod)
+                    out.add(
+                        full
+                        if (PKG.parent / full.replace(".", "/")).with_suffix(".py").exists()
+                        or (PKG.parent / full.replace(".", "/")).is_dir()
+                        else mod
+                    )
         elif isinstance(node, ast.Import):
             out.update(a.name for a in node.names if a.name.startswith("sts_jax"))
     return out
@@ -65,8 +83,12 @@ def test_every_room_has_a_floor():
 
 
 def test_no_import_runs_back_up():
-    up = [(m, d) for m, deps in GRAPH.items() for d in deps
-          if _room(m) != "__init__" and _room(d) != "__init__" and RANK[_room(d)] > RANK[_room(m)]]
+    up = [
+        (m, d)
+        for m, deps in GRAPH.items()
+        for d in deps
+        if _room(m) != "__init__" and _room(d) != "__init__" and RANK[_room(d)] > RANK[_room(m)]
+    ]
     assert not up, up
 
 
@@ -80,7 +102,7 @@ def test_no_import_circle_between_rooms_or_modules():
                 if d == n:
                     continue
                 if state.get(d) == 1:
-                    found.append(stack[stack.index(d):] + [d] if d in stack else [n, d])
+                    found.append(stack[stack.index(d) :] + [d] if d in stack else [n, d])
                 elif d not in state:
                     visit(d, stack + [d])
             state[n] = 2
@@ -110,17 +132,29 @@ def test_no_two_modules_of_one_name_in_one_role():
         seen[key] = p
 
 
-PACKAGES = ["sts_jax", "sts_jax.plant", "sts_jax.controllers", "sts_jax.loop", "sts_jax.tuning", "sts_jax.report",
-            "sts_jax.config", "sts_jax.bench", "sts_jax.studies", "sts_jax.reference"]
+PACKAGES = [
+    "sts_jax",
+    "sts_jax.plant",
+    "sts_jax.controllers",
+    "sts_jax.loop",
+    "sts_jax.tuning",
+    "sts_jax.report",
+    "sts_jax.config",
+    "sts_jax.bench",
+    "sts_jax.studies",
+    "sts_jax.reference",
+]
 
 
 def test_every_public_name_imports_in_a_fresh_process():
     """One fresh interpreter imports every name each package lists in ``__all__`` (lazy exports resolve)."""
-    code = ("import importlib, json; out = {}\n"
-            f"for package in {PACKAGES!r}:\n"
-            "    m = importlib.import_module(package)\n"
-            "    out[package] = [n for n in m.__all__ if getattr(m, n, None) is None] or len(m.__all__)\n"
-            "print(json.dumps(out))")
+    code = (
+        "import importlib, json; out = {}\n"
+        f"for package in {PACKAGES!r}:\n"
+        "    m = importlib.import_module(package)\n"
+        "    out[package] = [n for n in m.__all__ if getattr(m, n, None) is None] or len(m.__all__)\n"
+        "print(json.dumps(out))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     counts = json.loads(out.stdout.strip().splitlines()[-1])

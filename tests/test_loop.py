@@ -61,8 +61,9 @@ def test_fine_physics_stays_close_to_the_1khz_loop(human):
     plant, sim, params = human
     scn = scenario.build()
     lin = linearize.linearize(sim, params, scn.q_op)
-    gains = HybridParams(jnp.asarray(0.65), presets.paper_pid("hybrid_pid"),
-                         linearize.design_lqr(lin, *presets.paper_lqr_weights()))
+    gains = HybridParams(
+        jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), linearize.design_lqr(lin, *presets.paper_lqr_weights())
+    )
     cfg10 = dataclasses.replace(scn.config, loop=dataclasses.replace(scn.config.loop, physics_substeps=10))
     scn10 = scenario.build(cfg10)
     assert scn10.sim.dt == pytest.approx(1e-4) and scn10.trajectory.q.shape == (40000, 6)
@@ -79,19 +80,25 @@ def test_exo_alone_presets_are_stable_at_10khz_and_not_at_1khz():
     base = config.load(scenario_dir() / "paper_exo.toml")
     short = {"scenario": {"hold_s": 0.0}}
     for hz, expect_diverged in ((1000.0, True), (10000.0, False)):
-        cfg = dataclasses.replace(base, loop=dataclasses.replace(base.loop, control_hz=hz),
-                                  scenario=dataclasses.replace(base.scenario, hold_s=short["scenario"]["hold_s"]))
+        cfg = dataclasses.replace(
+            base,
+            loop=dataclasses.replace(base.loop, control_hz=hz),
+            scenario=dataclasses.replace(base.scenario, hold_s=short["scenario"]["hold_s"]),
+        )
         scn = scenario.build(cfg)
         n = int(round(0.5 * hz))  # the first 0.5 s of the motion
-        traj = Trajectory(scn.trajectory.t[:n], scn.trajectory.q[:n], scn.trajectory.qd[:n],
-                          scn.trajectory.t_motion_end)
+        traj = Trajectory(
+            scn.trajectory.t[:n], scn.trajectory.q[:n], scn.trajectory.qd[:n], scn.trajectory.t_motion_end
+        )
         lin = linearize.linearize(scn.sim, scn.plant_params, scn.q_op)
         lqr = linearize.design_lqr(lin, *presets.paper_lqr_weights())
         from sts_jax.controllers import pid_lqr as controllers
 
-        for gains in (HybridParams(jnp.asarray(0.0), presets.paper_pid("pid"), lqr),
-                      HybridParams(jnp.asarray(1.0), presets.paper_pid("pid"), lqr),
-                      HybridParams(jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), lqr)):
+        for gains in (
+            HybridParams(jnp.asarray(0.0), presets.paper_pid("pid"), lqr),
+            HybridParams(jnp.asarray(1.0), presets.paper_pid("pid"), lqr),
+            HybridParams(jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), lqr),
+        ):
             out = rollout_closed_loop(scn.sim, controllers.hybrid(), gains, scn.plant_params, traj, loop=scn.loop)
             assert bool(out.diverged) == expect_diverged, (hz, float(gains.alpha))
             if not expect_diverged:
@@ -111,12 +118,13 @@ def test_delay_shifts_a_torque_step_by_whole_samples(human):
     step = _recorder(lambda obs: u + jnp.where(obs.step >= 20, 3.0, 0.0))
     base = rollout_closed_loop(sim, step, (), params, ref)
     for k in (0, 1, 4):
-        out = rollout_closed_loop(sim, step, (), params, ref, loop=Loop(max_delay=5),
-                                  loop_params=LoopParams(delay_steps=jnp.asarray(k)))
+        out = rollout_closed_loop(
+            sim, step, (), params, ref, loop=Loop(max_delay=5), loop_params=LoopParams(delay_steps=jnp.asarray(k))
+        )
         tau = np.asarray(out.tau)[:, 0]
         first = int(np.argmax(tau > float(u[0]) + 1.0))
         assert first == 20 + k
-        np.testing.assert_array_equal(tau[20 + k:], np.asarray(base.tau)[20:60 - k, 0])
+        np.testing.assert_array_equal(tau[20 + k :], np.asarray(base.tau)[20 : 60 - k, 0])
 
 
 def test_quantisation_error_is_within_half_a_count():
@@ -134,8 +142,9 @@ def _noisy_rollout(human, key, std=0.01):
     seen = _recorder(lambda obs: obs.q - obs.q_ref)  # emits the measurement error (rad) as "torque"
     zero_gain = sensing.ideal_params()._replace(noise_std_rad=jnp.full(6, std))
     # The plant is held by nothing and falls a little in 50 ms; what matters is what the controller saw.
-    return rollout_closed_loop(sim, seen, (), params, ref, loop=Loop(sensing=sensing.ENCODER),
-                               loop_params=LoopParams(zero_gain), key=key)
+    return rollout_closed_loop(
+        sim, seen, (), params, ref, loop=Loop(sensing=sensing.ENCODER), loop_params=LoopParams(zero_gain), key=key
+    )
 
 
 def test_same_seed_same_noise_other_seed_other_noise(human):
@@ -201,13 +210,25 @@ def test_reflected_rotor_inertia_enters_the_mass_matrix(human):
     np.testing.assert_allclose(M1 - M0, np.diag(np.full(6, 0.181)), atol=1e-12)
 
 
-@pytest.mark.parametrize("section,key,value", [
-    ("loop", "control_hz", 0.0), ("loop", "physics_substeps", 0), ("loop", "delay_samples", -1),
-    ("sensing", "model", "camera"), ("sensing", "noise_std_deg", -0.1), ("sensing", "velocity_cutoff_hz", 0.0),
-    ("actuation", "model", "hydraulic"), ("actuation", "time_constant_s", float("nan")),
-    ("actuation", "gear_ratio", 0.0), ("realism", "delay_samples", [1.5]), ("realism", "alpha_step", 0.3),
-    ("pid_tuning", "enabled", "yes"), ("hybrid", "pid_part", "mine"), ("scenario", "backend", "bullet"),
-])
+@pytest.mark.parametrize(
+    "section,key,value",
+    [
+        ("loop", "control_hz", 0.0),
+        ("loop", "physics_substeps", 0),
+        ("loop", "delay_samples", -1),
+        ("sensing", "model", "camera"),
+        ("sensing", "noise_std_deg", -0.1),
+        ("sensing", "velocity_cutoff_hz", 0.0),
+        ("actuation", "model", "hydraulic"),
+        ("actuation", "time_constant_s", float("nan")),
+        ("actuation", "gear_ratio", 0.0),
+        ("realism", "delay_samples", [1.5]),
+        ("realism", "alpha_step", 0.3),
+        ("pid_tuning", "enabled", "yes"),
+        ("hybrid", "pid_part", "mine"),
+        ("scenario", "backend", "bullet"),
+    ],
+)
 def test_config_errors_for_the_new_keys_name_the_key(section, key, value):
     with pytest.raises(config.ConfigError, match=rf"{section}\.{key}"):
         config.from_dict({section: {key: value}})

@@ -49,8 +49,9 @@ def _scalar(p: float, g: float, k: float):
 
 
 @pytest.mark.parametrize("d", [0, 1, 2])
-@pytest.mark.parametrize("p, g, k", [(0.5, 0.2, 1.0), (0.9, 0.05, 4.0), (1.0, 0.1, 3.0), (1.1, 0.3, 1.5),
-                                     (-0.5, 0.4, 0.5), (0.95, 1.0, 0.3)])
+@pytest.mark.parametrize(
+    "p, g, k", [(0.5, 0.2, 1.0), (0.9, 0.05, 4.0), (1.0, 0.1, 3.0), (1.1, 0.3, 1.5), (-0.5, 0.4, 0.5), (0.95, 1.0, 0.3)]
+)
 def test_first_order_delay_gain_margins_closed_form(p, g, k, d):
     Ad, Bd, K = _scalar(p, g, k)
     c = g * k
@@ -161,11 +162,12 @@ def test_hybrid_ends_are_pid_and_lqr_exactly():
     for alpha, ref in ((0.0, pid), (1.0, lqr)):
         hyb = HybridParams(jnp.asarray(alpha), pid, lqr)
         for d in (0, 2):
-            assert np.array_equal(M.sampled_loop(lin.A, lin.B, dt, *M.feedback_gains(hyb), delay_samples=d),
-                                  M.sampled_loop(lin.A, lin.B, dt, *M.feedback_gains(ref), delay_samples=d))
+            assert np.array_equal(
+                M.sampled_loop(lin.A, lin.B, dt, *M.feedback_gains(hyb), delay_samples=d),
+                M.sampled_loop(lin.A, lin.B, dt, *M.feedback_gains(ref), delay_samples=d),
+            )
         np.testing.assert_equal(M.margins(lin, hyb, dt, d_max=8), M.margins(lin, ref, dt, d_max=8))
-        np.testing.assert_equal(M.margins(lin, hyb, dt, 1, 0.003, d_max=8),
-                                M.margins(lin, ref, dt, 1, 0.003, d_max=8))
+        np.testing.assert_equal(M.margins(lin, hyb, dt, 1, 0.003, d_max=8), M.margins(lin, ref, dt, 1, 0.003, d_max=8))
     m = M.margins(lin, lqr, dt, d_max=8)
     assert m.stable and "0 integrator" in m.note
     assert "6 integrator" in M.margins(lin, HybridParams(jnp.asarray(0.5), pid, lqr), dt, d_max=8).note
@@ -179,12 +181,19 @@ def test_jnp_version_jits_and_vmaps():
     @jax.vmap
     def rho(alpha):
         Kx, Ki = M.feedback_gains(HybridParams(alpha, pid, lqr), xp=jnp)
-        return M.spectral_radius(M.sampled_loop(lin.A, lin.B, dt, Kx, Ki, delay_samples=2, motor_tau=0.002,
-                                                xp=jnp), xp=jnp)
+        return M.spectral_radius(
+            M.sampled_loop(lin.A, lin.B, dt, Kx, Ki, delay_samples=2, motor_tau=0.002, xp=jnp), xp=jnp
+        )
 
     alphas = jnp.linspace(0.0, 1.0, 5)
-    expected = [M.spectral_radius(M.sampled_loop(lin.A, lin.B, dt, *M.feedback_gains(HybridParams(a, pid, lqr)),
-                                                 delay_samples=2, motor_tau=0.002)) for a in np.asarray(alphas)]
+    expected = [
+        M.spectral_radius(
+            M.sampled_loop(
+                lin.A, lin.B, dt, *M.feedback_gains(HybridParams(a, pid, lqr)), delay_samples=2, motor_tau=0.002
+            )
+        )
+        for a in np.asarray(alphas)
+    ]
     np.testing.assert_allclose(rho(alphas), expected, rtol=1e-10)
 
 
@@ -216,7 +225,8 @@ def test_real_plant_paper_presets(real):
         assert math.isfinite(m.spectral_radius) and m.dt == dt
         d = m.to_dict()
         assert isinstance(d["delay_margin_samples"], int) and all(
-            isinstance(v, float) for k, v in d.items() if k not in ("delay_margin_samples", "note"))
+            isinstance(v, float) for k, v in d.items() if k not in ("delay_margin_samples", "note")
+        )
     # The paper PID (Kp 80-150 N m/rad) cannot hold the standing wearer: unstable in continuous time already
     # (the rollout falls too), so it has no margins.
     Kx, Ki = M.feedback_gains(ctrls["PID"])
@@ -251,9 +261,19 @@ def test_real_plant_delay_margin_matches_the_rollout(real):
     n = 3000
     q = jnp.broadcast_to(lin.q_op, (n, 6)).at[0].add(0.002)
     ref = Trajectory(jnp.arange(n) * scn.sim.dt, q, jnp.zeros((n, 6)), jnp.asarray(0.0))
-    out = jax.jit(jax.vmap(lambda d: rollout_closed_loop(
-        scn.sim, C.lqr(), ctrls["LQR"], scn.plant_params, ref, loop=Loop(max_delay=dm + 1),
-        loop_params=LoopParams(delay_steps=d))))(jnp.asarray([dm, dm + 1]))
+    out = jax.jit(
+        jax.vmap(
+            lambda d: rollout_closed_loop(
+                scn.sim,
+                C.lqr(),
+                ctrls["LQR"],
+                scn.plant_params,
+                ref,
+                loop=Loop(max_delay=dm + 1),
+                loop_params=LoopParams(delay_steps=d),
+            )
+        )
+    )(jnp.asarray([dm, dm + 1]))
     dev = np.abs(np.asarray(out.q) - np.asarray(lin.q_op)).max(axis=-1)
     early, late = dev[:, :500].max(axis=1), dev[:, -500:].max(axis=1)
     assert not np.asarray(out.diverged).any()

@@ -101,8 +101,10 @@ def test_settling_from_motion_end():
     y_settle = _tail(T_REC, 1.1, lambda x: 1 + 0.1 * np.exp(-x / tau))
     y_inside = _tail(T_REC, 1.01, lambda x: 1 + 0.01 * np.exp(-x))
     y_never = _tail(T_REC, 1.0, lambda x: 1 + 0.1 * np.sin(2 * np.pi * 1.7 * x))
+
     def bump(x):
         return 1 + np.where((x > 0.5) & (x < 0.6), 0.05, 0.0)
+
     y_bump = _tail(T_REC, 1.0, bump)
     y = np.stack([y_settle, y_inside, y_never, y_bump], axis=1)
     st = np.asarray(metrics.step_info(T_REC, y, yf=1.0).settling_time)  # default t_from = 3.0
@@ -111,9 +113,7 @@ def test_settling_from_motion_end():
     assert np.isnan(st[2])
     assert st[3] == pytest.approx(0.6, abs=DT)
     # Classic (from t[0]) settling time of the first signal is 3.2 s.
-    assert float(metrics.step_info(T_REC, y_settle, yf=1.0, t_from=None).settling_time) == pytest.approx(
-        3.2, abs=1e-4
-    )
+    assert float(metrics.step_info(T_REC, y_settle, yf=1.0, t_from=None).settling_time) == pytest.approx(3.2, abs=1e-4)
 
 
 def test_degenerate_excursion_is_nan():

@@ -107,8 +107,7 @@ def test_mjx_forward_matches_native(plant):
     for i in range(50):
         d.qpos[j.qpos], d.qvel[j.qvel], d.ctrl[j.actuator] = q[i], qd[i], tau[i]
         mujoco.mj_forward(m, d)
-        out = forward(mx, dx.replace(qpos=jnp.asarray(d.qpos), qvel=jnp.asarray(d.qvel),
-                                                   ctrl=jnp.asarray(d.ctrl)))
+        out = forward(mx, dx.replace(qpos=jnp.asarray(d.qpos), qvel=jnp.asarray(d.qvel), ctrl=jnp.asarray(d.ctrl)))
         np.testing.assert_allclose(np.asarray(out.qacc), d.qacc, rtol=1e-6, atol=1e-6 * np.abs(d.qacc).max())
 
 
@@ -151,10 +150,10 @@ def test_flexion_positive_geometry(human):
     d.qpos[j.qpos] = _seated(human)
     mujoco.mj_forward(m, d)
     hip, knee, ankle = (d.xanchor[m.joint(n).id] for n in ("hip_r", "knee_r", "ankle_r"))
-    assert knee[0] > ankle[0] + 0.05          # dorsiflexed shank leans forward
-    assert hip[0] < knee[0] - 0.3             # thigh points back from the knee (near horizontal)
+    assert knee[0] > ankle[0] + 0.05  # dorsiflexed shank leans forward
+    assert hip[0] < knee[0] - 0.3  # thigh points back from the knee (near horizontal)
     assert abs(hip[2] - knee[2]) < 0.1
-    assert 0.45 < hip[2] < 0.65               # a chair-height hip
+    assert 0.45 < hip[2] < 0.65  # a chair-height hip
 
 
 def test_mjx_inverse_matches_native(human):
@@ -162,8 +161,9 @@ def test_mjx_inverse_matches_native(human):
     dx = mjx.make_data(mx)
     dx = dx.replace(qpos=dx.qpos.at[human.joints.qpos].set(_seated(human)))
     out = jax.jit(mjx.inverse)(mx, jax.jit(mjx.forward)(mx, dx).replace(qacc=jnp.zeros(6)))
-    np.testing.assert_allclose(np.asarray(out.qfrc_inverse)[human.joints.qvel], _holding_torques_native(human),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        np.asarray(out.qfrc_inverse)[human.joints.qvel], _holding_torques_native(human), rtol=1e-9
+    )
 
 
 def test_vmap_over_wearer_mass_compiles_once_and_scales(human):
@@ -191,7 +191,6 @@ def test_vmap_over_wearer_mass_compiles_once_and_scales(human):
     expected = exo_only + (nominal - exo_only) * np.asarray(masses)[:, None] / 75.0
     np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9)
     assert abs(tau[-1, 1]) > abs(tau[0, 1]) * 1.8
-
 
 
 def test_height_and_segment_scaling(human):

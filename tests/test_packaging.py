@@ -9,8 +9,12 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_non_editable_install_runs_outside_the_checkout(tmp_path):
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(ROOT)],
-                   check=True, capture_output=True, timeout=600)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(ROOT)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
     code = (
         "import sts_jax, pathlib\n"
         "from sts_jax import config, job, reference\n"
@@ -24,9 +28,16 @@ def test_non_editable_install_runs_outside_the_checkout(tmp_path):
         "print('ok')\n"
     )
     env = {"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
-    help_ = subprocess.run([sys.executable, "-m", "sts_jax.tune", "--help"], cwd=tmp_path, env=env,
-                           capture_output=True, text=True, timeout=120)
+    help_ = subprocess.run(
+        [sys.executable, "-m", "sts_jax.tune", "--help"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert help_.returncode == 0 and "--config" in help_.stdout

@@ -43,8 +43,12 @@ def sims(request):
 
 def _param_sets(plant):
     nominal = default_params(plant)
-    other = nominal._replace(body_mass=jnp.asarray(95.0), height_scale=jnp.asarray(1.1),
-                             joint_damping=jnp.full(6, 2.0), armature=jnp.full(6, 0.05))
+    other = nominal._replace(
+        body_mass=jnp.asarray(95.0),
+        height_scale=jnp.asarray(1.1),
+        joint_damping=jnp.full(6, 2.0),
+        armature=jnp.full(6, 0.05),
+    )
     return {"nominal": nominal, "95kg_1.1h_damped": other}
 
 
@@ -62,8 +66,13 @@ def _batched(sim, params, q, qd, tau):
     def one(q, qd, tau):
         model = sim.prepare(params)
         q1, qd1 = sim.joint_state(sim.step(model, sim.init(model, q, qd), tau))
-        return (sim.forward_dynamics(model, q, qd, tau), sim.mass_matrix(model, q), sim.holding_torque(model, q),
-                q1, qd1)
+        return (
+            sim.forward_dynamics(model, q, qd, tau),
+            sim.mass_matrix(model, q),
+            sim.holding_torque(model, q),
+            q1,
+            qd1,
+        )
 
     return jax.jit(jax.vmap(one))(q, qd, tau)
 
@@ -126,8 +135,9 @@ def _hybrid_gains(mjx_sim, params):
     lqr = L.design_lqr(lin, *presets.paper_lqr_weights())
     pid = presets.paper_pid("hybrid_pid")
     k = GAIN_SCALE[mjx_sim.plant.name]
-    return C.HybridParams(jnp.asarray(presets.PAPER_ALPHA), C.PIDParams(pid.kp * k, pid.ki * k, pid.kd * k),
-                          lqr._replace(K=lqr.K * k))
+    return C.HybridParams(
+        jnp.asarray(presets.PAPER_ALPHA), C.PIDParams(pid.kp * k, pid.ki * k, pid.kd * k), lqr._replace(K=lqr.K * k)
+    )
 
 
 def _reference(n):
@@ -141,8 +151,9 @@ def test_closed_loop_rollout_matches_mjx(sims):
     ref = _reference(ROLLOUT_STEPS[plant.name])
     gains = _hybrid_gains(mjx_sim, params)
     assert float(gains.alpha) == 0.65
-    outs = [jax.jit(lambda cp, s=s: rollout_closed_loop(s, C.hybrid(), cp, params, ref))(gains)
-            for s in (mjx_sim, planar)]
+    outs = [
+        jax.jit(lambda cp, s=s: rollout_closed_loop(s, C.hybrid(), cp, params, ref))(gains) for s in (mjx_sim, planar)
+    ]
     ref_out, out = outs
     assert out.q.shape == (ROLLOUT_STEPS[plant.name], 6)
     assert not bool(ref_out.diverged) and not bool(out.diverged)
@@ -160,8 +171,9 @@ def test_alpha_gradient_matches_mjx(sims):
     gains = _hybrid_gains(mjx_sim, params)
 
     def cost(sim):
-        return lambda a: composite_cost(rollout_closed_loop(sim, C.hybrid(), gains._replace(alpha=a), params, ref),
-                                        W1, W2)
+        return lambda a: composite_cost(
+            rollout_closed_loop(sim, C.hybrid(), gains._replace(alpha=a), params, ref), W1, W2
+        )
 
     g_mjx, g_planar = (float(jax.jit(jax.grad(cost(s)))(jnp.asarray(0.65))) for s in (mjx_sim, planar))
     assert g_mjx != 0.0 and np.isfinite(g_planar)
@@ -206,8 +218,10 @@ def test_linearisation_and_plant_parameter_gradients_match_mjx(sims):
             np.testing.assert_array_equal(a, 0.0)  # the exo alone has no wearer
             np.testing.assert_array_equal(b, 0.0)
     f_mjx, h = jax.jit(energy(mjx_sim)), 1e-5
-    fd = (float(f_mjx(params._replace(height_scale=params.height_scale + h)))
-          - float(f_mjx(params._replace(height_scale=params.height_scale - h)))) / (2 * h)
+    fd = (
+        float(f_mjx(params._replace(height_scale=params.height_scale + h)))
+        - float(f_mjx(params._replace(height_scale=params.height_scale - h)))
+    ) / (2 * h)
     if plant.has_wearer:
         assert abs(float(g_p.height_scale) - fd) / abs(fd) < 1e-6
     else:
@@ -292,8 +306,9 @@ def test_a_branched_tree_about_z_with_offsets_matches_mjx_and_native(tmp_path):
     planar, mjx_sim = simulator.make(plant, "planar"), simulator.make(plant, "mjx")
     np.testing.assert_allclose(np.abs(planar.tree.axis), [0.0, 0.0, 1.0], atol=1e-12)
     params = default_params(plant)
-    params = params._replace(torque_limit=jnp.where(plant.sim_model.actuator_ctrllimited[j.actuator],
-                                                    params.torque_limit, 0.0))
+    params = params._replace(
+        torque_limit=jnp.where(plant.sim_model.actuator_ctrllimited[j.actuator], params.torque_limit, 0.0)
+    )
     rng = np.random.default_rng(2)
     q, qd = jnp.asarray(rng.uniform(-1, 1, (N_STATES, 6))), jnp.asarray(rng.normal(0, 2, (N_STATES, 6)))
     tau = jnp.asarray(rng.uniform(-12, 12, (N_STATES, 6)))
@@ -312,8 +327,13 @@ def test_a_branched_tree_about_z_with_offsets_matches_mjx_and_native(tmp_path):
     assert _rel(s.q, d.qpos[j.qpos] * j.sign) < 1e-10 and _rel(s.qd, d.qvel[j.qvel] * j.sign) < 1e-10
 
 
-def _two_link(joint2: str = 'type="hinge" axis="0 1 0"', integrator: str = "Euler", extra: str = "",
-              geom: str = 'contype="0" conaffinity="0"', motor2: bool = True) -> mujoco.MjModel:
+def _two_link(
+    joint2: str = 'type="hinge" axis="0 1 0"',
+    integrator: str = "Euler",
+    extra: str = "",
+    geom: str = 'contype="0" conaffinity="0"',
+    motor2: bool = True,
+) -> mujoco.MjModel:
     xml = f"""
     <mujoco>
       <option integrator="{integrator}"><flag contact="enable"/></option>
@@ -329,7 +349,7 @@ def _two_link(joint2: str = 'type="hinge" axis="0 1 0"', integrator: str = "Eule
         </body>
       </worldbody>
       {extra}
-      <actuator><motor joint="j1"/>{'<motor joint="j2"/>' if motor2 else ''}</actuator>
+      <actuator><motor joint="j1"/>{'<motor joint="j2"/>' if motor2 else ""}</actuator>
     </mujoco>"""
     return mujoco.MjModel.from_xml_string(xml)
 
@@ -339,17 +359,20 @@ def test_a_planar_two_link_is_accepted():
     assert list(tree.dof) == [0, 1] and list(tree.parent) == [-1, 0]
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"joint2": 'type="slide" axis="0 0 1"'}, "'j2' is a slide joint"),
-    ({"joint2": 'type="ball"', "motor2": False}, "'j2' is a ball joint"),
-    ({"joint2": 'type="hinge" axis="1 0 0"'}, "hinge axes are not parallel"),
-    ({"integrator": "RK4"}, "integrator mjINT_RK4"),
-    ({"geom": 'contype="1" conaffinity="1"'}, "can collide"),
-    ({"extra": '<equality><joint joint1="j1" joint2="j2"/></equality>'}, "equality constraint"),
-    ({"joint2": 'type="hinge" axis="0 1 0" limited="true" range="-1 1"'}, "enforced range"),
-    ({"joint2": 'type="hinge" axis="0 1 0" stiffness="10"'}, "springs"),
-    ({"joint2": 'type="hinge" axis="0 1 0" frictionloss="0.5"'}, "dry friction"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"joint2": 'type="slide" axis="0 0 1"'}, "'j2' is a slide joint"),
+        ({"joint2": 'type="ball"', "motor2": False}, "'j2' is a ball joint"),
+        ({"joint2": 'type="hinge" axis="1 0 0"'}, "hinge axes are not parallel"),
+        ({"integrator": "RK4"}, "integrator mjINT_RK4"),
+        ({"geom": 'contype="1" conaffinity="1"'}, "can collide"),
+        ({"extra": '<equality><joint joint1="j1" joint2="j2"/></equality>'}, "equality constraint"),
+        ({"joint2": 'type="hinge" axis="0 1 0" limited="true" range="-1 1"'}, "enforced range"),
+        ({"joint2": 'type="hinge" axis="0 1 0" stiffness="10"'}, "springs"),
+        ({"joint2": 'type="hinge" axis="0 1 0" frictionloss="0.5"'}, "dry friction"),
+    ],
+)
 def test_models_it_cannot_represent_are_refused(kwargs, message):
     with pytest.raises(ValueError, match="planar backend cannot represent this model") as err:
         check_model(_two_link(**kwargs))

@@ -33,18 +33,34 @@ FAST = settings(max_examples=N_EXAMPLES, deadline=None, suppress_health_check=[H
 # The trajectory loader: a Reference with finite (T, 6) arrays, or ReferenceFileError; nothing else
 
 SUFFIXES = [*FILE_SUFFIXES, *(s.upper() for s in FILE_SUFFIXES), ".xlsx", ""]
-ANGLE_COLUMNS = [f"{alias}{side}{unit}" for aliases in ANGLE_NAMES.values() for alias in aliases
-                 for side in ("", "_r", "_l") for unit in ("", "_deg", "_rad")]
-HEADER_NAMES = st.one_of(st.sampled_from([*TIME_NAMES, "TIME", *ANGLE_COLUMNS, "pelvis_tilt",
-                                          "/jointset/knee_r/knee_angle_r/value",
-                                          "/jointset/knee_r/knee_angle_r/speed"]),
-                         st.text(max_size=12))
-LOAD_OPTIONS = st.fixed_dictionaries({
-    "in_degrees": st.sampled_from([None, True, False]),
-    "duration": st.sampled_from([None, 3.0]),
-    "cutoff_hz": st.sampled_from([6.0, None]),
-    "fs": st.sampled_from([1000.0, 200.0]),
-})
+ANGLE_COLUMNS = [
+    f"{alias}{side}{unit}"
+    for aliases in ANGLE_NAMES.values()
+    for alias in aliases
+    for side in ("", "_r", "_l")
+    for unit in ("", "_deg", "_rad")
+]
+HEADER_NAMES = st.one_of(
+    st.sampled_from(
+        [
+            *TIME_NAMES,
+            "TIME",
+            *ANGLE_COLUMNS,
+            "pelvis_tilt",
+            "/jointset/knee_r/knee_angle_r/value",
+            "/jointset/knee_r/knee_angle_r/speed",
+        ]
+    ),
+    st.text(max_size=12),
+)
+LOAD_OPTIONS = st.fixed_dictionaries(
+    {
+        "in_degrees": st.sampled_from([None, True, False]),
+        "duration": st.sampled_from([None, 3.0]),
+        "cutoff_hz": st.sampled_from([6.0, None]),
+        "fs": st.sampled_from([1000.0, 200.0]),
+    }
+)
 
 
 def _load_or_refuse(content: bytes, suffix: str, options: dict[str, Any]) -> None:
@@ -71,16 +87,43 @@ def test_loader_fuzz_random_bytes(content, suffix, options):
 
 
 CSV_TOKENS = st.one_of(
-    st.sampled_from([",", ",", "\t", " ", "#", "endheader", "inDegrees=yes", "inDegrees=no", "nan", "inf",
-                     "-", "e", ".", "1e400", "0", "1", "90", "0.5", "\r", "\ufeff", *TIME_NAMES, *ANGLE_COLUMNS[:12]]),
+    st.sampled_from(
+        [
+            ",",
+            ",",
+            "\t",
+            " ",
+            "#",
+            "endheader",
+            "inDegrees=yes",
+            "inDegrees=no",
+            "nan",
+            "inf",
+            "-",
+            "e",
+            ".",
+            "1e400",
+            "0",
+            "1",
+            "90",
+            "0.5",
+            "\r",
+            "\ufeff",
+            *TIME_NAMES,
+            *ANGLE_COLUMNS[:12],
+        ]
+    ),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
     st.text(max_size=5),
 )
 
 
 @FAST
-@given(lines=st.lists(st.lists(CSV_TOKENS, max_size=8).map("".join), max_size=12),
-       suffix=st.sampled_from(SUFFIXES), options=LOAD_OPTIONS)
+@given(
+    lines=st.lists(st.lists(CSV_TOKENS, max_size=8).map("".join), max_size=12),
+    suffix=st.sampled_from(SUFFIXES),
+    options=LOAD_OPTIONS,
+)
 def test_loader_fuzz_csvish_text(lines, suffix, options):
     _load_or_refuse("\n".join(lines).encode("utf-8", "surrogatepass"), suffix, options)
 
@@ -89,8 +132,9 @@ EXTRA_NAMES = st.sampled_from(["pelvis_tilt", "/jointset/knee_r/knee_angle_r/spe
 
 
 def _angle_column(joint: str, unit: str) -> st.SearchStrategy[str]:
-    return st.builds(lambda a, side: a + side + unit, st.sampled_from(ANGLE_NAMES[joint]),
-                     st.sampled_from(["", "_r", "_l"]))
+    return st.builds(
+        lambda a, side: a + side + unit, st.sampled_from(ANGLE_NAMES[joint]), st.sampled_from(["", "_r", "_l"])
+    )
 
 
 def _lines_to_file(draw, header: list[str], rows: list[list[float]], suffix: str) -> tuple[bytes, str]:
@@ -107,7 +151,7 @@ def _lines_to_file(draw, header: list[str], rows: list[list[float]], suffix: str
 def numeric_tables(draw) -> tuple[bytes, str]:
     """Random column names (real and made up) over random numbers."""
     header = draw(st.lists(HEADER_NAMES, min_size=1, max_size=8))
-    cells = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6))
+    cells = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-(10**6), 10**6))
     rows = [[draw(cells) for _ in header] for _ in range(draw(st.integers(0, 12)))]
     return _lines_to_file(draw, header, rows, draw(st.sampled_from(SUFFIXES)))
 
@@ -127,8 +171,10 @@ def trajectory_tables(draw) -> tuple[bytes, str]:
     amp = draw(st.one_of(st.floats(0.01, 3.0), st.floats(3.0, 400.0)))
     noise = draw(hnp.arrays(np.float64, (n, len(header)), elements=st.floats(-0.05, 0.05)))
     s = 0.5 * (1.0 + np.cos(np.pi * (t - t[0]) / (t[-1] - t[0])))
-    rows = [[t[i] if name.lower() in TIME_NAMES else amp * (s[i] + noise[i, k]) for k, name in enumerate(header)]
-            for i in range(n)]
+    rows = [
+        [t[i] if name.lower() in TIME_NAMES else amp * (s[i] + noise[i, k]) for k, name in enumerate(header)]
+        for i in range(n)
+    ]
     return _lines_to_file(draw, header, rows, draw(st.sampled_from([*FILE_SUFFIXES, ".CSV", ".Sto"])))
 
 
@@ -141,10 +187,14 @@ def test_loader_fuzz_trajectory_tables(table, options):
 
 @FAST
 @given(table=numeric_tables(), options=LOAD_OPTIONS)
-@example(table=(b"time,hip_deg,knee_deg,ankle_deg\n0,90,90,10\n1e-300,80,80,9\n1,1,1,1\n2,0,0,0\n", ".csv"),
-         options={"in_degrees": None, "duration": 3.0, "cutoff_hz": 6.0, "fs": 1000.0})
-@example(table=(b"time,hip_rad,knee_rad,ankle_rad\n0,1,1,0.1\n5e-324,1,1,0.1\n1e-323,0,0,0\n2e-323,0,0,0\n", ".csv"),
-         options={"in_degrees": None, "duration": 3.0, "cutoff_hz": 6.0, "fs": 1000.0})
+@example(
+    table=(b"time,hip_deg,knee_deg,ankle_deg\n0,90,90,10\n1e-300,80,80,9\n1,1,1,1\n2,0,0,0\n", ".csv"),
+    options={"in_degrees": None, "duration": 3.0, "cutoff_hz": 6.0, "fs": 1000.0},
+)
+@example(
+    table=(b"time,hip_rad,knee_rad,ankle_rad\n0,1,1,0.1\n5e-324,1,1,0.1\n1e-323,0,0,0\n2e-323,0,0,0\n", ".csv"),
+    options={"in_degrees": None, "duration": 3.0, "cutoff_hz": 6.0, "fs": 1000.0},
+)
 def test_loader_fuzz_numeric_tables(table, options):
     content, suffix = table
     _load_or_refuse(content, suffix, options)
@@ -188,8 +238,9 @@ def test_rmse_zero_on_itself_and_shift_invariant(data, shift, per_joint):
     q, q_ref, mask = data
     np.testing.assert_array_equal(_f(metrics.rmse(q_ref, q_ref, mask)), 0.0)
     c = shift * np.linspace(-1.0, 1.0, q.shape[1]) if per_joint else shift
-    np.testing.assert_allclose(_f(metrics.rmse(q + c, q_ref + c, mask)), _f(metrics.rmse(q, q_ref, mask)),
-                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        _f(metrics.rmse(q + c, q_ref + c, mask)), _f(metrics.rmse(q, q_ref, mask)), rtol=1e-9, atol=1e-12
+    )
 
 
 @FAST
@@ -227,8 +278,11 @@ def test_effort_is_quadratic_in_torque(shape, dt, data):
 # The TOML config loader: from_dict gives a Config or raises ConfigError; nothing else
 
 SECTIONS: dict[str, dict[str, Any]] = {name: get_type_hints(cls) for name, cls in get_type_hints(config.Config).items()}
-STRINGS = sorted({v for allowed in config.CHOICES.values() for v in allowed} | set(conventions.MODELS)
-                 | {"", " ", "plant.xml", "default", "adam"})
+STRINGS = sorted(
+    {v for allowed in config.CHOICES.values() for v in allowed}
+    | set(conventions.MODELS)
+    | {"", " ", "plant.xml", "default", "adam"}
+)
 
 
 def _typed(typ: Any, big_ints: bool, subnormals: bool) -> st.SearchStrategy:
@@ -251,8 +305,9 @@ def _typed(typ: Any, big_ints: bool, subnormals: bool) -> st.SearchStrategy:
 
 
 ANY_VALUE = st.recursive(
-    st.one_of(st.integers(), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6), st.booleans(),
-              st.none()),
+    st.one_of(
+        st.integers(), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6), st.booleans(), st.none()
+    ),
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner, max_size=3),
     max_leaves=6,
 )

@@ -147,16 +147,24 @@ def test_unknown_name_lists_available():
 
 
 def _write_sto(path: Path, t, columns: dict[str, np.ndarray], in_degrees: bool) -> Path:
-    lines = [path.stem, "version=1", f"nRows={len(t)}", f"nColumns={len(columns) + 1}",
-             f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(["time", *columns])]
+    lines = [
+        path.stem,
+        "version=1",
+        f"nRows={len(t)}",
+        f"nColumns={len(columns) + 1}",
+        f"inDegrees={'yes' if in_degrees else 'no'}",
+        "endheader",
+        "\t".join(["time", *columns]),
+    ]
     lines += ["\t".join(f"{v:.10g}" for v in row) for row in np.column_stack([t, *columns.values()])]
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
 def _write_csv(path: Path, header: list[str], rows) -> Path:
-    path.write_text("# a user trajectory\n" + ",".join(header) + "\n"
-                    + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+    path.write_text(
+        "# a user trajectory\n" + ",".join(header) + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n"
+    )
     return path
 
 
@@ -184,8 +192,16 @@ def test_user_sto_round_trip(ref, tmp_path):
 def test_user_csv_sides_units_and_duration(tmp_path):
     t = np.linspace(0.0, 2.0, 41)
     s = 0.5 * (1.0 + np.cos(np.pi * t / 2.0))  # 1 -> 0, at rest at both ends
-    header = ["time", "hip_flexion_r", "knee_angle_r", "ankle_angle_r", "hip_flexion_l", "knee_angle_l",
-              "ankle_angle_l", "pelvis_tilt"]
+    header = [
+        "time",
+        "hip_flexion_r",
+        "knee_angle_r",
+        "ankle_angle_r",
+        "hip_flexion_l",
+        "knee_angle_l",
+        "ankle_angle_l",
+        "pelvis_tilt",
+    ]
     rows = np.column_stack([t, 90 * s, 100 * s, 15 * s, 80 * s, 95 * s, 10 * s, 0 * s])
     path = _write_csv(tmp_path / "two_sides.csv", header, rows)
     with pytest.raises(ReferenceFileError, match="cannot tell the units of column 'hip_flexion_r'"):
@@ -200,8 +216,11 @@ def test_user_csv_sides_units_and_duration(tmp_path):
 def test_user_csv_unit_suffix(tmp_path):
     t = np.linspace(0.0, 3.0, 31)
     s = 0.5 * (1.0 + np.cos(np.pi * t / 3.0))
-    path = _write_csv(tmp_path / "deg.csv", ["time_s", "hip_flex_deg", "knee_flex_deg", "ankle_dorsi_deg"],
-                      np.column_stack([t, 88 * s, 98 * s, 15 * s]))
+    path = _write_csv(
+        tmp_path / "deg.csv",
+        ["time_s", "hip_flex_deg", "knee_flex_deg", "ankle_dorsi_deg"],
+        np.column_stack([t, 88 * s, 98 * s, 15 * s]),
+    )
     user = load_file(path)
     assert user.q[0, 1] / DEG == pytest.approx(98.0, abs=0.05)
 
@@ -237,8 +256,7 @@ def test_error_non_monotonic_time(tmp_path):
     rows = _good_rows()
     rows[6, 0] = rows[5, 0]
     path = _write_csv(tmp_path / "f.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], rows)
-    with pytest.raises(ReferenceFileError,
-                       match=r"time is not strictly increasing at line 9 \(t = 0\.5+\d* s after"):
+    with pytest.raises(ReferenceFileError, match=r"time is not strictly increasing at line 9 \(t = 0\.5+\d* s after"):
         load_file(path)
 
 
@@ -246,8 +264,7 @@ def test_error_degrees_but_in_degrees_no(tmp_path):
     rows = _good_rows()
     cols = {"hip_flexion_r": rows[:, 1], "knee_angle_r": rows[:, 2], "ankle_angle_r": rows[:, 3]}
     path = _write_sto(tmp_path / "f.sto", rows[:, 0], cols, in_degrees=False)
-    with pytest.raises(ReferenceFileError,
-                       match=r"values look like degrees but inDegrees=no: column 'hip_flexion_r'"):
+    with pytest.raises(ReferenceFileError, match=r"values look like degrees but inDegrees=no: column 'hip_flexion_r'"):
         load_file(path)
     assert load_file(path, in_degrees=True, cutoff_hz=None).q[0, 0] / DEG == pytest.approx(88.0, abs=1e-9)
 
@@ -255,8 +272,12 @@ def test_error_degrees_but_in_degrees_no(tmp_path):
 def test_error_radians_but_in_degrees_yes(tmp_path):
     rows = _good_rows()
     rows[:, 1:] = np.radians(rows[:, 1:])
-    path = _write_sto(tmp_path / "f.sto", rows[:, 0], {"hip_flexion": rows[:, 1], "knee_angle": rows[:, 2],
-                                                       "ankle_angle": rows[:, 3]}, in_degrees=True)
+    path = _write_sto(
+        tmp_path / "f.sto",
+        rows[:, 0],
+        {"hip_flexion": rows[:, 1], "knee_angle": rows[:, 2], "ankle_angle": rows[:, 3]},
+        in_degrees=True,
+    )
     with pytest.raises(ReferenceFileError, match="values look like radians but the units say degrees"):
         load_file(path)
 
@@ -274,13 +295,18 @@ def test_error_format_problems(tmp_path):
     short = _write_csv(tmp_path / "h.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], _good_rows(3))
     with pytest.raises(ReferenceFileError, match="3 data rows; at least 4"):
         load_file(short)
-    dup = _write_csv(tmp_path / "i.csv", ["time", "hip_deg", "hip_flexion_deg", "knee_deg", "ankle_deg"],
-                     np.column_stack([_good_rows()[:, :2], _good_rows()[:, 1:]]))
+    dup = _write_csv(
+        tmp_path / "i.csv",
+        ["time", "hip_deg", "hip_flexion_deg", "knee_deg", "ankle_deg"],
+        np.column_stack([_good_rows()[:, :2], _good_rows()[:, 1:]]),
+    )
     with pytest.raises(ReferenceFileError, match="columns 'hip_deg' and 'hip_flexion_deg' both give hip"):
         load_file(dup)
     with pytest.raises(ValueError, match=r"signs: unknown joint\(s\) \['toe'\]"):
-        load_file(_write_csv(tmp_path / "j.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], _good_rows()),
-                  signs={"toe": -1})
+        load_file(
+            _write_csv(tmp_path / "j.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], _good_rows()),
+            signs={"toe": -1},
+        )
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -316,8 +342,9 @@ def test_user_file_keeps_its_duration_unless_asked(ref, tmp_path):
 def test_time_column_in_percent_is_refused_unless_stretched(tmp_path):
     t = np.linspace(0.0, 100.0, 21)
     s = 0.5 * (1.0 + np.cos(np.pi * t / 100.0))
-    path = _write_csv(tmp_path / "pct.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"],
-                      np.column_stack([t, 88 * s, 98 * s, 15 * s]))
+    path = _write_csv(
+        tmp_path / "pct.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], np.column_stack([t, 88 * s, 98 * s, 15 * s])
+    )
     with pytest.raises(ReferenceFileError, match=r"pct\.csv: the motion lasts 100 s .* pass duration="):
         load_file(path)
     assert load_file(path, duration=3.0).t_motion_end == pytest.approx(3.0)
@@ -365,9 +392,11 @@ def test_check_ranges_names_joint_value_time_and_range(ref):
     assert reference.check_ranges(ref, wide) is None
     narrow = wide.copy()
     narrow[4] = np.radians([-5.0, 90.0])  # knee_l
-    with pytest.raises(ReferenceFileError,
-                       match=r"reference 'default': knee_l = 9\d\.\d\d deg at t = 0 s is outside the joint range "
-                             r"\[-5\.00, 90\.00\] deg"):
+    with pytest.raises(
+        ReferenceFileError,
+        match=r"reference 'default': knee_l = 9\d\.\d\d deg at t = 0 s is outside the joint range "
+        r"\[-5\.00, 90\.00\] deg",
+    ):
         reference.check_ranges(ref, narrow)
     with pytest.raises(ValueError, match=r"joint_range_rad must have shape \(6, 2\)"):
         reference.check_ranges(ref, wide[:3])
@@ -382,22 +411,29 @@ def test_units_consistent_across_the_file(tmp_path):
         load_file(odd)
     rows[:, 3] = np.linspace(1.0, 0.0, rows.shape[0])  # 1 "rad": plausible alone, but the file is in degrees
     mixed = _write_csv(tmp_path / "mixed.csv", ["time", "hip_deg", "knee_deg", "ankle_rad"], rows)
-    with pytest.raises(ReferenceFileError,
-                       match=r"mixed\.csv: columns disagree in units: 'ankle_rad' in radians .* but 'hip_deg', "
-                             r"'knee_deg' in degrees .* rename column 'ankle_rad'"):
+    with pytest.raises(
+        ReferenceFileError,
+        match=r"mixed\.csv: columns disagree in units: 'ankle_rad' in radians .* but 'hip_deg', "
+        r"'knee_deg' in degrees .* rename column 'ankle_rad'",
+    ):
         load_file(mixed)
     all_rad = _write_csv(tmp_path / "all_rad.csv", ["time", "hip_rad", "knee_rad", "ankle_rad"], rows)
-    with pytest.raises(ReferenceFileError,
-                       match=r"values look like degrees but the units say radians: column 'hip_rad' reaches "
-                             r"\|q\| = 88 \(> 2 pi rad\), so the file's angles are in degrees; also said to be in "
-                             r"radians: 'knee_rad', 'ankle_rad'"):
+    with pytest.raises(
+        ReferenceFileError,
+        match=r"values look like degrees but the units say radians: column 'hip_rad' reaches "
+        r"\|q\| = 88 \(> 2 pi rad\), so the file's angles are in degrees; also said to be in "
+        r"radians: 'knee_rad', 'ankle_rad'",
+    ):
         load_file(all_rad)
     big_knee = _good_rows()
     big_knee[:, 1:] = np.radians(big_knee[:, 1:])
     big_knee[:, 2] = np.linspace(2.8, 0.0, big_knee.shape[0])  # 160 deg of knee travel: implausible
     path = _write_csv(tmp_path / "knee.csv", ["time", "hip_rad", "knee_rad", "ankle_rad"], big_knee)
-    with pytest.raises(ReferenceFileError, match=r"column 'knee_rad' spans 2\.8 rad \(> 2\.5 rad = 143 deg, "
-                                                 r"implausible for a sit-to-stand\)"):
+    with pytest.raises(
+        ReferenceFileError,
+        match=r"column 'knee_rad' spans 2\.8 rad \(> 2\.5 rad = 143 deg, "
+        r"implausible for a sit-to-stand\)",
+    ):
         load_file(path)
     over = _good_rows()
     over[:, 2] *= 5.0  # 490 "deg"
@@ -411,8 +447,12 @@ def test_txt_and_upper_case_extensions(tmp_path, name, sep):
     """Fix 5: .txt (documented) and upper-case extensions were not read."""
     rows = _good_rows()
     path = tmp_path / name
-    path.write_text(sep.join(["time", "hip_deg", "knee_deg", "ankle_deg"]) + "\n"
-                    + "\n".join(sep.join(f"{v:g}" for v in r) for r in rows) + "\n")
+    path.write_text(
+        sep.join(["time", "hip_deg", "knee_deg", "ankle_deg"])
+        + "\n"
+        + "\n".join(sep.join(f"{v:g}" for v in r) for r in rows)
+        + "\n"
+    )
     user = load_file(path, cutoff_hz=None)
     np.testing.assert_allclose(user.q[0] / DEG, [88, 98, 15, 88, 98, 15], atol=1e-9)
 
@@ -424,8 +464,11 @@ def test_upper_case_sto_and_unknown_extension(tmp_path):
     assert user.q[0, 1] / DEG == pytest.approx(98.0)
     xlsx = tmp_path / "u.xlsx"
     xlsx.write_bytes(b"PK\x03\x04")
-    with pytest.raises(ReferenceFileError, match=r"u\.xlsx: unsupported file type '\.xlsx'; accepted: \.csv, \.txt, "
-                                                 r"\.sto, \.mot \(any case\)"):
+    with pytest.raises(
+        ReferenceFileError,
+        match=r"u\.xlsx: unsupported file type '\.xlsx'; accepted: \.csv, \.txt, "
+        r"\.sto, \.mot \(any case\)",
+    ):
         load_file(xlsx)
     none = tmp_path / "noext"
     none.write_text("time,hip_deg\n")
@@ -442,15 +485,23 @@ def test_every_bad_input_is_a_reference_file_error(tmp_path):
         "binary.csv": (b"time,hip_deg\x00\x01\x02\n", r"binary\.csv: line 1 holds a NUL byte: a binary file"),
         "latin1.csv": (b"# angles in \xb0\ntime,hip_deg\n", r"latin1\.csv: line 1: byte 0xb0 is not UTF-8 text"),
         "empty.csv": (b"", r"empty\.csv: no header line"),
-        "ragged.csv": (b"time,hip_deg,knee_deg,ankle_deg\n0,1,2\n", r"ragged\.csv: line 2 has 3 values but the "
-                                                                     r"header has 4 columns"),
-        "short.csv": (b"time,hip_deg,knee_deg,ankle_deg\n" + b"".join(b"%g,90,90,10\n" % (k * 1e-4)
-                                                                    for k in range(5)),
-                      r"short\.csv: the motion lasts 0\.0004 s: fewer than 4 samples at 1000 Hz"),
-        "close.csv": (b"time,hip_deg,knee_deg,ankle_deg\n0,90,90,10\n1e-12,89,89,9\n1,1,1,1\n2,0,0,0\n",
-                      r"close\.csv: time steps too close together at line 3 \(t = 9\.99\d*e-13 s after 0 s"),
-        "inf_time.csv": (b"time,hip_deg,knee_deg,ankle_deg\n-1e308,1,2,3\n0,1,2,3\n1e308,1,2,3\n1.5e308,1,2,3\n",
-                         r"inf_time\.csv: the time column runs from -1e\+308 to 1\.5e\+308 s"),
+        "ragged.csv": (
+            b"time,hip_deg,knee_deg,ankle_deg\n0,1,2\n",
+            r"ragged\.csv: line 2 has 3 values but the "
+            r"header has 4 columns",
+        ),
+        "short.csv": (
+            b"time,hip_deg,knee_deg,ankle_deg\n" + b"".join(b"%g,90,90,10\n" % (k * 1e-4) for k in range(5)),
+            r"short\.csv: the motion lasts 0\.0004 s: fewer than 4 samples at 1000 Hz",
+        ),
+        "close.csv": (
+            b"time,hip_deg,knee_deg,ankle_deg\n0,90,90,10\n1e-12,89,89,9\n1,1,1,1\n2,0,0,0\n",
+            r"close\.csv: time steps too close together at line 3 \(t = 9\.99\d*e-13 s after 0 s",
+        ),
+        "inf_time.csv": (
+            b"time,hip_deg,knee_deg,ankle_deg\n-1e308,1,2,3\n0,1,2,3\n1e308,1,2,3\n1.5e308,1,2,3\n",
+            r"inf_time\.csv: the time column runs from -1e\+308 to 1\.5e\+308 s",
+        ),
     }
     for file_name, (content, message) in cases.items():
         path = tmp_path / file_name
@@ -524,8 +575,13 @@ COARSE_TOL_MAX_DEG = 0.6
 @pytest.mark.skipif(not HAS_OPENSIM, reason="needs the opensim extra (pip install 'sts_jax[opensim]')")
 def test_generator_reproduces_shipped_file(tmp_path):
     out = tmp_path / "coarse.csv"
-    proc = subprocess.run([sys.executable, "-m", "sts_jax.reference.generate", "--coarse", "--out", str(out)],
-                          cwd=REPO, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sts_jax.reference.generate", "--coarse", "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert out.with_suffix(".json").exists() and (tmp_path / "coarse_moco_solution.sto").exists()
     t_new, q_new, qd_new, _, meta = read_reference(out)

@@ -104,11 +104,17 @@ WRITER = textwrap.dedent("""
 def test_a_signal_at_any_point_leaves_the_old_tree_or_the_new_one(tmp_path, sig, after_renders):
     out = tmp_path / "r"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    subprocess.run([sys.executable, "-c", WRITER, str(out), "1"], env=env, check=True, timeout=120,
-                   stdout=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-c", WRITER, str(out), "1"], env=env, check=True, timeout=120, stdout=subprocess.DEVNULL
+    )
     old = _tree(out)
-    with subprocess.Popen([sys.executable, "-c", WRITER, str(out), "2"], env=env, stdout=subprocess.PIPE,
-                          stderr=subprocess.DEVNULL, text=True) as proc:
+    with subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(out), "2"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    ) as proc:
         seen, line = 0, ""
         while seen < after_renders + 1:
             line = proc.stdout.readline()
@@ -133,8 +139,11 @@ def test_a_custom_models_own_wearer_mass_and_stature_are_read(tmp_path):
     plant = model.load(str(path))
     assert plant.nominal_mass == pytest.approx(90.0, abs=1e-9)
     assert plant.nominal_height == pytest.approx(1.90, abs=1e-6)
-    scn = scenario.build(config.from_dict({"scenario": {"model": str(path), "backend": "planar"},
-                                           "wearer": {"body_mass_kg": 90.0, "height_m": 1.90}}))
+    scn = scenario.build(
+        config.from_dict(
+            {"scenario": {"model": str(path), "backend": "planar"}, "wearer": {"body_mass_kg": 90.0, "height_m": 1.90}}
+        )
+    )
     exo = float(model.plant_mass(plant, scn.plant_params._replace(body_mass=jnp.asarray(0.0))))
     assert scn.plant_mass_kg == pytest.approx(90.0 + exo, abs=1e-9)
     assert float(scn.plant_params.height_scale) == pytest.approx(1.0, abs=1e-6)
@@ -163,10 +172,12 @@ def test_control_parameters_are_checked_where_they_enter():
 def test_cli_input_errors_are_one_line_with_exit_2(tmp_path, capsys):
     utf16 = tmp_path / "u16.toml"
     utf16.write_bytes("[run]\nseed = 1\n".encode("utf-16"))
-    cases = [(["--config", str(tmp_path)], "is a folder, not a config file"),
-             (["--config", str(utf16)], "not a UTF-8 text file"),
-             (["--seed", "99999999999999999999"], "--seed must be a whole number"),
-             (["--config", str(tmp_path / "missing.toml")], "config file not found")]
+    cases = [
+        (["--config", str(tmp_path)], "is a folder, not a config file"),
+        (["--config", str(utf16)], "not a UTF-8 text file"),
+        (["--seed", "99999999999999999999"], "--seed must be a whole number"),
+        (["--config", str(tmp_path / "missing.toml")], "config file not found"),
+    ]
     for argv, message in cases:
         assert tune.main(argv + ["--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -181,9 +192,22 @@ def test_shipped_configs_can_be_named():
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.one_of(st.binary(max_size=200), st.text(max_size=200).map(str.encode),
-                 st.sampled_from([b"[run]\nseed = -1\n", b"[wearer]\nbody_mass_kg = nan\n", b"[x]\n",
-                                  b"[alpha_grid]\nstep = 0.3\n", b"\x00\x01", b"[ensemble]\nsize = 0\n"])))
+@given(
+    st.one_of(
+        st.binary(max_size=200),
+        st.text(max_size=200).map(str.encode),
+        st.sampled_from(
+            [
+                b"[run]\nseed = -1\n",
+                b"[wearer]\nbody_mass_kg = nan\n",
+                b"[x]\n",
+                b"[alpha_grid]\nstep = 0.3\n",
+                b"\x00\x01",
+                b"[ensemble]\nsize = 0\n",
+            ]
+        ),
+    )
+)
 def test_fuzzed_configs_give_exit_0_or_a_one_line_exit_2(tmp_path, capsys, monkeypatch, data):
     from sts_jax import job
 
@@ -234,12 +258,16 @@ def test_reference_sign_and_units_come_from_the_config(tmp_path):
     m = ref.motion
     path = tmp_path / "gait2392.csv"
     q = np.rad2deg(ref.q[m][:, :3]) * np.array([1.0, -1.0, 1.0])  # knee flexion negative, no unit suffix
-    np.savetxt(path, np.column_stack([ref.t[m], q]), delimiter=",", header="time,hip_flexion,knee_angle,ankle_angle",
-               comments="")
+    np.savetxt(
+        path,
+        np.column_stack([ref.t[m], q]),
+        delimiter=",",
+        header="time,hip_flexion,knee_angle,ankle_angle",
+        comments="",
+    )
     with pytest.raises(ValueError, match="scenario.reference_flip"):
         scenario.load_reference(config.from_dict({"scenario": {"reference": str(path), "reference_units": "deg"}}))
-    cfg = config.from_dict({"scenario": {"reference": str(path), "reference_units": "deg",
-                                         "reference_flip": ["knee"]}})
+    cfg = config.from_dict({"scenario": {"reference": str(path), "reference_units": "deg", "reference_flip": ["knee"]}})
     back = scenario.load_reference(cfg)
     assert back.q[:, 1].max() > np.deg2rad(80)
 
@@ -247,8 +275,15 @@ def test_reference_sign_and_units_come_from_the_config(tmp_path):
 def test_the_cli_resolves_configs_before_it_imports_mujoco():
     """MuJoCo picks its rendering backend when first imported: the CLI must parse, list and resolve configs
     first (the posture render needs the EGL backend chosen before the import)."""
-    code = ("import sys; from pathlib import Path; from sts_jax import tune; tune._parser(); "
-            "tune._resolve_config(Path('robust')); assert 'mujoco' not in sys.modules, 'mujoco imported'")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    code = (
+        "import sys; from pathlib import Path; from sts_jax import tune; tune._parser(); "
+        "tune._resolve_config(Path('robust')); assert 'mujoco' not in sys.modules, 'mujoco imported'"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert out.returncode == 0, out.stderr[-1500:]

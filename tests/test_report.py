@@ -24,8 +24,7 @@ def _summary(offset: float = 0.0, left_shift: float = 0.0) -> dict:
         jt, side = j.split("_")
         base = 1.0 + JOINT_TYPES.index(jt) + offset + (left_shift if side == "l" else 0.0)
         joints[j] = {m: base + 10 * k for k, m in enumerate(report.JOINT_METRICS)}
-    return {"joints": joints, "rmse_total_deg": 1.5 + offset, "effort_N2m2s": 1e4, "J": 2.0,
-            "diverged": False}
+    return {"joints": joints, "rmse_total_deg": 1.5 + offset, "effort_N2m2s": 1e4, "J": 2.0, "diverged": False}
 
 
 @pytest.fixture
@@ -36,13 +35,25 @@ def controllers():
 # ------------------------------------------------------------------------------------------- atomic writes
 def test_write_json_roundtrip_nan_to_null(tmp_path):
     p = tmp_path / "sub" / "s.json"
-    obj = {"a": np.float32(1.5), "b": NAN, "c": np.array([1.0, np.inf, 2.0]), "d": (np.int64(3), True),
-           "e": np.bool_(False), "f": {"g": -np.inf}}
+    obj = {
+        "a": np.float32(1.5),
+        "b": NAN,
+        "c": np.array([1.0, np.inf, 2.0]),
+        "d": (np.int64(3), True),
+        "e": np.bool_(False),
+        "f": {"g": -np.inf},
+    }
     report.write_json(p, obj)
     text = p.read_text()
     assert "NaN" not in text and "Infinity" not in text
-    assert json.loads(text) == {"a": 1.5, "b": None, "c": [1.0, None, 2.0], "d": [3, True], "e": False,
-                                "f": {"g": None}}
+    assert json.loads(text) == {
+        "a": 1.5,
+        "b": None,
+        "c": [1.0, None, 2.0],
+        "d": [3, True],
+        "e": False,
+        "f": {"g": None},
+    }
 
 
 def test_write_json_failure_keeps_previous_file(tmp_path):
@@ -87,8 +98,10 @@ def test_metrics_table_and_csv_nan_empty(tmp_path, controllers):
 
 
 def test_markdown_nan_na_and_headers(controllers):
-    rows = [{"controller": "PID", "x": 1.23456, "y": NAN, "ok": True},
-            {"controller": "LQR", "x": None, "y": 2.0, "ok": False}]
+    rows = [
+        {"controller": "PID", "x": 1.23456, "y": NAN, "ok": True},
+        {"controller": "LQR", "x": None, "y": 2.0, "ok": False},
+    ]
     md = report.markdown_table(rows, float_fmt={"x": ".2f"})
     lines = md.strip().splitlines()
     assert lines[0] == "| controller | x | y | ok |"
@@ -180,8 +193,9 @@ def test_line_figures_write_png(tmp_path, series):
 
 def test_metric_bars_png(tmp_path, controllers):
     controllers["LQR"]["joints"]["hip_r"]["settling_time_s"] = NAN
-    fig = figures.plot_metric_bars(controllers, ["overshoot_pct", "rise_time_s", "settling_time_s"],
-                                   paper=True, path=tmp_path / "fig7.png")
+    fig = figures.plot_metric_bars(
+        controllers, ["overshoot_pct", "rise_time_s", "settling_time_s"], paper=True, path=tmp_path / "fig7.png"
+    )
     assert len(fig.axes) == 3 and _is_png(tmp_path / "fig7.png")
     # paper markers: one line per controller the paper reports (3) on the settling-time axes
     assert sum(1 for ln in fig.axes[2].lines if ln.get_marker() == "D") == 3

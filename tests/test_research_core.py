@@ -52,11 +52,15 @@ def test_side_mass_scale_moves_mass_between_sides_and_keeps_the_total():
     p = p0._replace(side_mass_scale=jnp.array([1.1, 0.9]))
     assert float(model.plant_mass(plant, p)) == pytest.approx(float(model.plant_mass(plant, p0)), rel=1e-12)
     heavier = p0._replace(side_mass_scale=jnp.array([1.2, 1.0]))
-    exo = sum(plant.mj_model.body_mass[b] for b in range(plant.mj_model.nbody)
-              if not (mujoco.mj_id2name(plant.mj_model, mujoco.mjtObj.mjOBJ_BODY, b) or "").startswith("human_"))
+    exo = sum(
+        plant.mj_model.body_mass[b]
+        for b in range(plant.mj_model.nbody)
+        if not (mujoco.mj_id2name(plant.mj_model, mujoco.mjtObj.mjOBJ_BODY, b) or "").startswith("human_")
+    )
     wearer_half = (float(model.plant_mass(plant, p0)) - exo) / 2
-    assert float(model.plant_mass(plant, heavier)) == pytest.approx(float(model.plant_mass(plant, p0))
-                                                                    + 0.2 * wearer_half, rel=1e-9)
+    assert float(model.plant_mass(plant, heavier)) == pytest.approx(
+        float(model.plant_mass(plant, p0)) + 0.2 * wearer_half, rel=1e-9
+    )
     q = jnp.array([1.0, 1.3, 0.2, 1.0, 1.3, 0.2])
     for backend in ("mjx", "planar"):
         sim = simulator.make(plant, backend)
@@ -123,8 +127,9 @@ def test_a_wearer_who_does_all_the_work_follows_the_reference_without_the_exo(pa
 
 
 def test_wearer_torque_is_the_fraction_of_inverse_dynamics_and_the_exo_holds_the_rest(paper_scn):
-    cfg = dataclasses.replace(paper_scn.config, wearer=dataclasses.replace(paper_scn.config.wearer,
-                                                                          effort_fraction=0.4))
+    cfg = dataclasses.replace(
+        paper_scn.config, wearer=dataclasses.replace(paper_scn.config.wearer, effort_fraction=0.4)
+    )
     scn = scenario.build(cfg)
     ref = scn.reference
     tau_id = linearize.inverse_dynamics(scn.sim, scn.plant_params, ref.q[:50], ref.qd[:50], ref.qdd[:50])
@@ -139,8 +144,9 @@ def test_case_batches_equal_separate_rollouts(paper_scn, hybrid_gains):
     plant = paper_scn.plant
     heavy = paper_scn.plant_params._replace(body_mass=jnp.asarray(95.0), side_mass_scale=jnp.array([1.1, 0.9]))
     ev = tuning.Evaluator(paper_scn, controllers.hybrid(), chunk=2)
-    batch = tuning.stack([tuning.Case(hybrid_gains, plant=paper_scn.plant_params), tuning.Case(hybrid_gains,
-                                                                                              plant=heavy)])
+    batch = tuning.stack(
+        [tuning.Case(hybrid_gains, plant=paper_scn.plant_params), tuning.Case(hybrid_gains, plant=heavy)]
+    )
     costs = ev.costs(batch)
     for i, pp in enumerate((paper_scn.plant_params, heavy)):
         r = rollout_closed_loop(paper_scn.sim, controllers.hybrid(), hybrid_gains, pp, paper_scn.trajectory)

@@ -29,10 +29,12 @@ def _cfg(**wearer) -> config.Config:
 def _short(scn: scenario.Scenario, n: int = N_SHORT) -> scenario.Scenario:
     f = scn.trajectory
     tau = None if f.tau_wearer is None else f.tau_wearer[:n]
-    ref = dataclasses.replace(scn.reference, t=scn.reference.t[:n], q=scn.reference.q[:n],
-                              qd=scn.reference.qd[:n], qdd=scn.reference.qdd[:n])
-    return dataclasses.replace(scn, reference=ref,
-                               trajectory=Trajectory(f.t[:n], f.q[:n], f.qd[:n], f.t_motion_end, tau))
+    ref = dataclasses.replace(
+        scn.reference, t=scn.reference.t[:n], q=scn.reference.q[:n], qd=scn.reference.qd[:n], qdd=scn.reference.qdd[:n]
+    )
+    return dataclasses.replace(
+        scn, reference=ref, trajectory=Trajectory(f.t[:n], f.q[:n], f.qd[:n], f.t_motion_end, tau)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +58,12 @@ def test_sampling_is_seeded_and_within_ranges(scn):
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_array_equal(x, y)
     assert not np.allclose(a.body_mass_kg, c.body_mass_kg)
-    for values, (lo, hi) in ((a.body_mass_kg, spec.body_mass_kg), (a.height_m, spec.height_m),
-                             (a.asymmetry, (-spec.asymmetry, spec.asymmetry)),
-                             (a.effort_fraction, spec.effort_fraction)):
+    for values, (lo, hi) in (
+        (a.body_mass_kg, spec.body_mass_kg),
+        (a.height_m, spec.height_m),
+        (a.asymmetry, (-spec.asymmetry, spec.asymmetry)),
+        (a.effort_fraction, spec.effort_fraction),
+    ):
         v = np.asarray(values)
         assert v.shape == (200,) and v.min() >= lo and v.max() <= hi
         assert v.max() - v.min() > 0.8 * (hi - lo)  # the draws fill the range, not one corner of it
@@ -95,10 +100,10 @@ def test_risk_measures_on_known_vectors():
     J = jnp.array([3.0, 1.0, 4.0, 2.0])
     assert float(risk.risk(J, "mean")) == pytest.approx(2.5)
     assert float(risk.risk(J, "worst")) == pytest.approx(4.0)
-    assert float(risk.cvar(J, 0.5)) == pytest.approx(3.5)              # mean of the worst two
+    assert float(risk.cvar(J, 0.5)) == pytest.approx(3.5)  # mean of the worst two
     assert float(risk.cvar(J, 0.6)) == pytest.approx((4 + 0.6 * 3) / 1.6)  # 1.6 members: 4 and 0.6 of 3
-    assert float(risk.cvar(J, 0.0)) == pytest.approx(2.5)              # level 0: the mean
-    assert float(risk.cvar(J, 0.9)) == pytest.approx(4.0)              # fewer than one member: the worst
+    assert float(risk.cvar(J, 0.0)) == pytest.approx(2.5)  # level 0: the mean
+    assert float(risk.cvar(J, 0.9)) == pytest.approx(4.0)  # fewer than one member: the worst
     for kind in risk.RISKS:
         assert float(risk.mixture(J, risk.one_hot(kind), 0.5)) == pytest.approx(float(risk.risk(J, kind, 0.5)))
     with pytest.raises(ValueError, match="level"):
@@ -125,8 +130,9 @@ def test_fallen_members_make_the_risks_infinite_never_nan():
     q = risk.quantiles(J, (0.05, 0.5, 0.95))
     assert not np.isnan(q).any() and q[0] == pytest.approx(0.1) and q[1] == pytest.approx(0.2) and np.isinf(q[2])
     # The tuner's penalised J is finite for a fall, so its risk and gradient are too.
-    c = robust_tuning.PopulationCosts(np.array([0.2, 0.9, 0.3]), np.array([1e4, 2e3, 1e4]),
-                                      np.array([False, True, False]))
+    c = robust_tuning.PopulationCosts(
+        np.array([0.2, 0.9, 0.3]), np.array([1e4, 2e3, 1e4]), np.array([False, True, False])
+    )
     assert np.isinf(c.J(1.0, 1e-6)[1]) and c.success_rate == pytest.approx(2 / 3)
     pen = c.penalized(1.0, 1e-6, 1.0)
     assert pen[1] == pytest.approx(0.9 + 2e-3 + 1.0) and np.isfinite(pen).all()
@@ -134,8 +140,12 @@ def test_fallen_members_make_the_risks_infinite_never_nan():
 
 def test_the_tuners_answer_is_its_best_kept_iterate():
     # Iterate 2 has the lowest objective but was rolled back (more members fell): it is not the answer.
-    path = robust_tuning.RobustPath({"z": np.arange(4.0)}, np.array([0.5, 0.2, 0.1, 0.3]),
-                                    np.array([0.2, 0.1, 0.3, 0.1]), np.array([True, True, False, True]))
+    path = robust_tuning.RobustPath(
+        {"z": np.arange(4.0)},
+        np.array([0.5, 0.2, 0.1, 0.3]),
+        np.array([0.2, 0.1, 0.3, 0.1]),
+        np.array([True, True, False, True]),
+    )
     assert path.best_index == 1 and float(path.best_theta["z"]) == 1.0
 
 
@@ -162,8 +172,19 @@ def test_one_member_population_equals_the_single_wearer_rollout():
     np.testing.assert_allclose(pc.rmse_total, single.rmse_total, rtol=1e-12)
     np.testing.assert_allclose(pc.effort, single.effort, rtol=1e-12)
     assert not pc.diverged[0] and not single.diverged
-    path = robust_tuning.tune(ev, gain_space.to_params, theta, base, members, robust_tuning.Objective("cvar", 0.8),
-                              W1, W2, 0.05, 1, mode="forward")
+    path = robust_tuning.tune(
+        ev,
+        gain_space.to_params,
+        theta,
+        base,
+        members,
+        robust_tuning.Objective("cvar", 0.8),
+        W1,
+        W2,
+        0.05,
+        1,
+        mode="forward",
+    )
     J = W1 * float(single.rmse_total) + W2 * float(single.effort)
     assert path.objective[0] == pytest.approx(J, rel=1e-12)
 
@@ -176,16 +197,30 @@ def test_cvar_tuning_improves_the_tail_over_nominal_tuning(scn):
     spec = dataclasses.replace(scn.config.population, size=8)
     pop = population.sample(scn.plant, spec, jax.random.key(0), scn.plant_params)
     members = population.batch(scn.sim, pop, scn.trajectory, scn.reference.qdd)
-    nominal = population.batch(scn.sim, population.members(scn.plant_params, 75.0, 1.75, 0.0, 0.0),
-                               scn.trajectory, scn.reference.qdd)
+    nominal = population.batch(
+        scn.sim, population.members(scn.plant_params, 75.0, 1.75, 0.0, 0.0), scn.trajectory, scn.reference.qdd
+    )
     ev = tuning.Evaluator(scn, hybrid(), chunk=8)
     level, steps, lr = 0.75, 6, 0.1
     tuned = {}
     for name, (kind, on) in {"nominal": ("mean", nominal), "cvar": ("cvar", members)}.items():
-        path = robust_tuning.tune(ev, gain_space.to_params, theta0, base, on, robust_tuning.Objective(kind, level),
-                                  W1, W2, lr, steps, mode="forward")
+        path = robust_tuning.tune(
+            ev,
+            gain_space.to_params,
+            theta0,
+            base,
+            on,
+            robust_tuning.Objective(kind, level),
+            W1,
+            W2,
+            lr,
+            steps,
+            mode="forward",
+        )
         tuned[name] = gain_space.to_params(jax.tree.map(np.asarray, path.best_theta), base)
-    tail = {name: float(risk.cvar(robust_tuning.population_costs(ev, c, members).penalized(W1, W2, 1.0), level))
-            for name, c in {"base": gain_space.to_params(theta0, base), **tuned}.items()}
+    tail = {
+        name: float(risk.cvar(robust_tuning.population_costs(ev, c, members).penalized(W1, W2, 1.0), level))
+        for name, c in {"base": gain_space.to_params(theta0, base), **tuned}.items()
+    }
     assert tail["cvar"] < tail["base"]
     assert tail["cvar"] < tail["nominal"] - 0.01, tail

@@ -26,8 +26,9 @@ def small_problem():
     a J(alpha) with an interior minimum."""
     scn = scenario.build()
     full = scn.trajectory
-    scn = dataclasses.replace(scn, trajectory=Trajectory(full.t[:1000], full.q[:1000], full.qd[:1000],
-                                                         full.t_motion_end))
+    scn = dataclasses.replace(
+        scn, trajectory=Trajectory(full.t[:1000], full.q[:1000], full.qd[:1000], full.t_motion_end)
+    )
     q11, q22, r = tuning.lqr_weights_by_rule(scn, "inertia_scaled")
     lqr = L.design_lqr(L.linearize(scn.sim, scn.plant_params, scn.q_op), 10 * q11, 10 * q22, r)
     p = presets.paper_pid()
@@ -52,8 +53,9 @@ def test_grid_and_gradient_descent_agree(small_problem):
 
 
 def test_alpha_star_vs_weight_ratio_moves_towards_less_effort():
-    costs = tuning.Costs(rmse_total=np.array([0.3, 0.2, 0.1]), effort=np.array([1.0, 2.0, 4.0]),
-                         diverged=np.array([False, False, False]))
+    costs = tuning.Costs(
+        rmse_total=np.array([0.3, 0.2, 0.1]), effort=np.array([1.0, 2.0, 4.0]), diverged=np.array([False, False, False])
+    )
     alphas = np.array([0.0, 0.5, 1.0])
     a = tuning.alpha_star_vs_weight_ratio(alphas, costs, [1e-3, 0.07, 10.0])
     np.testing.assert_array_equal(a, [1.0, 0.5, 0.0])
@@ -63,8 +65,9 @@ def test_alpha_star_vs_weight_ratio_moves_towards_less_effort():
 
 def test_pid_search_improves_on_the_paper_gains(small_problem):
     ev, base = small_problem
-    res = tuning.tune_pid(ev, lambda g: tuning.as_hybrid(0.0, g, base.lqr), [1.0, 4.0, 16.0], [1.0, 4.0],
-                          passes=1, w1=1.0, w2=1e-6)
+    res = tuning.tune_pid(
+        ev, lambda g: tuning.as_hybrid(0.0, g, base.lqr), [1.0, 4.0, 16.0], [1.0, 4.0], passes=1, w1=1.0, w2=1e-6
+    )
     paper = tuning.as_hybrid(0.0, presets.paper_pid(), base.lqr)
     tuned = tuning.as_hybrid(0.0, res.gains, base.lqr)
     J = ev.costs(tuning.stack([paper, tuned])).J(1.0, 1e-6)
@@ -124,8 +127,15 @@ def test_quick_job_end_to_end(tmp_path):
         for name in C.CONTROLLER_NAMES:
             c = s["controllers"][name]
             for j in JOINTS:
-                assert set(c["joints"][j]) == {"rmse_deg", "mae_deg", "peak_error_deg", "overshoot_pct",
-                                               "rise_time_s", "settling_time_s", "peak_torque_Nm"}
+                assert set(c["joints"][j]) == {
+                    "rmse_deg",
+                    "mae_deg",
+                    "peak_error_deg",
+                    "overshoot_pct",
+                    "rise_time_s",
+                    "settling_time_s",
+                    "peak_torque_Nm",
+                }
         a = s["alpha"]
         assert len(a["grid"]["alphas"]) == 11 and len(a["alpha_star_gd"]) == 3
         # the grid's argmin is what it reports, and the headline agrees with the study's file
@@ -134,8 +144,7 @@ def test_quick_job_end_to_end(tmp_path):
         assert top["studies"][study]["alpha_star_grid"] == a["alpha_star_grid"]
         # The reported PID J equals an independent numpy + native mj_step loop with the reported gains.
         w = s["weights"]
-        J_native, ok = _native_pid_J(scn.plant, s["gains"]["PID"], scn.trajectory, w["w1_per_rad"],
-                                     w["w2_per_N2m2s"])
+        J_native, ok = _native_pid_J(scn.plant, s["gains"]["PID"], scn.trajectory, w["w1_per_rad"], w["w2_per_N2m2s"])
         pid = s["controllers"]["PID"]
         assert pid["diverged"] == (not ok)
         if ok:
@@ -156,8 +165,9 @@ def test_committed_results_match_a_rerun_of_their_alpha_grid(study):
     part = C.PIDParams(*(presets.per_joint(tuple(g["Hybrid_PID_part"][k])) for k in ("kp", "ki", "kd")))
     lq = g["LQR"]
     lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
-    lqr = L.design_lqr(lin, presets.per_joint(tuple(lq["Q11"])), presets.per_joint(tuple(lq["Q22"])),
-                       presets.per_joint(tuple(lq["R"])))
+    lqr = L.design_lqr(
+        lin, presets.per_joint(tuple(lq["Q11"])), presets.per_joint(tuple(lq["Q22"])), presets.per_joint(tuple(lq["R"]))
+    )
     np.testing.assert_allclose(np.diag(np.asarray(lqr.K)[:, :6])[:3], lq["K_position_diag_Nm_per_rad"], rtol=1e-9)
     a = s["alpha"]["grid"]
     idx = list(range(0, len(a["alphas"]), 10))
@@ -222,12 +232,15 @@ def test_gradient_modes_agree(small_problem):
     assert tuning.value_and_grad_fn(J, th, "auto") is not None
 
 
-@pytest.mark.parametrize("edit, message", [
-    ({"scenario": {"model": "missing.xml"}}, "scenario.model: MJCF file not found"),
-    ({"run": {"paper_preset_plants": ["human_exo", "nope.xml"]}}, "run.paper_preset_plants"),
-    ({"scenario": {"reference": "no_such_motion.csv"}}, "scenario.reference: reference file not found"),
-    ({"scenario": {"reference": "walk.txt"}}, "scenario.reference"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        ({"scenario": {"model": "missing.xml"}}, "scenario.model: MJCF file not found"),
+        ({"run": {"paper_preset_plants": ["human_exo", "nope.xml"]}}, "run.paper_preset_plants"),
+        ({"scenario": {"reference": "no_such_motion.csv"}}, "scenario.reference: reference file not found"),
+        ({"scenario": {"reference": "walk.txt"}}, "scenario.reference"),
+    ],
+)
 def test_cli_input_errors_are_one_line_before_any_rollout(tmp_path, capsys, edit, message):
     (tmp_path / "walk.txt").write_text("time,hip,knee,ankle\n0,0,0,0\n1,1,1,1\n")  # too few rows
     lines = []
@@ -274,9 +287,11 @@ def test_gradient_descent_rejects_a_step_into_a_diverged_rollout(small_problem, 
 def test_a_run_in_which_the_tuned_controller_diverged_fails(tmp_path, capsys):
     """Every rollout of this scenario falls (a 150 kg wearer: the knee needs more than its 200 N m motor)."""
     cfg = tmp_path / "c.toml"
-    cfg.write_text('[scenario]\nname = "weak"\n[wearer]\nbody_mass_kg = 150.0\n[pid_tuning]\nenabled = false\n'
-                   '[lqr]\nrule = "paper"\nq_scale = [1.0]\n[hybrid]\npid_part = "paper"\n[alpha_grid]\nstep = 0.5\n'
-                   '[gradient]\nsteps = 1\n[weight_sweep]\npoints = 2\n[run]\nbatch_chunk = 3\n')
+    cfg.write_text(
+        '[scenario]\nname = "weak"\n[wearer]\nbody_mass_kg = 150.0\n[pid_tuning]\nenabled = false\n'
+        '[lqr]\nrule = "paper"\nq_scale = [1.0]\n[hybrid]\npid_part = "paper"\n[alpha_grid]\nstep = 0.5\n'
+        "[gradient]\nsteps = 1\n[weight_sweep]\npoints = 2\n[run]\nbatch_chunk = 3\n"
+    )
     from sts_jax import job
 
     out = job.run(config.load(cfg), None, tmp_path / "r")

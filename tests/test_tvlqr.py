@@ -34,8 +34,11 @@ def _short(scn, n):
 
 def _planar_cfg(**wearer):
     cfg = config.load(ROOT / "tuning" / "paper.toml")
-    return dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, backend="planar"),
-                               wearer=dataclasses.replace(cfg.wearer, **wearer))
+    return dataclasses.replace(
+        cfg,
+        scenario=dataclasses.replace(cfg.scenario, backend="planar"),
+        wearer=dataclasses.replace(cfg.wearer, **wearer),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -90,8 +93,9 @@ def test_constant_linearisation_keeps_the_care_gain(scn, lqr):
     # The CARE residual (~1e-10 of P) and the solver's tolerance (1e-10) bound the drift; B' R^-1 amplifies
     # it in K (P up to 1.5e4, 1/inertia up to ~370).
     assert np.abs(np.asarray(params.K) - K).max() <= 1e-6 * np.abs(K).max()
-    np.testing.assert_allclose(np.asarray(P), np.broadcast_to(np.asarray(P[-1]), P.shape), rtol=0,
-                               atol=1e-8 * float(np.abs(P).max()))
+    np.testing.assert_allclose(
+        np.asarray(P), np.broadcast_to(np.asarray(P[-1]), P.shape), rtol=0, atol=1e-8 * float(np.abs(P).max())
+    )
     _assert_same_rollout(_rollout(scn, TV.tvlqr(), params), _rollout(scn, controllers.lqr(), lqr), 1e-6)
 
 
@@ -117,8 +121,16 @@ def test_scalar_riccati_matches_the_closed_form():
     a, b, q, r, p_T, T = 0.7, 1.3, 2.0, 0.5, 0.0, 3.0
     t = np.linspace(0.0, T, 301)
     A, B = np.full((t.size, 1, 1), a), np.full((t.size, 1, 1), b)
-    P, _ = TV.riccati_backward(jnp.asarray(t), jnp.asarray(A), jnp.asarray(B), jnp.full((1, 1), q),
-                               jnp.full((1, 1), r), jnp.full((1, 1), p_T), rtol=1e-11, atol=1e-11)
+    P, _ = TV.riccati_backward(
+        jnp.asarray(t),
+        jnp.asarray(A),
+        jnp.asarray(B),
+        jnp.full((1, 1), q),
+        jnp.full((1, 1), r),
+        jnp.full((1, 1), p_T),
+        rtol=1e-11,
+        atol=1e-11,
+    )
     g = b * b / r
     p1, p2 = np.sort(np.roots([-g, 2 * a, q]))[::-1]
     C = (p_T - p1) / (p_T - p2)
@@ -146,10 +158,17 @@ def test_time_varying_riccati_matches_scipy():
         return -(As.T @ P + P @ As - P @ Bs @ np.linalg.solve(R, Bs.T) @ P + Q).ravel()
 
     ref = solve_ivp(rhs, (t[-1], t[0]), P_T.ravel(), method="DOP853", t_eval=t[::-1], rtol=1e-12, atol=1e-12)
-    P, steps = TV.riccati_backward(jnp.asarray(t), jnp.asarray(A), jnp.asarray(B), jnp.asarray(Q), jnp.asarray(R),
-                                   jnp.asarray(P_T), rtol=1e-11, atol=1e-11)
-    np.testing.assert_allclose(np.asarray(P).reshape(t.size, 4), ref.y.T[::-1], rtol=0,
-                               atol=1e-7 * np.abs(ref.y).max())
+    P, steps = TV.riccati_backward(
+        jnp.asarray(t),
+        jnp.asarray(A),
+        jnp.asarray(B),
+        jnp.asarray(Q),
+        jnp.asarray(R),
+        jnp.asarray(P_T),
+        rtol=1e-11,
+        atol=1e-11,
+    )
+    np.testing.assert_allclose(np.asarray(P).reshape(t.size, 4), ref.y.T[::-1], rtol=0, atol=1e-7 * np.abs(ref.y).max())
     assert int(steps) > 0
 
 
@@ -165,8 +184,9 @@ def test_feedforward_equals_native_inverse_dynamics(backend):
     sim = simulator.make(plant, backend)
     ref = scenario.build(_planar_cfg()).reference
     idx = np.array([0, 700, 1500, 2300, 2999])
-    u = np.asarray(TV.feedforward(sim, params, jnp.asarray(ref.q[idx]), jnp.asarray(ref.qd[idx]),
-                                  jnp.asarray(ref.qdd[idx])))
+    u = np.asarray(
+        TV.feedforward(sim, params, jnp.asarray(ref.q[idx]), jnp.asarray(ref.qd[idx]), jnp.asarray(ref.qdd[idx]))
+    )
     m, j = copy.deepcopy(plant.sim_model), plant.joints  # the loaded plant is cached: never mutate it
     m.dof_damping[j.qvel], m.dof_armature[j.qvel] = 2.0, 0.05
     d = mujoco.MjData(m)
@@ -189,8 +209,7 @@ def test_wearer_effort_leaves_the_exo_the_rest_of_the_torque():
     helped = TV.design_full(*_inputs(helped_scn), *w, physics_substeps=helped_scn.loop.physics_substeps)
     np.testing.assert_allclose(np.asarray(helped.A), np.asarray(passive.A), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(helped.params.K), np.asarray(passive.params.K), rtol=0, atol=1e-9)
-    np.testing.assert_allclose(np.asarray(helped.params.u_ff), 0.6 * np.asarray(passive.u_id), rtol=1e-12,
-                               atol=1e-12)
+    np.testing.assert_allclose(np.asarray(helped.params.u_ff), 0.6 * np.asarray(passive.u_id), rtol=1e-12, atol=1e-12)
 
 
 # ---- tracking ------------------------------------------------------------------------------------------
@@ -241,10 +260,14 @@ def test_config_section_and_its_checks():
     cfg = config.load(ROOT / "tuning" / "tvlqr.toml")
     assert cfg.experiment.kind == "tvlqr" and cfg.tvlqr.lqr_rules == ("paper", "inertia_scaled")
     assert config.load(ROOT / "tuning" / "tvlqr.toml", quick=True).tvlqr.alpha_step == 0.25
-    for bad, match in (({"rtol": 0.0}, "tvlqr.rtol"), ({"max_steps": 0}, "tvlqr.max_steps"),
-                       ({"lqr_rules": ["paper", "lqg"]}, "unknown rule 'lqg'"),
-                       ({"lqr_rules": ["paper", "paper"]}, "twice"), ({"alpha_step": 0.3}, "alpha_step"),
-                       ({"mismatch_body_mass_kg": [-1.0]}, "mismatch_body_mass_kg"),
-                       ({"final_cost": "zero"}, "tvlqr.final_cost")):
+    for bad, match in (
+        ({"rtol": 0.0}, "tvlqr.rtol"),
+        ({"max_steps": 0}, "tvlqr.max_steps"),
+        ({"lqr_rules": ["paper", "lqg"]}, "unknown rule 'lqg'"),
+        ({"lqr_rules": ["paper", "paper"]}, "twice"),
+        ({"alpha_step": 0.3}, "alpha_step"),
+        ({"mismatch_body_mass_kg": [-1.0]}, "mismatch_body_mass_kg"),
+        ({"final_cost": "zero"}, "tvlqr.final_cost"),
+    ):
         with pytest.raises(config.ConfigError, match=match):
             config.from_dict({"tvlqr": bad})

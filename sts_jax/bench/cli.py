@@ -43,22 +43,31 @@ def _names(s: str) -> tuple[str, ...]:
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m sts_jax.bench``."""
     p = argparse.ArgumentParser(prog="python -m sts_jax.bench", description=(__doc__ or "").splitlines()[0])
-    p.add_argument("--tiny", action="store_true", help="the CI configuration (200 steps, B 1,4, one repeat, one "
-                                                       "backend: planar if available, gradients at B=1)")
+    p.add_argument(
+        "--tiny",
+        action="store_true",
+        help="the CI configuration (200 steps, B 1,4, one repeat, one backend: planar if available, gradients at B=1)",
+    )
     p.add_argument("--batches", type=_ints, default=None, help="batch sizes (default 1,16,64,256)")
     p.add_argument("--backends", type=_names, default=None, help="simulator backends (default mjx,planar)")
-    p.add_argument("--dtype", choices=[*DTYPES, "both"], default="float64",
-                   help="precision; 'both' runs float32 in a subprocess first, then float64 here (two files)")
+    p.add_argument(
+        "--dtype",
+        choices=[*DTYPES, "both"],
+        default="float64",
+        help="precision; 'both' runs float32 in a subprocess first, then float64 here (two files)",
+    )
     p.add_argument("--steps", type=int, default=None, help="steps per rollout at 1 kHz (default 4000)")
     p.add_argument("--repeats", type=int, default=None, help="timed calls per measurement (default 3)")
-    p.add_argument("--grad-batch", type=int, default=None, help="second batch size for gradients (0: B=1 only; "
-                                                                "default 16)")
+    p.add_argument(
+        "--grad-batch", type=int, default=None, help="second batch size for gradients (0: B=1 only; default 16)"
+    )
     p.add_argument("--threads", type=int, default=None, help="mujoco.rollout threads (default: the cores)")
     p.add_argument("--alpha", type=float, default=None, help="blend weight (default 0.65)")
     p.add_argument("--no-drift", action="store_true", help="skip the float32-vs-float64 comparison")
     p.add_argument("--no-gradients", action="store_true", help="skip the gradient section")
-    p.add_argument("--out", type=Path, default=None,
-                   help="JSON file (default results/bench/<device kind or host>_<dtype>.json)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="JSON file (default results/bench/<device kind or host>_<dtype>.json)"
+    )
     p.add_argument("--drift-worker", default=None, help=argparse.SUPPRESS)
     p.add_argument("--drift-gains", default=None, help=argparse.SUPPRESS)
     return p
@@ -79,8 +88,15 @@ def config_from_args(args: argparse.Namespace, dtype: str) -> BenchConfig:
         ValueError: A flag's value is out of range (:class:`~sts_jax.bench.problem.BenchConfig`).
     """
     cfg = tiny_config() if args.tiny else BenchConfig()
-    given = {"batches": args.batches, "backends": args.backends, "steps": args.steps, "repeats": args.repeats,
-             "grad_batch": args.grad_batch, "native_threads": args.threads, "alpha": args.alpha}
+    given = {
+        "batches": args.batches,
+        "backends": args.backends,
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "grad_batch": args.grad_batch,
+        "native_threads": args.threads,
+        "alpha": args.alpha,
+    }
     over: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
     if args.backends is not None:
         over["max_backends"] = None

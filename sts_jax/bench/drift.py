@@ -45,9 +45,16 @@ def drift_run(problem: Problem, backend: str, gains: tuple[np.ndarray, np.ndarra
     base = problem.base
     dtype = base.lqr.K.dtype
     q, J, rmse, effort, div = g(base)
-    out = {"q": np.asarray(q, float), "J": np.asarray(J, float), "rmse_total": np.asarray(rmse, float),
-           "effort": np.asarray(effort, float), "diverged": np.asarray(div), "K": np.asarray(base.lqr.K, float),
-           "u_op": np.asarray(base.lqr.u_op, float), "dtype": np.asarray(str(q.dtype))}
+    out = {
+        "q": np.asarray(q, float),
+        "J": np.asarray(J, float),
+        "rmse_total": np.asarray(rmse, float),
+        "effort": np.asarray(effort, float),
+        "diverged": np.asarray(div),
+        "K": np.asarray(base.lqr.K, float),
+        "u_op": np.asarray(base.lqr.u_op, float),
+        "dtype": np.asarray(str(q.dtype)),
+    }
     if gains is not None:
         lqr = base.lqr._replace(K=jnp.asarray(gains[0], dtype), u_op=jnp.asarray(gains[1], dtype))
         q, J, rmse, effort, div = g(base._replace(lqr=lqr))
@@ -78,8 +85,21 @@ def drift_worker(path: str, cfg: BenchConfig, gains_path: str | None = None) -> 
 def _run_drift_worker(cfg: BenchConfig, dtype: str, backend: str, gains: dict[str, Any] | None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "drift.npz")
-        cmd = [sys.executable, "-m", "sts_jax.bench", "--drift-worker", path, "--dtype", dtype, "--steps",
-               str(cfg.steps), "--backends", backend, "--alpha", repr(cfg.alpha)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "sts_jax.bench",
+            "--drift-worker",
+            path,
+            "--dtype",
+            dtype,
+            "--steps",
+            str(cfg.steps),
+            "--backends",
+            backend,
+            "--alpha",
+            repr(cfg.alpha),
+        ]
         if gains is not None:
             gpath = os.path.join(tmp, "gains.npz")
             np.savez(gpath, K=gains["K"], u_op=gains["u_op"])
@@ -124,20 +144,35 @@ def bench_drift(problem: Problem, cfg: BenchConfig, echo: Echo = None) -> dict[s
     wall = time.perf_counter() - t0
 
     def side(r):
-        return {"dtype": str(r["dtype"]), "J": float(r["J"]), "rmse_total_deg": float(np.rad2deg(r["rmse_total"])),
-                "effort_N2m2s": float(r["effort"]), "diverged": bool(r["diverged"])}
+        return {
+            "dtype": str(r["dtype"]),
+            "J": float(r["J"]),
+            "rmse_total_deg": float(np.rad2deg(r["rmse_total"])),
+            "effort_N2m2s": float(r["effort"]),
+            "diverged": bool(r["diverged"]),
+        }
 
     def diff(q32, J32):
         J64 = float(r64["J"])
-        return {"max_abs_dq_deg": float(np.rad2deg(np.max(np.abs(q32 - r64["q"])))),
-                "final_abs_dq_deg": float(np.rad2deg(np.max(np.abs(q32[-1] - r64["q"][-1])))),
-                "J_float32": J32, "J_abs_diff": abs(J32 - J64),
-                "J_rel_diff": abs(J32 - J64) / abs(J64) if J64 else None}
+        return {
+            "max_abs_dq_deg": float(np.rad2deg(np.max(np.abs(q32 - r64["q"])))),
+            "final_abs_dq_deg": float(np.rad2deg(np.max(np.abs(q32[-1] - r64["q"][-1])))),
+            "J_float32": J32,
+            "J_abs_diff": abs(J32 - J64),
+            "J_rel_diff": abs(J32 - J64) / abs(J64) if J64 else None,
+        }
 
     own = diff(r32["q"], float(r32["J"]))
-    return {"backend": backend, "alpha": cfg.alpha, "steps": cfg.steps,
-            "how": f"{cfg.dtype} in this process, {other} in a subprocess (x64 switched before any array)",
-            "float64": side(r64), "float32": side(r32), **own,
-            "K_max_rel_diff": float(np.max(np.abs(r32["K"] - r64["K"])) / np.max(np.abs(r64["K"]))),
-            "own_design": own, "same_gains": {**diff(q32_same, J32_same), "diverged": div_same},
-            "wall_s": wall}
+    return {
+        "backend": backend,
+        "alpha": cfg.alpha,
+        "steps": cfg.steps,
+        "how": f"{cfg.dtype} in this process, {other} in a subprocess (x64 switched before any array)",
+        "float64": side(r64),
+        "float32": side(r32),
+        **own,
+        "K_max_rel_diff": float(np.max(np.abs(r32["K"] - r64["K"])) / np.max(np.abs(r64["K"]))),
+        "own_design": own,
+        "same_gains": {**diff(q32_same, J32_same), "diverged": div_same},
+        "wall_s": wall,
+    }

@@ -73,8 +73,10 @@ def memory_of(compiled: Any) -> dict[str, Any] | None:
         return None
     if m is None:
         return None
-    out: dict[str, Any] = {k: int(getattr(m, f"{k}_size_in_bytes", 0) or 0)
-                           for k in ("temp", "argument", "output", "alias", "generated_code")}
+    out: dict[str, Any] = {
+        k: int(getattr(m, f"{k}_size_in_bytes", 0) or 0)
+        for k in ("temp", "argument", "output", "alias", "generated_code")
+    }
     # XLA's own peak_memory_in_bytes is kept as given, but on CPU it can be below the temp allocation itself,
     # so the figure used is the sum of the buffers the executable holds at once at most.
     out["peak"] = out["temp"] + out["argument"] + out["output"] - out["alias"]
@@ -108,17 +110,25 @@ def time_compiled(fn: Callable[..., Any], args: Sequence[Any], repeats: int) -> 
         s = time.perf_counter()
         out = jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - s)
-    res: dict[str, Any] = {"trace_lower_s": t1 - t0, "compile_s": t2 - t1, "compile_total_s": t2 - t0,
-                           "first_call_s": t3 - t2, "times_s": times, "median_s": statistics.median(times),
-                           "memory": memory_of(compiled)}
+    res: dict[str, Any] = {
+        "trace_lower_s": t1 - t0,
+        "compile_s": t2 - t1,
+        "compile_total_s": t2 - t0,
+        "first_call_s": t3 - t2,
+        "times_s": times,
+        "median_s": statistics.median(times),
+        "memory": memory_of(compiled),
+    }
     after = _device_memory()
     if before is not None and after is not None and "peak_bytes_in_use" in after:
         rose = after["peak_bytes_in_use"] > before.get("peak_bytes_in_use", 0)
         res["device_memory"] = {
-            "bytes_in_use_before": before.get("bytes_in_use"), "peak_bytes_after": after["peak_bytes_in_use"],
+            "bytes_in_use_before": before.get("bytes_in_use"),
+            "peak_bytes_after": after["peak_bytes_in_use"],
             "peak_rose": rose,
             # Only a call that raised the process's peak can be charged with it.
-            "call_peak_bytes": after["peak_bytes_in_use"] - before.get("bytes_in_use", 0) if rose else None}
+            "call_peak_bytes": after["peak_bytes_in_use"] - before.get("bytes_in_use", 0) if rose else None,
+        }
     del compiled
     return out, res
 
@@ -132,8 +142,9 @@ def _rel(a: Any, b: Any, scale: Any = None) -> float:
 # ---- 1. throughput ---------------------------------------------------------------------------------------
 
 
-def bench_throughput(problem: Problem, cfg: BenchConfig, echo: Echo = None
-                     ) -> tuple[dict[str, Any], dict[str, dict[int, Any]]]:
+def bench_throughput(
+    problem: Problem, cfg: BenchConfig, echo: Echo = None
+) -> tuple[dict[str, Any], dict[str, dict[int, Any]]]:
     """Rollouts/s and steps/s per backend and batch size.
 
     Args:
@@ -158,10 +169,16 @@ def bench_throughput(problem: Problem, cfg: BenchConfig, echo: Echo = None
             alphas = batch_alphas(cfg, B, dtype)
             ro, t = time_compiled(f, (alphas,), cfg.repeats)
             mem = t["memory"]
-            t.update({
-                "rollouts_per_s": B / t["median_s"], "steps_per_s": B * cfg.steps / t["median_s"],
-                "bytes_per_rollout": mem["peak"] / B if mem else None, "diverged_lanes": int(np.sum(ro.diverged)),
-                "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max())})
+            t.update(
+                {
+                    "rollouts_per_s": B / t["median_s"],
+                    "steps_per_s": B * cfg.steps / t["median_s"],
+                    "bytes_per_rollout": mem["peak"] / B if mem else None,
+                    "diverged_lanes": int(np.sum(ro.diverged)),
+                    "alpha_min": float(alphas.min()),
+                    "alpha_max": float(alphas.max()),
+                }
+            )
             out[backend][str(B)] = t
             if backend == first or B == 1:
                 kept[backend][B] = jax.tree.map(np.asarray, ro)
@@ -226,8 +243,11 @@ def bench_gradients(problem: Problem, cfg: BenchConfig, backend: str, B: int, ec
     vs = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x)), v0)
     args: dict[str, tuple[Any, ...]] = {k: (alphas,) for k in fns}
     args.update(J_gains=(thetas,), gains_reverse=(thetas,), gains_jvp=(thetas, vs))
-    res: dict[str, Any] = {"B": B, "n_params_alpha": 1, "n_params_gains": sum(int(np.size(x))
-                                                                             for x in jax.tree.leaves(th0))}
+    res: dict[str, Any] = {
+        "B": B,
+        "n_params_alpha": 1,
+        "n_params_gains": sum(int(np.size(x)) for x in jax.tree.leaves(th0)),
+    }
     outs: dict[str, Any] = {}
     for name, f in fns.items():
         say(echo, f"gradients: {backend} B={B} {name}")
@@ -239,7 +259,7 @@ def bench_gradients(problem: Problem, cfg: BenchConfig, backend: str, B: int, ec
     tJ, tG = res["J_alpha"]["median_s"], res["J_gains"]["median_s"]
     res["ratios_to_forward"] = {
         "note": "median time over that of J itself at the same B (alpha ones: J(alpha); gains ones: J(theta), "
-                "which includes the LQR design)",
+        "which includes the LQR design)",
         "alpha_reverse": res["alpha_reverse"]["median_s"] / tJ,
         "alpha_reverse_checkpoint": res["alpha_reverse_checkpoint"]["median_s"] / tJ,
         "alpha_forward_mode": res["alpha_forward_mode"]["median_s"] / tJ,
@@ -251,8 +271,9 @@ def bench_gradients(problem: Problem, cfg: BenchConfig, backend: str, B: int, ec
     Jv = outs["J_alpha"]
     gG = outs["gains_reverse"][1]
     jvp_val = outs["gains_jvp"][1]
-    gv = [_dot(jax.tree.map(lambda x, i=i: x[i], gG), jax.tree.map(lambda x, i=i: np.asarray(x)[i], vs))
-          for i in range(B)]
+    gv = [
+        _dot(jax.tree.map(lambda x, i=i: x[i], gG), jax.tree.map(lambda x, i=i: np.asarray(x)[i], vs)) for i in range(B)
+    ]
     dot, absdot = np.array([g[0] for g in gv]), np.array([g[1] for g in gv])
     # The modes: one function, differentiated three ways (and the all-gains reverse gradient against a
     # forward-mode directional derivative of the same function).
@@ -260,20 +281,27 @@ def bench_gradients(problem: Problem, cfg: BenchConfig, backend: str, B: int, ec
         "alpha_reverse_vs_forward_mode": _rel(g_rev, g_fw),
         "alpha_reverse_vs_checkpoint": _rel(g_rev, g_ck),
         "gains_reverse_dot_v_vs_jvp": _rel(dot, jvp_val, scale=absdot),
-        "J_values_across_modes": max(_rel(Jv, outs[k][0])
-                                     for k in ("alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode")),
+        "J_values_across_modes": max(
+            _rel(Jv, outs[k][0]) for k in ("alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode")
+        ),
     }
     agree["max_rel_diff"] = max(agree.values())
     # Two functions: J(theta) designs the LQR inside the compiled graph, J(alpha) takes the gains designed
     # beforehand, so they differ by the rounding of K (not a difference of differentiation modes).
     agree["gains_path_alpha_component_vs_alpha_reverse"] = _rel(gG.alpha, g_rev)
     agree["gains_path_J_vs_alpha_path_J"] = _rel(Jv, outs["J_gains"])
-    agree["note"] = ("relative differences |a - b| / max(|a|, |b|); max_rel_diff is over the modes (the first four); "
-                     "the jvp check: v = each gain times a random sign, |grad . v - jvp(v)| / sum |grad_i v_i|")
+    agree["note"] = (
+        "relative differences |a - b| / max(|a|, |b|); max_rel_diff is over the modes (the first four); "
+        "the jvp check: v = each gain times a random sign, |grad . v - jvp(v)| / sum |grad_i v_i|"
+    )
     res["agreement"] = agree
-    res["values"] = {"J": Jv.tolist(), "dJ_dalpha_reverse": g_rev.tolist(), "dJ_dalpha_forward_mode": g_fw.tolist(),
-                     "dJ_dalpha_checkpoint": g_ck.tolist(),
-                     "dJ_dgains_lane0": {k: np.asarray(v)[0].tolist() for k, v in gG._asdict().items()}}
+    res["values"] = {
+        "J": Jv.tolist(),
+        "dJ_dalpha_reverse": g_rev.tolist(),
+        "dJ_dalpha_forward_mode": g_fw.tolist(),
+        "dJ_dalpha_checkpoint": g_ck.tolist(),
+        "dJ_dgains_lane0": {k: np.asarray(v)[0].tolist() for k, v in gG._asdict().items()},
+    }
     return res
 
 
@@ -287,19 +315,27 @@ def memory_summary(grads: dict[str, Any]) -> dict[str, Any]:
         ``{"source", backend: {"B<n>": {forward, reverse, reverse_checkpoint, forward_mode, gains_reverse:
         {bytes_per_rollout, temp_bytes_per_rollout[, device_peak_bytes_per_rollout]}}}}``.
     """
-    out: dict[str, Any] = {"source": "compiled.memory_analysis() peak (or temp+argument+output-alias) / B; "
-                                     "device: the accelerator's peak_bytes_in_use counter where it rose in the call"}
+    out: dict[str, Any] = {
+        "source": "compiled.memory_analysis() peak (or temp+argument+output-alias) / B; "
+        "device: the accelerator's peak_bytes_in_use counter where it rose in the call"
+    }
     for backend, per_b in grads.items():
         out[backend] = {}
         for key, r in per_b.items():
             B = r["B"]
             row: dict[str, Any] = {}
-            for label, name in (("forward", "J_alpha"), ("reverse", "alpha_reverse"),
-                                ("reverse_checkpoint", "alpha_reverse_checkpoint"),
-                                ("forward_mode", "alpha_forward_mode"), ("gains_reverse", "gains_reverse")):
+            for label, name in (
+                ("forward", "J_alpha"),
+                ("reverse", "alpha_reverse"),
+                ("reverse_checkpoint", "alpha_reverse_checkpoint"),
+                ("forward_mode", "alpha_forward_mode"),
+                ("gains_reverse", "gains_reverse"),
+            ):
                 m = r[name]["memory"]
-                row[label] = {"bytes_per_rollout": m["peak"] / B if m else None,
-                              "temp_bytes_per_rollout": m["temp"] / B if m else None}
+                row[label] = {
+                    "bytes_per_rollout": m["peak"] / B if m else None,
+                    "temp_bytes_per_rollout": m["temp"] / B if m else None,
+                }
                 dm = r[name].get("device_memory")
                 if dm is not None and dm["call_peak_bytes"] is not None:
                     row[label]["device_peak_bytes_per_rollout"] = dm["call_peak_bytes"] / B

@@ -40,8 +40,11 @@ def native_model(problem: Problem, which: str = "detailed") -> Any:
     import copy
 
     plant, p = problem.scenario.plant, problem.scenario.plant_params
-    if not (np.isclose(float(p.body_mass), plant.nominal_mass) and np.isclose(float(p.height_scale), 1.0)
-            and np.allclose(np.asarray(p.segment_mass_scale), 1.0)):
+    if not (
+        np.isclose(float(p.body_mass), plant.nominal_mass)
+        and np.isclose(float(p.height_scale), 1.0)
+        and np.allclose(np.asarray(p.segment_mass_scale), 1.0)
+    ):
         raise ValueError("the native baselines need the MJCF's own wearer (nominal mass and stature)")
     m = copy.copy(plant.mj_model if which == "detailed" else plant.sim_model)
     j = plant.joints
@@ -55,13 +58,20 @@ def native_model(problem: Problem, which: str = "detailed") -> Any:
 
 def _numpy_gains(problem: Problem) -> dict[str, np.ndarray]:
     b = problem.base
-    return {"alpha": np.asarray(b.alpha, float), "kp": np.asarray(b.pid.kp, float), "ki": np.asarray(b.pid.ki, float),
-            "kd": np.asarray(b.pid.kd, float), "K": np.asarray(b.lqr.K, float), "u_op": np.asarray(b.lqr.u_op, float),
-            "lim": np.asarray(problem.scenario.plant_params.torque_limit, float)}
+    return {
+        "alpha": np.asarray(b.alpha, float),
+        "kp": np.asarray(b.pid.kp, float),
+        "ki": np.asarray(b.pid.ki, float),
+        "kd": np.asarray(b.pid.kd, float),
+        "K": np.asarray(b.lqr.K, float),
+        "u_op": np.asarray(b.lqr.u_op, float),
+        "lim": np.asarray(problem.scenario.plant_params.torque_limit, float),
+    }
 
 
-def native_closed_loop(model: Any, joints: Any, gains: dict[str, np.ndarray], q_ref: np.ndarray, qd_ref: np.ndarray,
-                       dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def native_closed_loop(
+    model: Any, joints: Any, gains: dict[str, np.ndarray], q_ref: np.ndarray, qd_ref: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The Hybrid law in numpy around ``mujoco.mj_step``.
 
     The law is :func:`sts_jax.controllers.pid_lqr.hybrid`'s: tau = alpha (u_op - K (x - x_ref)) + (1 - alpha) (Kp e +
@@ -105,8 +115,9 @@ def native_closed_loop(model: Any, joints: Any, gains: dict[str, np.ndarray], q_
     return Q, QD, TAU
 
 
-def native_rollout(model: Any, joints: Any, q0: np.ndarray, qd0: np.ndarray, tau: np.ndarray, nthread: int,
-                   repeats: int) -> tuple[np.ndarray, dict[str, Any]]:
+def native_rollout(
+    model: Any, joints: Any, q0: np.ndarray, qd0: np.ndarray, tau: np.ndarray, nthread: int, repeats: int
+) -> tuple[np.ndarray, dict[str, Any]]:
     """``mujoco.rollout`` open loop: every lane from (q0, qd0) under its recorded torques.
 
     Args:
@@ -150,12 +161,18 @@ def native_rollout(model: Any, joints: Any, q0: np.ndarray, qd0: np.ndarray, tau
     off = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
     q_after = state[:, :, off + qi] * sg
     med = statistics.median(times)
-    return q_after, {"first_call_s": first, "times_s": times, "median_s": med, "steps_per_s": B * n / med,
-                     "rollouts_per_s": B / med}
+    return q_after, {
+        "first_call_s": first,
+        "times_s": times,
+        "median_s": med,
+        "steps_per_s": B * n / med,
+        "rollouts_per_s": B / med,
+    }
 
 
-def bench_native(problem: Problem, cfg: BenchConfig, kept: dict[str, dict[int, Any]], echo: Echo = None
-                 ) -> dict[str, Any]:
+def bench_native(
+    problem: Problem, cfg: BenchConfig, kept: dict[str, dict[int, Any]], echo: Echo = None
+) -> dict[str, Any]:
     """The two native baselines on the detailed and the fused model, each checked against the package.
 
     Args:
@@ -177,9 +194,13 @@ def bench_native(problem: Problem, cfg: BenchConfig, kept: dict[str, dict[int, A
     first = problem.design_backend
     out: dict[str, Any] = {
         "law": "numpy Hybrid (PID with conditional-integration anti-windup, LQR u_op - K (x - x_ref), blend, clip)",
-        "models": {"detailed": "plant.mj_model (the MJCF as written)",
-                   "fused": "plant.sim_model (welded bodies fused: what the JAX backends integrate)"},
-        "replayed_backend": first, "nthread": cfg.native_threads}
+        "models": {
+            "detailed": "plant.mj_model (the MJCF as written)",
+            "fused": "plant.sim_model (welded bodies fused: what the JAX backends integrate)",
+        },
+        "replayed_backend": first,
+        "nthread": cfg.native_threads,
+    }
     for which in ("detailed", "fused"):
         m = native_model(problem, which)
         say(echo, f"native: python loop, {which} model")
@@ -189,8 +210,14 @@ def bench_native(problem: Problem, cfg: BenchConfig, kept: dict[str, dict[int, A
             Q, _, TAU = native_closed_loop(m, joints, gains, ref_q, ref_qd, problem.dt)
             times.append(time.perf_counter() - t0)
         med = statistics.median(times[1:])
-        loop: dict[str, Any] = {"first_call_s": times[0], "times_s": times[1:], "median_s": med,
-                                "steps_per_s": cfg.steps / med, "max_abs_dq_rad": {}, "max_abs_dtau_Nm": {}}
+        loop: dict[str, Any] = {
+            "first_call_s": times[0],
+            "times_s": times[1:],
+            "median_s": med,
+            "steps_per_s": cfg.steps / med,
+            "max_abs_dq_rad": {},
+            "max_abs_dtau_Nm": {},
+        }
         for backend, ros in kept.items():
             if 1 in ros:
                 loop["max_abs_dq_rad"][backend] = float(np.max(np.abs(ros[1].q[0] - Q)))
@@ -199,8 +226,9 @@ def bench_native(problem: Problem, cfg: BenchConfig, kept: dict[str, dict[int, A
         for B in cfg.batches:
             say(echo, f"native: mujoco.rollout, {which} model, B={B}")
             ro = kept[first][B]
-            q_after, t = native_rollout(m, joints, ref_q[0], ref_qd[0], np.asarray(ro.tau, float),
-                                        cfg.native_threads, cfg.repeats)
+            q_after, t = native_rollout(
+                m, joints, ref_q[0], ref_qd[0], np.asarray(ro.tau, float), cfg.native_threads, cfg.repeats
+            )
             # the package records the state before each step: its q[k + 1] is the state after step k
             t["max_abs_dq_rad"] = float(np.max(np.abs(q_after[:, :-1] - ro.q[:, 1:])))
             roll[str(B)] = t
@@ -220,8 +248,10 @@ def ratios(throughput: dict[str, Any], native: dict[str, Any], batches: Sequence
         ``{"note", backend: {str(B): {vs_python_loop_detailed, vs_mujoco_rollout_detailed, ..._fused}}}``
         (dimensionless).
     """
-    out: dict[str, Any] = {"note": "package steps/s over the baseline's steps/s at the same B (the Python loop is "
-                                   "serial: its steps/s at any B is its B = 1 figure)"}
+    out: dict[str, Any] = {
+        "note": "package steps/s over the baseline's steps/s at the same B (the Python loop is "
+        "serial: its steps/s at any B is its B = 1 figure)"
+    }
     for backend, per_b in throughput.items():
         out[backend] = {}
         for B in batches:

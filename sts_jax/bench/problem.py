@@ -91,8 +91,9 @@ def tiny_config(**overrides: Any) -> BenchConfig:
     Returns:
         The configuration.
     """
-    base = BenchConfig(batches=(1, 4), backends=("planar", "mjx"), max_backends=1, steps=200, repeats=1,
-                       grad_batch=0, tiny=True)
+    base = BenchConfig(
+        batches=(1, 4), backends=("planar", "mjx"), max_backends=1, steps=200, repeats=1, grad_batch=0, tiny=True
+    )
     return dataclasses.replace(base, **overrides)
 
 
@@ -152,8 +153,10 @@ class Problem:
 
 def _check_precision(dtype: str) -> None:
     if bool(jax.config.read("jax_enable_x64")) != (dtype == "float64"):
-        raise ValueError(f"dtype {dtype} needs jax_enable_x64 = {dtype == 'float64'}: call "
-                         f"jax.config.update('jax_enable_x64', {dtype == 'float64'}) before creating any array")
+        raise ValueError(
+            f"dtype {dtype} needs jax_enable_x64 = {dtype == 'float64'}: call "
+            f"jax.config.update('jax_enable_x64', {dtype == 'float64'}) before creating any array"
+        )
 
 
 def setup(cfg: BenchConfig) -> Problem:
@@ -223,8 +226,17 @@ def rollout(problem: Problem, backend: str, params: Any, checkpoint: bool = Fals
     from sts_jax.loop.rollout import rollout_closed_loop
 
     sc = problem.scenario
-    return rollout_closed_loop(problem.sims[backend], hybrid(), params, sc.plant_params, problem.trajectory,
-                               loop=sc.loop, loop_params=sc.loop_params, key=sc.key, checkpoint=checkpoint)
+    return rollout_closed_loop(
+        problem.sims[backend],
+        hybrid(),
+        params,
+        sc.plant_params,
+        problem.trajectory,
+        loop=sc.loop,
+        loop_params=sc.loop_params,
+        key=sc.key,
+        checkpoint=checkpoint,
+    )
 
 
 def batch_rollout_fn(problem: Problem, backend: str) -> Callable[[Any], Any]:
@@ -237,8 +249,9 @@ def alpha_cost_fn(problem: Problem, backend: str, checkpoint: bool = False) -> C
     from sts_jax.loop.rollout import composite_cost
 
     def J(alpha):
-        return composite_cost(rollout(problem, backend, problem.base._replace(alpha=alpha), checkpoint),
-                              problem.w1, problem.w2)
+        return composite_cost(
+            rollout(problem, backend, problem.base._replace(alpha=alpha), checkpoint), problem.w1, problem.w2
+        )
 
     return J
 

@@ -82,8 +82,9 @@ def check_at_least_one(key: str, count: int) -> None:
         raise ConfigError(f"{key} must be >= 1, got {count}")
 
 
-def check_members(key: str, values: Iterable[str], allowed: tuple[str, ...], noun: str,
-                  twice: str | None = None) -> None:
+def check_members(
+    key: str, values: Iterable[str], allowed: tuple[str, ...], noun: str, twice: str | None = None
+) -> None:
     """A list whose every entry is one of ``allowed`` (else "unknown ``noun``"), none listed twice (``twice``:
     the noun of that message, ``noun`` by default)."""
     values = tuple(values)

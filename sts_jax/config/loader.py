@@ -55,11 +55,48 @@ from sts_jax.config.studies import (
 from sts_jax.conventions import BACKENDS
 
 __all__ = [
-    "ConfigError", "Section", "Scenario", "Wearer", "Weights", "Loop", "Sensing", "Actuation", "PIDTuning",
-    "LQR", "Hybrid", "AlphaGrid", "Gradient", "WeightSweep", "Run", "Realism", "Experiment", "FullGain",
-    "Population", "Robust", "TVLQR", "PhaseAlpha", "WearerEffort", "Ensemble", "Config", "SECTIONS", "CHOICES", "QUICK",
-    "INFINITE_ALLOWED", "LQR_RULES", "FULL_GAIN_METHODS", "FULL_GAIN_GROUPS", "ROBUST_GROUPS", "CROSS_CHECKS",
-    "PATH_SUFFIXES", "config_dir", "from_dict", "apply_quick", "load", "resolve_paths", "to_dict", "with_seed",
+    "ConfigError",
+    "Section",
+    "Scenario",
+    "Wearer",
+    "Weights",
+    "Loop",
+    "Sensing",
+    "Actuation",
+    "PIDTuning",
+    "LQR",
+    "Hybrid",
+    "AlphaGrid",
+    "Gradient",
+    "WeightSweep",
+    "Run",
+    "Realism",
+    "Experiment",
+    "FullGain",
+    "Population",
+    "Robust",
+    "TVLQR",
+    "PhaseAlpha",
+    "WearerEffort",
+    "Ensemble",
+    "Config",
+    "SECTIONS",
+    "CHOICES",
+    "QUICK",
+    "INFINITE_ALLOWED",
+    "LQR_RULES",
+    "FULL_GAIN_METHODS",
+    "FULL_GAIN_GROUPS",
+    "ROBUST_GROUPS",
+    "CROSS_CHECKS",
+    "PATH_SUFFIXES",
+    "config_dir",
+    "from_dict",
+    "apply_quick",
+    "load",
+    "resolve_paths",
+    "to_dict",
+    "with_seed",
 ]
 
 
@@ -95,7 +132,8 @@ SECTIONS: dict[str, type[Section]] = get_type_hints(Config)
 """``{section name: its class}``, in :class:`Config`'s order (the order of every loop over the sections)."""
 
 CHOICES: dict[str, tuple[str, ...]] = {
-    f"{name}.{field}": allowed for name, cls in SECTIONS.items() for field, allowed in cls.CHOICES.items()}
+    f"{name}.{field}": allowed for name, cls in SECTIONS.items() for field, allowed in cls.CHOICES.items()
+}
 """``{"section.key": allowed values}``: the sections' ``CHOICES``."""
 
 QUICK: dict[str, dict[str, Any]] = {name: dict(cls.QUICK) for name, cls in SECTIONS.items() if cls.QUICK}
@@ -210,8 +248,9 @@ def load(path: str | Path, quick: bool = False) -> Config:
         if path.is_dir():
             raise ConfigError(f"{path}: is a folder, not a config file (name a .toml file)")
         if path.is_file() and path.stat().st_size > MAX_CONFIG_BYTES:
-            raise ConfigError(f"{path}: {path.stat().st_size} bytes is too large for a config file "
-                              f"(at most {MAX_CONFIG_BYTES})")
+            raise ConfigError(
+                f"{path}: {path.stat().st_size} bytes is too large for a config file (at most {MAX_CONFIG_BYTES})"
+            )
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {path}") from None

@@ -54,8 +54,12 @@ class Scenario(Section):
     reference_flip: tuple[str, ...] = ()
     reference_cutoff_hz: float = 6.0
 
-    CHOICES = {"backend": BACKENDS, "operating_point": ("end", "start"), "precision": ("float64", "float32"),
-               "reference_units": ("auto", "deg", "rad")}
+    CHOICES = {
+        "backend": BACKENDS,
+        "operating_point": ("end", "start"),
+        "precision": ("float64", "float32"),
+        "reference_units": ("auto", "deg", "rad"),
+    }
     PATH_KEYS = ("model", "reference")
 
     def check(self) -> None:
@@ -76,7 +80,7 @@ class Wearer(Section):
     height_m: float = 1.75
     joint_damping_Nms_per_rad: float = 0.0
     effort_fraction: float = 0.0
-    allow_implausible: bool = False   # true: accept a body mass or stature outside PLAUSIBLE
+    allow_implausible: bool = False  # true: accept a body mass or stature outside PLAUSIBLE
 
     PLAUSIBLE = {"body_mass_kg": (30.0, 200.0), "height_m": (1.0, 2.3)}
 
@@ -86,12 +90,15 @@ class Wearer(Section):
         for key, (lo, hi) in self.PLAUSIBLE.items():
             v = getattr(self, key)
             if not self.allow_implausible and not lo <= v <= hi:
-                raise ConfigError(f"wearer.{key} = {v:g} is outside the plausible range {lo:g}-{hi:g} (set "
-                                  "wearer.allow_implausible = true to run it anyway)")
+                raise ConfigError(
+                    f"wearer.{key} = {v:g} is outside the plausible range {lo:g}-{hi:g} (set "
+                    "wearer.allow_implausible = true to run it anyway)"
+                )
         check_positive("wearer.joint_damping_Nms_per_rad", self.joint_damping_Nms_per_rad, strict=False)
         if not 0.0 <= self.effort_fraction <= 1.0:
-            raise ConfigError(f"wearer.effort_fraction must lie in [0, 1] (0: passive wearer), got "
-                              f"{self.effort_fraction}")
+            raise ConfigError(
+                f"wearer.effort_fraction must lie in [0, 1] (0: passive wearer), got {self.effort_fraction}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -287,8 +294,9 @@ class Run(Section):
         check_seed("run.seed", self.seed)
         for name in self.paper_preset_plants:
             if name not in MODELS and not name.endswith(".xml"):
-                raise ConfigError(f"run.paper_preset_plants: unknown model {name!r}; use {', '.join(MODELS)} "
-                                  "or an .xml path")
+                raise ConfigError(
+                    f"run.paper_preset_plants: unknown model {name!r}; use {', '.join(MODELS)} or an .xml path"
+                )
         check_at_least_one("run.batch_chunk", self.batch_chunk)
 
 
@@ -340,20 +348,20 @@ class Ensemble(Section):
     lag are the realism study's mid-range values.
     """
 
-    size: int = 32                                      # members of each ensemble (training and test alike)
-    train_seed: int = 1                                 # seeds the training ensemble (tuners see it)
-    test_seed: int = 2                                  # seeds the held-out test ensemble (reports only)
-    body_mass_kg: tuple[float, ...] = (50.0, 110.0)     # [lo, hi], uniform
-    height_m: tuple[float, ...] = (1.50, 1.95)          # [lo, hi], uniform, independent of mass
-    segment_mass_spread: float = 0.10                   # s: each segment's mass x U(1 - s, 1 + s), total kept
-    asymmetry: float = 0.10                             # A: side mass scales (1 + a/2, 1 - a/2), a ~ U(-A, A)
-    effort_error: float = 0.10                          # actual effort = assumed + U(-e, e), clipped to [0, 1]
-    delay_samples: tuple[float, ...] = (0.0, 2.0)       # [lo, hi] whole control samples added to the loop's
-    noise_std_deg: tuple[float, ...] = (0.0, 0.05)      # [lo, hi] angle noise, deg rms, per member
-    motor_lag_s: tuple[float, ...] = (0.0, 0.004)       # [lo, hi] first-order motor lag, s
-    cvar_level: float = 0.8                             # beta: CVaR = mean of the worst 1 - beta fraction
-    fall_penalty: float = 1.0                           # P: a fallen training member's J in tuning, units of J
-    alpha_step: float = 0.05                            # step of the ensemble alpha grid (training ensemble)
+    size: int = 32  # members of each ensemble (training and test alike)
+    train_seed: int = 1  # seeds the training ensemble (tuners see it)
+    test_seed: int = 2  # seeds the held-out test ensemble (reports only)
+    body_mass_kg: tuple[float, ...] = (50.0, 110.0)  # [lo, hi], uniform
+    height_m: tuple[float, ...] = (1.50, 1.95)  # [lo, hi], uniform, independent of mass
+    segment_mass_spread: float = 0.10  # s: each segment's mass x U(1 - s, 1 + s), total kept
+    asymmetry: float = 0.10  # A: side mass scales (1 + a/2, 1 - a/2), a ~ U(-A, A)
+    effort_error: float = 0.10  # actual effort = assumed + U(-e, e), clipped to [0, 1]
+    delay_samples: tuple[float, ...] = (0.0, 2.0)  # [lo, hi] whole control samples added to the loop's
+    noise_std_deg: tuple[float, ...] = (0.0, 0.05)  # [lo, hi] angle noise, deg rms, per member
+    motor_lag_s: tuple[float, ...] = (0.0, 0.004)  # [lo, hi] first-order motor lag, s
+    cvar_level: float = 0.8  # beta: CVaR = mean of the worst 1 - beta fraction
+    fall_penalty: float = 1.0  # P: a fallen training member's J in tuning, units of J
+    alpha_step: float = 0.05  # step of the ensemble alpha grid (training ensemble)
 
     QUICK = {"size": 8, "alpha_step": 0.25}
 
@@ -362,8 +370,10 @@ class Ensemble(Section):
         check_seed("ensemble.train_seed", self.train_seed)
         check_seed("ensemble.test_seed", self.test_seed)
         if self.train_seed == self.test_seed:
-            raise ConfigError(f"ensemble.train_seed and ensemble.test_seed must differ (the test members must be "
-                              f"held out), both are {self.train_seed}")
+            raise ConfigError(
+                f"ensemble.train_seed and ensemble.test_seed must differ (the test members must be "
+                f"held out), both are {self.train_seed}"
+            )
         _check_range("ensemble.body_mass_kg", self.body_mass_kg, 0.0, math.inf, strict_lo=True)
         _check_range("ensemble.height_m", self.height_m, 0.0, math.inf, strict_lo=True)
         _check_range("ensemble.noise_std_deg", self.noise_std_deg, 0.0, math.inf)
@@ -377,8 +387,9 @@ class Ensemble(Section):
         if not 0.0 <= self.effort_error <= 1.0:
             raise ConfigError(f"ensemble.effort_error must lie in [0, 1], got {self.effort_error}")
         if not 0.0 <= self.cvar_level < 1.0:
-            raise ConfigError(f"ensemble.cvar_level must lie in [0, 1) (the worst 1 - level fraction), got "
-                              f"{self.cvar_level}")
+            raise ConfigError(
+                f"ensemble.cvar_level must lie in [0, 1) (the worst 1 - level fraction), got {self.cvar_level}"
+            )
         check_positive("ensemble.fall_penalty", self.fall_penalty, strict=False)
         if not 1e-3 <= self.alpha_step <= 1 or not divides_unit(self.alpha_step):
             raise ConfigError(f"ensemble.alpha_step must divide [0, 1] evenly and be >= 1e-3, got {self.alpha_step}")

@@ -47,17 +47,17 @@ class Experiment(Section):
 class FullGain(Section):
     """``[full_gain]``: every gain of a design tuned at once by the methods of :data:`FULL_GAIN_METHODS`."""
 
-    methods: tuple[str, ...] = ("gradient",)      # of FULL_GAIN_METHODS
-    groups: tuple[str, ...] = ("pid", "lqr", "alpha")   # of FULL_GAIN_GROUPS (sts_jax.tuning.gain_space.GROUPS)
+    methods: tuple[str, ...] = ("gradient",)  # of FULL_GAIN_METHODS
+    groups: tuple[str, ...] = ("pid", "lqr", "alpha")  # of FULL_GAIN_GROUPS (sts_jax.tuning.gain_space.GROUPS)
     tie_sides: bool = True
-    log_bound: float = 3.0                        # |log multiplier| bound b: gains within [e^-b, e^b] x base
-    budget_rollouts: int = 240                    # rollouts per method on the ideal loop
-    budget_rollouts_realistic: int = 48           # rollouts per method on experiment.realistic_loop
+    log_bound: float = 3.0  # |log multiplier| bound b: gains within [e^-b, e^b] x base
+    budget_rollouts: int = 240  # rollouts per method on the ideal loop
+    budget_rollouts_realistic: int = 48  # rollouts per method on experiment.realistic_loop
     optimizer: str = "adam"
-    learning_rate: float = 0.05                   # gradient step in log-multiplier units
-    gradient_starts: int = 1                      # start 0 the base design, others base + sigma_init N(0, I)
+    learning_rate: float = 0.05  # gradient step in log-multiplier units
+    gradient_starts: int = 1  # start 0 the base design, others base + sigma_init N(0, I)
     population_size: int = 16
-    sigma_init: float = 0.5                       # CMA-ES initial std (log-multiplier units)
+    sigma_init: float = 0.5  # CMA-ES initial std (log-multiplier units)
 
     CHOICES = {"optimizer": ("adam", "rprop")}
     QUICK = {"budget_rollouts": 16, "budget_rollouts_realistic": 4, "population_size": 4, "gradient_starts": 1}
@@ -69,70 +69,85 @@ class FullGain(Section):
             check_positive(f"full_gain.{key}", getattr(self, key))
         check_at_least_one("full_gain.gradient_starts", self.gradient_starts)
         if self.population_size < 4:
-            raise ConfigError(f"full_gain.population_size must be >= 4 (CMA-ES recombines the better half), got "
-                              f"{self.population_size}")
+            raise ConfigError(
+                f"full_gain.population_size must be >= 4 (CMA-ES recombines the better half), got "
+                f"{self.population_size}"
+            )
         for key in ("budget_rollouts", "budget_rollouts_realistic"):
             budget = getattr(self, key)
             if "gradient" in self.methods and budget < self.gradient_starts:
-                raise ConfigError(f"full_gain.{key} = {budget} is below full_gain.gradient_starts = "
-                                  f"{self.gradient_starts} (one rollout per start and gradient evaluation)")
+                raise ConfigError(
+                    f"full_gain.{key} = {budget} is below full_gain.gradient_starts = "
+                    f"{self.gradient_starts} (one rollout per start and gradient evaluation)"
+                )
             if "cmaes" in self.methods and budget < self.population_size:
-                raise ConfigError(f"full_gain.{key} = {budget} is below full_gain.population_size = "
-                                  f"{self.population_size} (one generation)")
+                raise ConfigError(
+                    f"full_gain.{key} = {budget} is below full_gain.population_size = "
+                    f"{self.population_size} (one generation)"
+                )
 
 
 @dataclasses.dataclass(frozen=True)
 class Population(Section):
     """``[population]``: the wearers of the ``robust`` study, drawn independently and uniformly."""
 
-    size: int = 64                                      # wearers per population (train and test alike)
-    body_mass_kg: tuple[float, ...] = (50.0, 110.0)     # [lo, hi], uniform
-    height_m: tuple[float, ...] = (1.50, 1.95)          # [lo, hi], uniform (independent of mass)
-    asymmetry: float = 0.20                             # A: a ~ U(-A, A), side mass scales (1 + a/2, 1 - a/2)
-    effort_fraction: tuple[float, ...] = (0.0, 0.5)     # [lo, hi], uniform: the wearer's share of the torque
+    size: int = 64  # wearers per population (train and test alike)
+    body_mass_kg: tuple[float, ...] = (50.0, 110.0)  # [lo, hi], uniform
+    height_m: tuple[float, ...] = (1.50, 1.95)  # [lo, hi], uniform (independent of mass)
+    asymmetry: float = 0.20  # A: a ~ U(-A, A), side mass scales (1 + a/2, 1 - a/2)
+    effort_fraction: tuple[float, ...] = (0.0, 0.5)  # [lo, hi], uniform: the wearer's share of the torque
 
     QUICK = {"size": 8}
 
     def check(self) -> None:
         check_at_least_one("population.size", self.size)
-        for key, lo_min, hi_max in (("body_mass_kg", 0.0, math.inf), ("height_m", 0.0, math.inf),
-                                    ("effort_fraction", 0.0, 1.0)):
+        for key, lo_min, hi_max in (
+            ("body_mass_kg", 0.0, math.inf),
+            ("height_m", 0.0, math.inf),
+            ("effort_fraction", 0.0, 1.0),
+        ):
             r = getattr(self, key)
             if len(r) != 2 or not (r[0] <= r[1]):
                 raise ConfigError(f"population.{key} must be [lo, hi] with lo <= hi, got {list(r)}")
             if not (r[0] > lo_min if key != "effort_fraction" else r[0] >= lo_min) or r[1] > hi_max:
-                raise ConfigError(f"population.{key} = {list(r)} is out of range "
-                                  f"({'[0, 1]' if key == 'effort_fraction' else '> 0'})")
+                raise ConfigError(
+                    f"population.{key} = {list(r)} is out of range ({'[0, 1]' if key == 'effort_fraction' else '> 0'})"
+                )
         if not 0.0 <= self.asymmetry < 1.0:
-            raise ConfigError(f"population.asymmetry must lie in [0, 1) (side mass scales 1 +- a/2), got "
-                              f"{self.asymmetry}")
+            raise ConfigError(
+                f"population.asymmetry must lie in [0, 1) (side mass scales 1 +- a/2), got {self.asymmetry}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
 class Robust(Section):
     """``[robust]``: one controller tuned for a population's mean J and its tail (``[population]``)."""
 
-    risk: str = "cvar"                    # the tail measure tuned beside the mean: "cvar" or "worst"
-    cvar_level: float = 0.8               # beta: CVaR is the mean of the worst 1 - beta fraction
-    groups: tuple[str, ...] = ("pid", "alpha")          # of ROBUST_GROUPS (sts_jax.tuning.gain_space.GROUPS)
-    tie_sides: bool = True                # one gain per joint type (both sides equal)
-    log_bound: float = 3.0                # |log multiplier| bound b: gains within [e^-b, e^b] x base
-    steps: int = 30                       # gradient steps per tuner (nominal, mean and tail: the same budget)
+    risk: str = "cvar"  # the tail measure tuned beside the mean: "cvar" or "worst"
+    cvar_level: float = 0.8  # beta: CVaR is the mean of the worst 1 - beta fraction
+    groups: tuple[str, ...] = ("pid", "alpha")  # of ROBUST_GROUPS (sts_jax.tuning.gain_space.GROUPS)
+    tie_sides: bool = True  # one gain per joint type (both sides equal)
+    log_bound: float = 3.0  # |log multiplier| bound b: gains within [e^-b, e^b] x base
+    steps: int = 30  # gradient steps per tuner (nominal, mean and tail: the same budget)
     optimizer: str = "rprop"
-    learning_rate: float = 0.05           # first step, log-multiplier (and logit-alpha) units
-    fall_penalty: float = 1.0             # P added to a fallen member's J in the objective, units of J
-    gradient_mode: str = "auto"           # "forward", "reverse" or "auto" (tuning.gradient_mode)
-    reject_new_falls: bool = True         # roll back a step after which more training members fall
-    alpha_step: float = 0.02              # step of the per-member alpha grid (base gains)
+    learning_rate: float = 0.05  # first step, log-multiplier (and logit-alpha) units
+    fall_penalty: float = 1.0  # P added to a fallen member's J in the objective, units of J
+    gradient_mode: str = "auto"  # "forward", "reverse" or "auto" (tuning.gradient_mode)
+    reject_new_falls: bool = True  # roll back a step after which more training members fall
+    alpha_step: float = 0.02  # step of the per-member alpha grid (base gains)
 
-    CHOICES = {"risk": ("mean", "cvar", "worst"), "optimizer": ("rprop", "adam"),
-               "gradient_mode": ("auto", "forward", "reverse")}
+    CHOICES = {
+        "risk": ("mean", "cvar", "worst"),
+        "optimizer": ("rprop", "adam"),
+        "gradient_mode": ("auto", "forward", "reverse"),
+    }
     QUICK = {"steps": 3, "alpha_step": 0.1}
 
     def check(self) -> None:
         if not 0.0 <= self.cvar_level < 1.0:
-            raise ConfigError(f"robust.cvar_level must lie in [0, 1) (the worst 1 - level fraction), got "
-                              f"{self.cvar_level}")
+            raise ConfigError(
+                f"robust.cvar_level must lie in [0, 1) (the worst 1 - level fraction), got {self.cvar_level}"
+            )
         check_members("robust.groups", self.groups, ROBUST_GROUPS, "group")
         check_at_least_one("robust.steps", self.steps)
         for key in ("log_bound", "learning_rate"):
@@ -145,14 +160,14 @@ class Robust(Section):
 class TVLQR(Section):
     """``[tvlqr]``: the time-varying LQR along the reference (a Riccati ODE solved backwards in time)."""
 
-    final_cost: str = "care"              # P(T): "care", the CARE solution at the last sample (= the fixed LQR's)
-    rtol: float = 1.0e-10                 # Riccati ODE (diffrax Tsit5, PID step control): relative tolerance
-    atol: float = 1.0e-10                 # absolute tolerance, units of P
-    max_steps: int = 100000               # step cap of the Riccati solve (exhausted: NaN gains, an error)
-    lqr_rules: tuple[str, ...] = ("paper", "inertia_scaled")   # Q, R rules compared (tuning.lqr_weights_by_rule)
-    inertia_q_scale: float = 10.0         # common Q multiplier of the "inertia_scaled" rule
-    alpha_step: float = 0.02              # alpha grid of both Hybrids, [0, 1]
-    mismatch_body_mass_kg: tuple[float, ...] = (60.0, 90.0)    # wearers the nominal designs are also run on, kg
+    final_cost: str = "care"  # P(T): "care", the CARE solution at the last sample (= the fixed LQR's)
+    rtol: float = 1.0e-10  # Riccati ODE (diffrax Tsit5, PID step control): relative tolerance
+    atol: float = 1.0e-10  # absolute tolerance, units of P
+    max_steps: int = 100000  # step cap of the Riccati solve (exhausted: NaN gains, an error)
+    lqr_rules: tuple[str, ...] = ("paper", "inertia_scaled")  # Q, R rules compared (tuning.lqr_weights_by_rule)
+    inertia_q_scale: float = 10.0  # common Q multiplier of the "inertia_scaled" rule
+    alpha_step: float = 0.02  # alpha grid of both Hybrids, [0, 1]
+    mismatch_body_mass_kg: tuple[float, ...] = (60.0, 90.0)  # wearers the nominal designs are also run on, kg
 
     CHOICES = {"final_cost": ("care",)}
     QUICK = {"alpha_step": 0.25}
@@ -185,8 +200,10 @@ class PhaseAlpha(Section):
         check_positive("phase_alpha.learning_rate", self.learning_rate)
         check_at_least_one("phase_alpha.steps", self.steps)
         if not 0.02 <= self.grid_step <= 1 or not divides_unit(self.grid_step):
-            raise ConfigError(f"phase_alpha.grid_step must divide [0, 1] evenly and be >= 0.02 (the grid has "
-                              f"(1/step + 1)^3 points), got {self.grid_step}")
+            raise ConfigError(
+                f"phase_alpha.grid_step must divide [0, 1] evenly and be >= 0.02 (the grid has "
+                f"(1/step + 1)^3 points), got {self.grid_step}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

@@ -121,6 +121,8 @@ def check_params(params: Any) -> Any:
             rule = "in [0, 1]"
         if bad.any():
             i = int(np.argmax(bad.ravel()))
-            raise ValueError(f"controller parameter {field} must be {rule}, got {a.ravel()[i]}"
-                             + (f" (element {i})" if a.size > 1 else ""))
+            raise ValueError(
+                f"controller parameter {field} must be {rule}, got {a.ravel()[i]}"
+                + (f" (element {i})" if a.size > 1 else "")
+            )
     return params

@@ -113,9 +113,11 @@ def design_dlqr(lin: Linearization, q11: ArrayLike, q22: ArrayLike, r: ArrayLike
     A_d, B_d = zoh(lin.A, lin.B, dt)
     K, _ = dlqr_gain(A_d, B_d, Q * dt, R * dt)
     if not isinstance(K, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(K))):
-        bad = "the linearisation is not finite (non-physical plant parameters?)" if not (
-            np.all(np.isfinite(np.asarray(lin.A))) and np.all(np.isfinite(np.asarray(lin.B)))) else \
-            "the discrete Riccati equation has no stabilising solution for these weights and dt"
+        bad = (
+            "the linearisation is not finite (non-physical plant parameters?)"
+            if not (np.all(np.isfinite(np.asarray(lin.A))) and np.all(np.isfinite(np.asarray(lin.B))))
+            else "the discrete Riccati equation has no stabilising solution for these weights and dt"
+        )
         raise ValueError(f"discrete LQR design failed: K is not finite; {bad}")
     return LQRParams(K=K, u_op=lin.u_op)
 
@@ -171,8 +173,9 @@ def riccati_recursion(A: Array, B: Array, Q: Array, R: Array, P_final: Array) ->
     return K, P
 
 
-def design_dtvlqr_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike, q22: ArrayLike, r: ArrayLike,
-                       *, final: str = "dare") -> tuple[TVLQRParams, Array, Array]:
+def design_dtvlqr_from(
+    t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike, q22: ArrayLike, r: ArrayLike, *, final: str = "dare"
+) -> tuple[TVLQRParams, Array, Array]:
     """Discrete TVLQR gains from a continuous linearisation along the control samples.
 
     Same inputs and outputs as :func:`sts_jax.controllers.tvlqr.design_from` (so a caller can swap one for
@@ -198,8 +201,9 @@ def design_dtvlqr_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike
             non-increasing ``t``.
     """
     if final not in DISCRETE_FINAL_COSTS:
-        raise ValueError(f"unknown discrete TVLQR final cost {final!r}; final costs are "
-                         f"{', '.join(DISCRETE_FINAL_COSTS)}")
+        raise ValueError(
+            f"unknown discrete TVLQR final cost {final!r}; final costs are {', '.join(DISCRETE_FINAL_COSTS)}"
+        )
     linearize._check_weights(q11, q22, r)
     t = jnp.asarray(t)
     if not isinstance(t, jax.core.Tracer):

@@ -104,8 +104,9 @@ def _check_weights(q11: ArrayLike, q22: ArrayLike, r: ArrayLike) -> None:
         if not isinstance(w, jax.core.Tracer):
             a = np.asarray(w, dtype=float)
             if not np.all(np.isfinite(a)) or np.any(a <= 0 if strict else a < 0):
-                raise ValueError(f"LQR weight {name} must be finite and {'> 0' if strict else '>= 0'}, got "
-                                 f"{a.tolist()}")
+                raise ValueError(
+                    f"LQR weight {name} must be finite and {'> 0' if strict else '>= 0'}, got {a.tolist()}"
+                )
 
 
 def design_lqr(lin: Linearization, q11: Array, q22: Array, r: Array) -> LQRParams:
@@ -118,9 +119,11 @@ def design_lqr(lin: Linearization, q11: Array, q22: Array, r: Array) -> LQRParam
     Q, R = lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
     K, _ = lqr_gain(lin.A, lin.B, Q, R)
     if not isinstance(K, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(K))):
-        bad = "the linearisation is not finite (non-physical plant parameters?)" if not (
-            np.all(np.isfinite(np.asarray(lin.A))) and np.all(np.isfinite(np.asarray(lin.B)))) else \
-            "the Riccati equation has no stabilising solution for these weights"
+        bad = (
+            "the linearisation is not finite (non-physical plant parameters?)"
+            if not (np.all(np.isfinite(np.asarray(lin.A))) and np.all(np.isfinite(np.asarray(lin.B))))
+            else "the Riccati equation has no stabilising solution for these weights"
+        )
         raise ValueError(f"LQR design failed: K is not finite; {bad}")
     return LQRParams(K=K, u_op=lin.u_op)
 
@@ -137,8 +140,9 @@ class SampledPDStability(NamedTuple):
     stable: np.ndarray
 
 
-def sampled_pd_stability(sim: Simulator, params: PlantParams, q: Array, kp: Array, kd: Array,
-                         dt: float) -> SampledPDStability:
+def sampled_pd_stability(
+    sim: Simulator, params: PlantParams, q: Array, kp: Array, kd: Array, dt: float
+) -> SampledPDStability:
     """:class:`SampledPDStability` of PD gains (N m/rad, N m s/rad) at pose ``q`` with control period dt (s).
 
     This is the check behind the exoskeleton-alone result: the paper's Kd = 12 N m s/rad on a foot of

@@ -51,14 +51,20 @@ def alpha_at(params: PhaseHybridParams, t: ArrayLike) -> Array:
     return a[0] + (a[1] - a[0]) * jax.nn.sigmoid((t - t1) / w) + (a[2] - a[1]) * jax.nn.sigmoid((t - t2) / w)
 
 
-def from_hybrid(base: HybridParams, alphas: ArrayLike, phase_times: ArrayLike | tuple[float, float],
-                blend_s: float) -> PhaseHybridParams:
+def from_hybrid(
+    base: HybridParams, alphas: ArrayLike, phase_times: ArrayLike | tuple[float, float], blend_s: float
+) -> PhaseHybridParams:
     """Phase-scheduled parameters with the gains of ``base``; ``phase_times`` (s) the two boundaries."""
     dtype = base.lqr.K.dtype
     if not blend_s > 0:
         raise ValueError(f"blend time must be > 0 s, got {blend_s}")
-    return PhaseHybridParams(jnp.asarray(alphas, dtype) * jnp.ones(3, dtype), jnp.asarray(phase_times, dtype),
-                             jnp.asarray(blend_s, dtype), base.pid, base.lqr)
+    return PhaseHybridParams(
+        jnp.asarray(alphas, dtype) * jnp.ones(3, dtype),
+        jnp.asarray(phase_times, dtype),
+        jnp.asarray(blend_s, dtype),
+        base.pid,
+        base.lqr,
+    )
 
 
 @functools.cache

@@ -24,8 +24,17 @@ from jax import Array
 from sts_jax.controllers.base import Controller, Observation, PIDState, saturate, saturate_and_integrate
 
 __all__ = [  # Controller, Observation and PIDState are re-exported from sts_jax.controllers.base
-    "Controller", "HybridParams", "LQRParams", "Observation", "PIDParams", "PIDState", "blend", "check_pid",
-    "hybrid", "lqr", "pid",
+    "Controller",
+    "HybridParams",
+    "LQRParams",
+    "Observation",
+    "PIDParams",
+    "PIDState",
+    "blend",
+    "check_pid",
+    "hybrid",
+    "lqr",
+    "pid",
 ]
 
 
@@ -126,8 +135,9 @@ def hybrid() -> Controller[HybridParams, PIDState]:
     return Controller(init, torque)
 
 
-def blend(alpha: Array, lqr_params: LQRParams, pid_params: PIDParams, state: PIDState,
-          obs: Observation) -> tuple[Array, PIDState]:
+def blend(
+    alpha: Array, lqr_params: LQRParams, pid_params: PIDParams, state: PIDState, obs: Observation
+) -> tuple[Array, PIDState]:
     """The Hybrid law at one sample: alpha tau_LQR + (1 - alpha) tau_PID, saturated, with PID's
     conditional-integration anti-windup. Shared by every Hybrid variant (a scheduled alpha, a time-varying LQR
     part), so each is bit for bit :func:`hybrid` when its alpha and LQR gains are constant.

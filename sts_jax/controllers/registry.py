@@ -117,18 +117,45 @@ def get(name: str) -> Controller[Any, Any]:
 
 
 for _entry in (
-    Entry("PID", "per-joint PID, Kp e + Ki int e dt + Kd e' (paper Eq. 2), saturated, conditional-integration "
-          "anti-windup", "sts_jax.controllers.pid_lqr:pid", "sts_jax.controllers.pid_lqr:PIDParams", paper=True),
-    Entry("LQR", "LQR about the standing pose, u_op - K (x - x_ref), saturated",
-          "sts_jax.controllers.pid_lqr:lqr", "sts_jax.controllers.pid_lqr:LQRParams", paper=True),
-    Entry("Hybrid", "alpha tau_LQR + (1 - alpha) tau_PID (paper Eq. 4), one alpha in [0, 1], saturated",
-          "sts_jax.controllers.pid_lqr:hybrid", "sts_jax.controllers.pid_lqr:HybridParams", paper=True),
-    Entry("TVLQR", "time-varying LQR along the reference, u_ff(t) - K(t) (x - x_ref), inverse-dynamics "
-          "feed-forward, saturated", "sts_jax.controllers.tvlqr:tvlqr", "sts_jax.controllers.tvlqr:TVLQRParams"),
-    Entry("TVLQR-Hybrid", "alpha tau_TVLQR + (1 - alpha) tau_PID, saturated, PID anti-windup",
-          "sts_jax.controllers.tvlqr:tvlqr_hybrid", "sts_jax.controllers.tvlqr:TVLQRHybridParams"),
-    Entry("Phase-Hybrid", "Hybrid with one alpha per sit-to-stand phase, smoothly switched (alpha(t))",
-          "sts_jax.controllers.phase_hybrid:phase_hybrid", "sts_jax.controllers.phase_hybrid:PhaseHybridParams"),
+    Entry(
+        "PID",
+        "per-joint PID, Kp e + Ki int e dt + Kd e' (paper Eq. 2), saturated, conditional-integration anti-windup",
+        "sts_jax.controllers.pid_lqr:pid",
+        "sts_jax.controllers.pid_lqr:PIDParams",
+        paper=True,
+    ),
+    Entry(
+        "LQR",
+        "LQR about the standing pose, u_op - K (x - x_ref), saturated",
+        "sts_jax.controllers.pid_lqr:lqr",
+        "sts_jax.controllers.pid_lqr:LQRParams",
+        paper=True,
+    ),
+    Entry(
+        "Hybrid",
+        "alpha tau_LQR + (1 - alpha) tau_PID (paper Eq. 4), one alpha in [0, 1], saturated",
+        "sts_jax.controllers.pid_lqr:hybrid",
+        "sts_jax.controllers.pid_lqr:HybridParams",
+        paper=True,
+    ),
+    Entry(
+        "TVLQR",
+        "time-varying LQR along the reference, u_ff(t) - K(t) (x - x_ref), inverse-dynamics feed-forward, saturated",
+        "sts_jax.controllers.tvlqr:tvlqr",
+        "sts_jax.controllers.tvlqr:TVLQRParams",
+    ),
+    Entry(
+        "TVLQR-Hybrid",
+        "alpha tau_TVLQR + (1 - alpha) tau_PID, saturated, PID anti-windup",
+        "sts_jax.controllers.tvlqr:tvlqr_hybrid",
+        "sts_jax.controllers.tvlqr:TVLQRHybridParams",
+    ),
+    Entry(
+        "Phase-Hybrid",
+        "Hybrid with one alpha per sit-to-stand phase, smoothly switched (alpha(t))",
+        "sts_jax.controllers.phase_hybrid:phase_hybrid",
+        "sts_jax.controllers.phase_hybrid:PhaseHybridParams",
+    ),
 ):
     _add(_entry)
 del _entry

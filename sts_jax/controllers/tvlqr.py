@@ -180,8 +180,17 @@ def _interp(t0: Array, h: Array, Y: Array, s: Array) -> Array:
 
 
 @functools.partial(jax.jit, static_argnames=("max_steps",))
-def riccati_backward(t: Array, A: Array, B: Array, Q: Array, R: Array, P_final: Array, rtol: float = 1e-10,
-                     atol: float = 1e-10, max_steps: int = 100_000) -> tuple[Array, Array]:
+def riccati_backward(
+    t: Array,
+    A: Array,
+    B: Array,
+    Q: Array,
+    R: Array,
+    P_final: Array,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 100_000,
+) -> tuple[Array, Array]:
     """Solve -dP/dt = A'P + PA - P B R^-1 B' P + Q backwards from P(t[-1]) = P_final.
 
     Args:
@@ -207,9 +216,17 @@ def riccati_backward(t: Array, A: Array, B: Array, Q: Array, R: Array, P_final: 
         return -_sym(AtP + AtP.T - P @ B_s @ (RB_s @ P) + Q)
 
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), diffrax.Tsit5(), t0=t[-1], t1=t[0], dt0=-h, y0=_sym(jnp.asarray(P_final, t.dtype)),
-        saveat=diffrax.SaveAt(ts=t[::-1]), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-        max_steps=max_steps, throw=False)
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        t0=t[-1],
+        t1=t[0],
+        dt0=-h,
+        y0=_sym(jnp.asarray(P_final, t.dtype)),
+        saveat=diffrax.SaveAt(ts=t[::-1]),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        max_steps=max_steps,
+        throw=False,
+    )
     P = jnp.where(sol.result == diffrax.RESULTS.successful, sol.ys, jnp.nan)
     return _sym(P[::-1]), sol.stats["num_accepted_steps"]
 
@@ -226,9 +243,20 @@ def final_cost(kind: str, A: Array, B: Array, Q: Array, R: Array) -> Array:
     raise ValueError(f"unknown TVLQR final cost {kind!r}; final costs are {', '.join(FINAL_COSTS)}")
 
 
-def design_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike, q22: ArrayLike, r: ArrayLike, *,
-                final: str = "care", rtol: float = 1e-10, atol: float = 1e-10,
-                max_steps: int = 100_000) -> tuple[TVLQRParams, Array, Array]:
+def design_from(
+    t: Array,
+    A: Array,
+    B: Array,
+    u_ff: Array,
+    q11: ArrayLike,
+    q22: ArrayLike,
+    r: ArrayLike,
+    *,
+    final: str = "care",
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 100_000,
+) -> tuple[TVLQRParams, Array, Array]:
     """TVLQR gains from a linearisation along the control samples (A (N,12,12), B (N,12,6), u_ff (N,6) N m)
     and per-joint weights (Q = diag(q11, q22), R = diag(r), each (6,)). Returns (params, P, ODE steps)."""
     Q, R = linearize.lqr_weights(jnp.asarray(q11), jnp.asarray(q22), jnp.asarray(r))
@@ -237,9 +265,21 @@ def design_from(t: Array, A: Array, B: Array, u_ff: Array, q11: ArrayLike, q22: 
     return TVLQRParams(gains(B, R, P), jnp.asarray(u_ff)), P, steps
 
 
-def design_full(sim: Simulator, plant_params: PlantParams, trajectory: Trajectory, qdd: ArrayLike,
-                q11: ArrayLike, q22: ArrayLike, r: ArrayLike, *, physics_substeps: int, final: str = "care",
-                rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = 100_000) -> TVLQRDesign:
+def design_full(
+    sim: Simulator,
+    plant_params: PlantParams,
+    trajectory: Trajectory,
+    qdd: ArrayLike,
+    q11: ArrayLike,
+    q22: ArrayLike,
+    r: ArrayLike,
+    *,
+    physics_substeps: int,
+    final: str = "care",
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 100_000,
+) -> TVLQRDesign:
     """TVLQR along a trajectory: feed-forward, linearisation and Riccati solve at its control samples.
 
     The plant is linearised at the total inverse-dynamics torque u_ID (what moves the body along the
@@ -268,27 +308,41 @@ def design_full(sim: Simulator, plant_params: PlantParams, trajectory: Trajector
     if n_sub < 1:
         raise ValueError(f"physics_substeps must be >= 1, got {physics_substeps}")
     if np.shape(qdd)[0] < n:
-        raise ValueError(f"qdd has {np.shape(qdd)[0]} samples, the trajectory {n}: q'' must be given at every "
-                         "physics sample of the trajectory")
+        raise ValueError(
+            f"qdd has {np.shape(qdd)[0]} samples, the trajectory {n}: q'' must be given at every "
+            "physics sample of the trajectory"
+        )
     q, qd = traj.q[::n_sub], traj.qd[::n_sub]
     qdd = jnp.asarray(qdd)[:n:n_sub]
     u_id = feedforward(sim, plant_params, q, qd, qdd)
     u_ff = u_id if traj.tau_wearer is None else u_id - traj.tau_wearer[::n_sub]
     A, B = linearize_along(sim, plant_params, q, qd, u_id)
     t = traj.t[::n_sub]
-    params, P, steps = design_from(t, A, B, u_ff, q11, q22, r, final=final, rtol=rtol, atol=atol,
-                                   max_steps=max_steps)
+    params, P, steps = design_from(t, A, B, u_ff, q11, q22, r, final=final, rtol=rtol, atol=atol, max_steps=max_steps)
     return TVLQRDesign(t, A, B, P, params, u_id, steps)
 
 
-def design(sim: Simulator, plant_params: PlantParams, trajectory: Trajectory, qdd: ArrayLike, q11: ArrayLike,
-           q22: ArrayLike, r: ArrayLike, *, physics_substeps: int, **options) -> TVLQRParams:
+def design(
+    sim: Simulator,
+    plant_params: PlantParams,
+    trajectory: Trajectory,
+    qdd: ArrayLike,
+    q11: ArrayLike,
+    q22: ArrayLike,
+    r: ArrayLike,
+    *,
+    physics_substeps: int,
+    **options,
+) -> TVLQRParams:
     """TVLQR parameters along a trajectory for per-joint weights (Q11 on angles, Q22 on velocities, R on
     torques; each (6,)); the arguments and ``options`` (``final``, ``rtol``, ``atol``, ``max_steps``) as
     :func:`design_full`. ``ValueError`` when the concrete design is not finite."""
-    params = design_full(sim, plant_params, trajectory, qdd, q11, q22, r, physics_substeps=physics_substeps,
-                         **options).params
+    params = design_full(
+        sim, plant_params, trajectory, qdd, q11, q22, r, physics_substeps=physics_substeps, **options
+    ).params
     if not isinstance(params.K, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(params.K))):
-        raise ValueError("TVLQR design failed: K(t) is not finite (the Riccati solve did not converge: raise "
-                         "tvlqr.max_steps or check the weights)")
+        raise ValueError(
+            "TVLQR design failed: K(t) is not finite (the Riccati solve did not converge: raise "
+            "tvlqr.max_steps or check the weights)"
+        )
     return params

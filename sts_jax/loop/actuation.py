@@ -85,8 +85,12 @@ def ideal() -> Actuation:
 
 def ideal_params(n: int = 6) -> ActuatorParams:
     """Parameters at which :func:`motor` delivers the command exactly and adds no inertia."""
-    return ActuatorParams(time_constant_s=jnp.zeros(n), rate_limit_Nm_per_s=jnp.full(n, jnp.inf),
-                          gear_ratio=jnp.ones(n), rotor_inertia_kgm2=jnp.zeros(n))
+    return ActuatorParams(
+        time_constant_s=jnp.zeros(n),
+        rate_limit_Nm_per_s=jnp.full(n, jnp.inf),
+        gear_ratio=jnp.ones(n),
+        rotor_inertia_kgm2=jnp.zeros(n),
+    )
 
 
 def reflected_inertia(params: ActuatorParams) -> Array:

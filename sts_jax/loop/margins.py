@@ -169,8 +169,18 @@ def _pd_gain(p: PIDParams, xp: ModuleType) -> Any:
     return xp.concatenate([xp.diag(xp.asarray(p.kp, dtype=float)), xp.diag(xp.asarray(p.kd, dtype=float))], axis=1)
 
 
-def closed_loop(Ad: Any, Bd: Any, Kx: Any, Ki: Any | None = None, *, dt: Any, delay_samples: int = 0,
-                gain: Any = 1.0, C_int: Any | None = None, xp: ModuleType = np) -> Any:
+def closed_loop(
+    Ad: Any,
+    Bd: Any,
+    Kx: Any,
+    Ki: Any | None = None,
+    *,
+    dt: Any,
+    delay_samples: int = 0,
+    gain: Any = 1.0,
+    C_int: Any | None = None,
+    xp: ModuleType = np,
+) -> Any:
     """Closed-loop matrix Phi of a sampled plant under the (scaled, delayed) feedback, z_{k+1} = Phi z_k.
 
     Plant x_{k+1} = Ad x_k + Bd v_k, where v_k = u_{k-d} is the command computed d samples earlier; the
@@ -209,8 +219,7 @@ def closed_loop(Ad: Any, Bd: Any, Kx: Any, Ki: Any | None = None, *, dt: Any, de
     gK, gKi = gain * Kx, gain * Ki
     zeros = lambda r, c: xp.zeros((r, c), dtype=dtype)  # noqa: E731
     if d == 0:
-        rows = [xp.concatenate([Ad - Bd @ gK, Bd @ gKi], axis=1),
-                xp.concatenate([-dt * C_int, G], axis=1)]
+        rows = [xp.concatenate([Ad - Bd @ gK, Bd @ gKi], axis=1), xp.concatenate([-dt * C_int, G], axis=1)]
         return xp.concatenate(rows, axis=0)
     dm = d * m
     rows = [
@@ -239,8 +248,17 @@ class SampledPlant(NamedTuple):
     C_int: Any | None
 
 
-def sampled_plant(A: Any, B: Any, dt: Any, Kx: Any, Ki: Any | None = None, *, motor_tau: Any | None = None,
-                  C_int: Any | None = None, xp: ModuleType = np) -> SampledPlant:
+def sampled_plant(
+    A: Any,
+    B: Any,
+    dt: Any,
+    Kx: Any,
+    Ki: Any | None = None,
+    *,
+    motor_tau: Any | None = None,
+    C_int: Any | None = None,
+    xp: ModuleType = np,
+) -> SampledPlant:
     """:func:`with_motor_lag` (if ``motor_tau``), then :func:`zoh`; the feedback and the integrator see the
     plant states only.
 
@@ -270,9 +288,19 @@ def sampled_plant(A: Any, B: Any, dt: Any, Kx: Any, Ki: Any | None = None, *, mo
     return SampledPlant(Ad, Bd, Kx, C_int)
 
 
-def sampled_loop(A: Any, B: Any, dt: Any, Kx: Any, Ki: Any | None = None, *, delay_samples: int = 0,
-                 motor_tau: Any | None = None, gain: Any = 1.0, C_int: Any | None = None,
-                 xp: ModuleType = np) -> Any:
+def sampled_loop(
+    A: Any,
+    B: Any,
+    dt: Any,
+    Kx: Any,
+    Ki: Any | None = None,
+    *,
+    delay_samples: int = 0,
+    motor_tau: Any | None = None,
+    gain: Any = 1.0,
+    C_int: Any | None = None,
+    xp: ModuleType = np,
+) -> Any:
     """Closed-loop matrix of the continuous plant (A, B) sampled with a ZOH at dt under the delayed feedback:
     :func:`sampled_plant`, then :func:`closed_loop`.
 
@@ -292,8 +320,7 @@ def sampled_loop(A: Any, B: Any, dt: Any, Kx: Any, Ki: Any | None = None, *, del
         Phi, square of size n + p + d m (+ m with a lag); state [x, (tau_m,) s, u_{k-1} .. u_{k-d}].
     """
     sp = sampled_plant(A, B, dt, Kx, Ki, motor_tau=motor_tau, C_int=C_int, xp=xp)
-    return closed_loop(sp.Ad, sp.Bd, sp.Kx, Ki, dt=dt, delay_samples=delay_samples, gain=gain, C_int=sp.C_int,
-                       xp=xp)
+    return closed_loop(sp.Ad, sp.Bd, sp.Kx, Ki, dt=dt, delay_samples=delay_samples, gain=gain, C_int=sp.C_int, xp=xp)
 
 
 def spectral_radius(Phi: Any, xp: ModuleType = np) -> Any:
@@ -306,8 +333,17 @@ def spectral_radius(Phi: Any, xp: ModuleType = np) -> Any:
     return xp.max(xp.abs(xp.linalg.eigvals(Phi)))
 
 
-def delay_margin(Ad: Any, Bd: Any, Kx: Any, Ki: Any | None = None, *, dt: float, d_max: int = D_MAX,
-                 gain: float = 1.0, C_int: Any | None = None) -> tuple[int, list[float]]:
+def delay_margin(
+    Ad: Any,
+    Bd: Any,
+    Kx: Any,
+    Ki: Any | None = None,
+    *,
+    dt: float,
+    d_max: int = D_MAX,
+    gain: float = 1.0,
+    C_int: Any | None = None,
+) -> tuple[int, list[float]]:
     """The largest delay d in 0 .. d_max (control samples) with rho < 1 for every delay 0 .. d.
 
     Args:
@@ -347,9 +383,19 @@ class GainMargin(NamedTuple):
     k_max: float
 
 
-def gain_margin(Ad: Any, Bd: Any, Kx: Any, Ki: Any | None = None, *, dt: float, delay_samples: int = 0,
-                k_max: float = K_MAX, rtol: float = GAIN_RTOL, n_grid: int = 48,
-                C_int: Any | None = None) -> GainMargin:
+def gain_margin(
+    Ad: Any,
+    Bd: Any,
+    Kx: Any,
+    Ki: Any | None = None,
+    *,
+    dt: float,
+    delay_samples: int = 0,
+    k_max: float = K_MAX,
+    rtol: float = GAIN_RTOL,
+    n_grid: int = 48,
+    C_int: Any | None = None,
+) -> GainMargin:
     """Upper and lower gain margins of the scaled feedback u = -g (Kx x - Ki s), g in [0, k_max].
 
     A geometric grid of ``n_grid`` points on each side of g = 1 (on [1, k_max] and on [1e-6, 1], plus g = 0)
@@ -450,9 +496,17 @@ class Margins(NamedTuple):
         }
 
 
-def margins(lin: Any, ctrl_params: PIDParams | LQRParams | HybridParams, dt: float, delay_samples: int = 0,
-            motor_tau: Any | None = None, *, d_max: int = D_MAX, k_max: float = K_MAX,
-            rtol: float = GAIN_RTOL) -> Margins:
+def margins(
+    lin: Any,
+    ctrl_params: PIDParams | LQRParams | HybridParams,
+    dt: float,
+    delay_samples: int = 0,
+    motor_tau: Any | None = None,
+    *,
+    d_max: int = D_MAX,
+    k_max: float = K_MAX,
+    rtol: float = GAIN_RTOL,
+) -> Margins:
     """:class:`Margins` of a controller on a linearisation sampled at dt.
 
     Args:
@@ -471,15 +525,18 @@ def margins(lin: Any, ctrl_params: PIDParams | LQRParams | HybridParams, dt: flo
         A :class:`Margins`.
     """
     Kx, Ki = feedback_gains(ctrl_params)
-    Ad, Bd, Kx, C_int = sampled_plant(np.asarray(lin.A, dtype=float), np.asarray(lin.B, dtype=float), dt, Kx, Ki,
-                                      motor_tau=motor_tau)
+    Ad, Bd, Kx, C_int = sampled_plant(
+        np.asarray(lin.A, dtype=float), np.asarray(lin.B, dtype=float), dt, Kx, Ki, motor_tau=motor_tau
+    )
     rho = spectral_radius(closed_loop(Ad, Bd, Kx, Ki, dt=dt, delay_samples=delay_samples, C_int=C_int))
     dm, _ = delay_margin(Ad, Bd, Kx, Ki, dt=dt, d_max=d_max, C_int=C_int)
     gm = gain_margin(Ad, Bd, Kx, Ki, dt=dt, delay_samples=delay_samples, k_max=k_max, rtol=rtol, C_int=C_int)
     n_int = int(np.count_nonzero(np.any(Ki != 0, axis=0)))
     lag = "none" if motor_tau is None else f"{np.asarray(motor_tau).tolist()} s"
-    parts = [f"ZOH at dt = {dt:g} s; delay {int(delay_samples)} samples; motor lag {lag}; "
-             f"{n_int} integrator state(s); delays searched 0..{int(d_max)}, gains [0, {k_max:g}]"]
+    parts = [
+        f"ZOH at dt = {dt:g} s; delay {int(delay_samples)} samples; motor lag {lag}; "
+        f"{n_int} integrator state(s); delays searched 0..{int(d_max)}, gains [0, {k_max:g}]"
+    ]
     if not rho < 1.0:
         parts.append("unstable at the nominal gain and delay")
     if dm == int(d_max):

@@ -81,8 +81,14 @@ def _safe_sqrt(x: Array) -> Array:
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), jnp.where(jnp.isnan(x), jnp.nan, 0.0))
 
 
-def rmse(q: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None, *, t: ArrayLike | None = None,
-         t_motion_end: ArrayLike = T_MOTION_END) -> Array:
+def rmse(
+    q: ArrayLike,
+    q_ref: ArrayLike,
+    mask: ArrayLike | None = None,
+    *,
+    t: ArrayLike | None = None,
+    t_motion_end: ArrayLike = T_MOTION_END,
+) -> Array:
     """Per-joint root-mean-square tracking error, rad.
 
     ``rmse_j = sqrt(mean_{k in mask} (q_ref[k, j] - q[k, j])**2)``.
@@ -104,8 +110,14 @@ def rmse(q: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None, *, t: Ar
     return _safe_sqrt(_masked_mean(e**2, w, axis=0))
 
 
-def mae(q: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None, *, t: ArrayLike | None = None,
-        t_motion_end: ArrayLike = T_MOTION_END) -> Array:
+def mae(
+    q: ArrayLike,
+    q_ref: ArrayLike,
+    mask: ArrayLike | None = None,
+    *,
+    t: ArrayLike | None = None,
+    t_motion_end: ArrayLike = T_MOTION_END,
+) -> Array:
     """Per-joint mean absolute tracking error ``mean_{k in mask} |q_ref - q|``, rad, shape ``(J,)``.
 
     Arguments as in :func:`rmse`.
@@ -115,8 +127,14 @@ def mae(q: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None, *, t: Arr
     return _masked_mean(jnp.abs(e), w, axis=0)
 
 
-def peak_abs_error(q: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None, *,
-                   t: ArrayLike | None = None, t_motion_end: ArrayLike = T_MOTION_END) -> Array:
+def peak_abs_error(
+    q: ArrayLike,
+    q_ref: ArrayLike,
+    mask: ArrayLike | None = None,
+    *,
+    t: ArrayLike | None = None,
+    t_motion_end: ArrayLike = T_MOTION_END,
+) -> Array:
     """Per-joint peak absolute tracking error ``max_{k in mask} |q_ref - q|``, rad, shape ``(J,)``.
 
     Arguments as in :func:`rmse`.
@@ -126,8 +144,14 @@ def peak_abs_error(q: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None
     return jnp.where(jnp.sum(w, axis=0) > 0, jnp.max(jnp.where(w > 0, e, -jnp.inf), axis=0), jnp.nan)
 
 
-def rmse_total(q: ArrayLike, q_ref: ArrayLike, mask: ArrayLike | None = None, *,
-               t: ArrayLike | None = None, t_motion_end: ArrayLike = T_MOTION_END) -> Array:
+def rmse_total(
+    q: ArrayLike,
+    q_ref: ArrayLike,
+    mask: ArrayLike | None = None,
+    *,
+    t: ArrayLike | None = None,
+    t_motion_end: ArrayLike = T_MOTION_END,
+) -> Array:
     """Pooled RMS tracking error over all joints and masked samples, rad (scalar).
 
     ``sqrt(mean_{k in mask, j} (q_ref[k, j] - q[k, j])**2)``. With a ``(T,)``
@@ -160,9 +184,16 @@ def _first_crossing_time(t: Array, s: Array, level: float) -> tuple[Array, Array
     return t[km1] + frac * (t[k] - t[km1]), reached
 
 
-def step_info(t: ArrayLike, y: ArrayLike, y0: ArrayLike | None = None, yf: ArrayLike | None = None,
-              t_from: ArrayLike | None = T_MOTION_END, settling_threshold: float = 0.02,
-              rise_limits: tuple[float, float] = (0.1, 0.9), min_excursion: float = 1e-9) -> StepInfo:
+def step_info(
+    t: ArrayLike,
+    y: ArrayLike,
+    y0: ArrayLike | None = None,
+    yf: ArrayLike | None = None,
+    t_from: ArrayLike | None = T_MOTION_END,
+    settling_threshold: float = 0.02,
+    rise_limits: tuple[float, float] = (0.1, 0.9),
+    min_excursion: float = 1e-9,
+) -> StepInfo:
     """Step-response metrics in the MATLAB ``stepinfo`` sense, per joint.
 
     With amplitude ``A = yf - y0`` and normalised excursion
@@ -290,8 +321,9 @@ class TrackingMetrics(NamedTuple):
     effort: Array  #: N^2 m^2 s, full record
 
 
-def tracking_metrics(t: ArrayLike, q: ArrayLike, q_ref: ArrayLike, tau: ArrayLike,
-                     t_motion_end: ArrayLike = T_MOTION_END) -> TrackingMetrics:
+def tracking_metrics(
+    t: ArrayLike, q: ArrayLike, q_ref: ArrayLike, tau: ArrayLike, t_motion_end: ArrayLike = T_MOTION_END
+) -> TrackingMetrics:
     """Compute every metric of this module for one rollout.
 
     Error metrics use the motion window ``t <= t_motion_end``; step metrics use

@@ -55,7 +55,7 @@ def _fixed_parts(plant: Plant) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
             continue
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
         wearer = name.startswith("human_")
-        segment, side_name = name[len("human_"):].rsplit("_", 1) if wearer else ("", "")
+        segment, side_name = name[len("human_") :].rsplit("_", 1) if wearer else ("", "")
         seg_i = SEGMENTS.index(segment) if wearer else 0
         side_i = conventions.SIDES.index(side_name) if wearer else 0
         rows.append((m.body_mass[b], d.xipos[b].copy(), float(wearer), seg_i, side_i))
@@ -97,8 +97,11 @@ def _com_and_hip(plant: Plant, params: PlantParams, q: jax.Array) -> tuple[jax.A
     j = plant.joints
     hips = _hip_joint_ids(plant)
     f_mass0, f_pos, f_wearer, f_seg, f_side = _fixed_parts(plant)
-    f_scale = jnp.where(f_wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[f_seg]
-                        * params.side_mass_scale[f_side], 1.0)
+    f_scale = jnp.where(
+        f_wearer > 0,
+        params.body_mass / plant.nominal_mass * params.segment_mass_scale[f_seg] * params.side_mass_scale[f_side],
+        1.0,
+    )
     f_mass = jnp.asarray(f_mass0) * f_scale
     moving_mass = jnp.sum(mx.body_mass)
 
@@ -116,8 +119,9 @@ def _seat_off(t: np.ndarray, hip_z: np.ndarray) -> float:
     return float(t[rose[0]]) if rose.size else float("nan")
 
 
-def outcomes(plant: Plant, params: PlantParams, t: Any, q: Any, qd: Any, tau: Any, q_ref: Any,
-             t_motion_end: float) -> dict[str, Any]:
+def outcomes(
+    plant: Plant, params: PlantParams, t: Any, q: Any, qd: Any, tau: Any, q_ref: Any, t_motion_end: float
+) -> dict[str, Any]:
     """The outcome metrics of one rollout's records (see the module docstring).
 
     Args:
@@ -147,13 +151,17 @@ def outcomes(plant: Plant, params: PlantParams, t: Any, q: Any, qd: Any, tau: An
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
     p_win = power[in_motion]
     return {
-        "seat_off_s": seat_off, "seat_off_ref_s": seat_off_ref, "seat_off_delay_s": seat_off - seat_off_ref,
+        "seat_off_s": seat_off,
+        "seat_off_ref_s": seat_off_ref,
+        "seat_off_delay_s": seat_off - seat_off_ref,
         "com_margin_min_m": float(margin[after].min()) if after.any() else float("nan"),
         "com_margin_end_m": float(margin[in_motion][-1]),
         "com_margin_min_ref_m": float(margin_ref[after_ref].min()) if after_ref.any() else float("nan"),
         "com_margin_end_ref_m": float(margin_ref[in_motion][-1]),
-        "com_forward_range_m": float(np.ptp(com[in_motion, 0])), "com_rise_m": float(com[-1, 2] - com[0, 2]),
-        "peak_power_W": float(np.max(np.abs(p_win))), "rms_power_W": float(np.sqrt(np.mean(p_win**2))),
+        "com_forward_range_m": float(np.ptp(com[in_motion, 0])),
+        "com_rise_m": float(com[-1, 2] - com[0, 2]),
+        "peak_power_W": float(np.max(np.abs(p_win))),
+        "rms_power_W": float(np.sqrt(np.mean(p_win**2))),
         "positive_work_J": float(np.sum(np.clip(p_win, 0.0, None)) * dt),
         "base_of_support_m": [heel, toe],
         "com_path_m": com[::10][:, [0, 2]].tolist(),
@@ -166,15 +174,21 @@ def from_rollout(plant: Plant, params: PlantParams, rollout: Any, t_motion_end: 
 
 
 OUTCOME_COLUMNS: dict[str, str] = {
-    "seat_off_s": "seat-off (s)", "seat_off_delay_s": "seat-off delay (s)",
-    "com_margin_min_m": "min CoM margin after seat-off (m)", "com_margin_min_ref_m": "same, reference (m)",
+    "seat_off_s": "seat-off (s)",
+    "seat_off_delay_s": "seat-off delay (s)",
+    "com_margin_min_m": "min CoM margin after seat-off (m)",
+    "com_margin_min_ref_m": "same, reference (m)",
     "com_margin_end_m": "CoM margin at end (m)",
-    "peak_power_W": "peak power (W)", "rms_power_W": "RMS power (W)", "positive_work_J": "positive work (J)",
+    "peak_power_W": "peak power (W)",
+    "rms_power_W": "RMS power (W)",
+    "positive_work_J": "positive work (J)",
 }
 """The outcome metrics a table shows, with their column titles."""
 
 
 def table_rows(by_controller: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per controller of its outcome metrics (for CSV and Markdown tables)."""
-    return [{"controller": name, **{title: o[key] for key, title in OUTCOME_COLUMNS.items()}}
-            for name, o in by_controller.items()]
+    return [
+        {"controller": name, **{title: o[key] for key, title in OUTCOME_COLUMNS.items()}}
+        for name, o in by_controller.items()
+    ]

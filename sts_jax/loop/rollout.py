@@ -229,8 +229,10 @@ def rollout_closed_loop(
         t01 = np.asarray(ref.t)[:2]
         ref_dt = float(t01[1] - t01[0])
         if abs(ref_dt - sim.dt) > 1e-6 * sim.dt:
-            raise ValueError(f"reference sampled every {ref_dt:g} s but the simulator steps {sim.dt:g} s; "
-                             "resample the reference to the physics rate (reference.resample)")
+            raise ValueError(
+                f"reference sampled every {ref_dt:g} s but the simulator steps {sim.dt:g} s; "
+                "resample the reference to the physics rate (reference.resample)"
+            )
     # A non-physical lane is flagged (ok = False from the start) and simulated on the nominal parameters, so
     # nothing downstream sees a NaN: its J is +inf and its gradient exactly zero, not NaN.
     valid = params_valid(plant_params)
@@ -306,19 +308,28 @@ def rollout_closed_loop(
         tau_first = jnp.zeros(n_joints, dtype)
     zero = jnp.zeros((), dtype)
     carry0 = LoopCarry(
-        sim=sim.init(model, q0, qd0), controller=c_state0, sensor=s_state0,
+        sim=sim.init(model, q0, qd0),
+        controller=c_state0,
+        sensor=s_state0,
         actuator=loop.actuation.init(lp.actuator, tau_first),
-        delay=jnp.broadcast_to(tau_first, (ring, n_joints)), key=key, ok=valid,
-        sq_error=zero, effort=zero,
+        delay=jnp.broadcast_to(tau_first, (ring, n_joints)),
+        key=key,
+        ok=valid,
+        sq_error=zero,
+        effort=zero,
     )
-    blocks = (ref.q.reshape(n_ctrl, n_sub, n_joints), ref.qd.reshape(n_ctrl, n_sub, n_joints),
-              in_motion.astype(dtype).reshape(n_ctrl, n_sub),
-              None if ref.tau_wearer is None else ref.tau_wearer.reshape(n_ctrl, n_sub, n_joints))
+    blocks = (
+        ref.q.reshape(n_ctrl, n_sub, n_joints),
+        ref.qd.reshape(n_ctrl, n_sub, n_joints),
+        in_motion.astype(dtype).reshape(n_ctrl, n_sub),
+        None if ref.tau_wearer is None else ref.tau_wearer.reshape(n_ctrl, n_sub, n_joints),
+    )
     carry, (q, qd, tau) = jax.lax.scan(control_step, carry0, (jnp.arange(n_ctrl), t_ctrl, *blocks))
     n_err = jnp.sum(in_motion) * n_joints
     s = slice(None, None, decimation)
-    return Rollout(t_ctrl[s], q[s], qd[s], tau[s], ref.q[::n_sub][s], ~carry.ok, carry.sq_error,
-                   n_err.astype(dtype), carry.effort)
+    return Rollout(
+        t_ctrl[s], q[s], qd[s], tau[s], ref.q[::n_sub][s], ~carry.ok, carry.sq_error, n_err.astype(dtype), carry.effort
+    )
 
 
 def composite_cost(rollout: Rollout, w1: ArrayLike, w2: ArrayLike) -> Array:

@@ -82,8 +82,12 @@ def ideal() -> Sensing:
 
 def ideal_params(n: int = 6) -> SensorParams:
     """Encoder parameters at which :func:`encoder` is exactly :func:`ideal`."""
-    return SensorParams(noise_std_rad=jnp.zeros(n), counts_per_rev=jnp.zeros(n),
-                        estimate_velocity=jnp.asarray(0.0), velocity_cutoff_hz=jnp.full(n, jnp.inf))
+    return SensorParams(
+        noise_std_rad=jnp.zeros(n),
+        counts_per_rev=jnp.zeros(n),
+        estimate_velocity=jnp.asarray(0.0),
+        velocity_cutoff_hz=jnp.full(n, jnp.inf),
+    )
 
 
 @jax.custom_jvp

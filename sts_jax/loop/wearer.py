@@ -31,8 +31,9 @@ def check_fraction(fraction: float) -> float:
     return f
 
 
-def wearer_torque(sim: Simulator, params: PlantParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
-                  fraction: ArrayLike) -> Array:
+def wearer_torque(
+    sim: Simulator, params: PlantParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, fraction: ArrayLike
+) -> Array:
     """tau_wearer = fraction x inverse dynamics along the reference (q rad, qd rad/s, qdd rad/s^2; (T, 6)),
     N m, (T, 6). Traceable in ``params`` and ``fraction`` (a population of wearers vmaps over both)."""
     return jnp.asarray(fraction) * linearize.inverse_dynamics(sim, params, q, qd, qdd)

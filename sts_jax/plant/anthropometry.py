@@ -28,8 +28,11 @@ Chosen to cover the 75 kg wearer's gravity torques over the sit-to-stand (knee a
 80 N m per side when seated) with margin, and in the range of powered knee/hip exoskeleton drives
 (100-200 N m peak). They are defaults: ``PlantParams.torque_limit`` overrides them per rollout."""
 
-JOINT_RANGES_DEG: dict[str, tuple[float, float]] = {"hip": (-30.0, 140.0), "knee": (-10.0, 160.0),
-                                                    "ankle": (-50.0, 45.0)}
+JOINT_RANGES_DEG: dict[str, tuple[float, float]] = {
+    "hip": (-30.0, 140.0),
+    "knee": (-10.0, 160.0),
+    "ankle": (-50.0, 45.0),
+}
 """Range of motion in degrees (flexion/dorsiflexion positive): a generous band around adult ranges
 (hip -20..125, knee 0..140, ankle -50..20 (weight-bearing dorsiflexion up to ~40)). Stored in the MJCF
 as unenforced ranges (``limited="false"``); a rollout leaving them is flagged as failed (the wearer fell)."""

@@ -36,8 +36,15 @@ def _f(*values: float) -> str:
     return " ".join(f"{v:.9g}" for v in values)
 
 
-def _exo_body(link: anth.ExoLink, name: str, pos: tuple[float, float, float], mass: float, inner: str = "",
-              joint: str = "", quat: str = CAD_QUAT) -> str:
+def _exo_body(
+    link: anth.ExoLink,
+    name: str,
+    pos: tuple[float, float, float],
+    mass: float,
+    inner: str = "",
+    joint: str = "",
+    quat: str = CAD_QUAT,
+) -> str:
     """An exo link as a body in its CAD frame, box-approximated inertia at the listed CoM.
 
     ``quat`` rotates the parent frame into the link's CAD frame: ``CAD_QUAT`` under a world-aligned body,
@@ -131,11 +138,17 @@ def exo_xml() -> str:
             jnt = _joint(f"{joint}_{side}", sign, "cad") if joint else ""
             inner = _exo_body(links[name], f"{name}_{side}", pos, links[name].mass, _indent(inner), jnt, IDENTITY)
         # CAD x is world +y, so each side's bracket is offset laterally along CAD x.
-        chains += _exo_body(links["exo_hip_rotation_bracket"], f"exo_hip_rotation_bracket_{side}",
-                            (lat * EXO_HIP_HALF_WIDTH, 0, 0), links["exo_hip_rotation_bracket"].mass,
-                            _indent(inner), quat=IDENTITY)
-    board = _exo_body(links["exo_backboard"], "exo_backboard", (0, 0, hip_height), links["exo_backboard"].mass,
-                      _indent(chains))
+        chains += _exo_body(
+            links["exo_hip_rotation_bracket"],
+            f"exo_hip_rotation_bracket_{side}",
+            (lat * EXO_HIP_HALF_WIDTH, 0, 0),
+            links["exo_hip_rotation_bracket"].mass,
+            _indent(inner),
+            quat=IDENTITY,
+        )
+    board = _exo_body(
+        links["exo_backboard"], "exo_backboard", (0, 0, hip_height), links["exo_backboard"].mass, _indent(chains)
+    )
     return (
         _header("exo", doc)
         + "  <worldbody>\n"
@@ -194,7 +207,8 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
         f"{anth.CAD_FRAME}\n"
         "The wearer produces no torque (worst-case patient); contacts are off. qpos = hip/knee flexion and\n"
         "ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: "
-        + ", ".join(f"{k} {v:g}" for k, v in anth.TORQUE_LIMITS_NM.items()) + "."
+        + ", ".join(f"{k} {v:g}" for k, v in anth.TORQUE_LIMITS_NM.items())
+        + "."
     )
     by_carrier: dict[str, list[anth.SagittalPart]] = {}
     for p in parts:
@@ -206,6 +220,7 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
 
     chains = ""
     for side, lat in LATERAL_SIGN.items():
+
         def welded(carrier: str, s: str = side) -> str:
             return "".join(_human_part(p, s, body_mass, height) for p in by_carrier[carrier])
 

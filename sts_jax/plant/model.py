@@ -31,6 +31,7 @@ from sts_jax.plant import anthropometry as anth
 SEGMENTS: tuple[str, ...] = tuple(anth.DE_LEVA_MALE)
 """de Leva segments, the order of ``PlantParams.segment_mass_scale``."""
 
+
 def mjcf_path(name: str) -> Path:
     """Path of a shipped MJCF model (``"human_exo"`` or ``"exo"``), or of a user's file given by path."""
     if name.endswith(".xml"):
@@ -172,8 +173,9 @@ def _rigid_parts(detailed: mujoco.MjModel, fused: mujoco.MjModel) -> RigidParts:
         if carrier == 0 or detailed.body_mass[b] == 0:
             continue  # welded to the world: no dynamics
         name = mujoco.mj_id2name(detailed, mujoco.mjtObj.mjOBJ_BODY, b)
-        fused_id = mujoco.mj_name2id(fused, mujoco.mjtObj.mjOBJ_BODY,
-                                     mujoco.mj_id2name(detailed, mujoco.mjtObj.mjOBJ_BODY, carrier))
+        fused_id = mujoco.mj_name2id(
+            fused, mujoco.mjtObj.mjOBJ_BODY, mujoco.mj_id2name(detailed, mujoco.mjtObj.mjOBJ_BODY, carrier)
+        )
         Rc = d.xmat[carrier].reshape(3, 3)  # carrier frame -> world
         pos = Rc.T @ (d.xpos[b] - d.xpos[carrier])
         ipos = Rc.T @ (d.xipos[b] - d.xpos[b])
@@ -270,8 +272,16 @@ def _load(name: str, path: str, mtime_ns: int) -> Plant:
     if not wearer.any():
         return Plant(name, detailed, fused, joints, parts, all_parts)
     ref = _leg_length(str(mjcf_path("human_exo").resolve()))
-    return Plant(name, detailed, fused, joints, parts, all_parts, nominal_mass=round(float(np.sum(mass[wearer])), 9),
-                 nominal_height=round(anth.SUBJECT_HEIGHT * _leg_length(path) / ref, 9))
+    return Plant(
+        name,
+        detailed,
+        fused,
+        joints,
+        parts,
+        all_parts,
+        nominal_mass=round(float(np.sum(mass[wearer])), 9),
+        nominal_height=round(anth.SUBJECT_HEIGHT * _leg_length(path) / ref, 9),
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -298,7 +308,7 @@ def _all_parts(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
 
 def _segment_of(body_name: str) -> str:
     """de Leva segment of a wearer body ``human_<segment>_<side>``."""
-    return body_name[len("human_"):].rsplit("_", 1)[0]
+    return body_name[len("human_") :].rsplit("_", 1)[0]
 
 
 def _side_of(body_name: str) -> int:
@@ -314,8 +324,12 @@ def _same_map(a: JointMap, b: JointMap) -> bool:
 
 
 PARAM_RULES: dict[str, str] = {
-    "body_mass": "> 0 kg", "height_scale": "> 0", "segment_mass_scale": "> 0", "joint_damping": ">= 0 N m s/rad",
-    "torque_limit": "> 0 N m", "armature": ">= 0 kg m^2",
+    "body_mass": "> 0 kg",
+    "height_scale": "> 0",
+    "segment_mass_scale": "> 0",
+    "joint_damping": ">= 0 N m s/rad",
+    "torque_limit": "> 0 N m",
+    "armature": ">= 0 kg m^2",
     "side_mass_scale": "> 0",
 }
 """What each :class:`PlantParams` field must be (besides finite)."""
@@ -395,8 +409,11 @@ def body_properties(plant: Plant, params: PlantParams) -> BodyProperties:
     p = plant.parts
     nb = plant.sim_model.nbody
     h = jnp.where(p.wearer > 0, params.height_scale, 1.0) if plant.has_wearer else jnp.ones(len(p.mass))
-    mass_scale = jnp.where(p.wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[p.segment]
-                           * params.side_mass_scale[p.side], 1.0)
+    mass_scale = jnp.where(
+        p.wearer > 0,
+        params.body_mass / plant.nominal_mass * params.segment_mass_scale[p.segment] * params.side_mass_scale[p.side],
+        1.0,
+    )
     hp = params.height_scale if plant.has_wearer else 1.0
     m = p.mass * mass_scale
     com = p.pos * hp + p.ipos * h[:, None]
@@ -416,6 +433,9 @@ def body_properties(plant: Plant, params: PlantParams) -> BodyProperties:
 def plant_mass(plant: Plant, params: PlantParams) -> jnp.ndarray:
     """Total mass of the plant (wearer + exoskeleton, fixed bodies included), kg, for these parameters."""
     mass, wearer, seg, side = plant.all_parts
-    scale = jnp.where(wearer > 0, params.body_mass / plant.nominal_mass * params.segment_mass_scale[seg]
-                      * params.side_mass_scale[side], 1.0)
+    scale = jnp.where(
+        wearer > 0,
+        params.body_mass / plant.nominal_mass * params.segment_mass_scale[seg] * params.side_mass_scale[side],
+        1.0,
+    )
     return jnp.sum(mass * scale)

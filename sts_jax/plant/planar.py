@@ -45,11 +45,24 @@ from sts_jax.plant.model import JointMap, Plant, PlantParams, body_properties
 _DSBL = mujoco.mjtDisableBit
 # Disable flags the backend can follow (the rest change the smooth dynamics in ways it does not model).
 _HANDLED_DSBL = (
-    _DSBL.mjDSBL_CONSTRAINT | _DSBL.mjDSBL_EQUALITY | _DSBL.mjDSBL_FRICTIONLOSS | _DSBL.mjDSBL_LIMIT
-    | _DSBL.mjDSBL_CONTACT | _DSBL.mjDSBL_SPRING | _DSBL.mjDSBL_GRAVITY | _DSBL.mjDSBL_CLAMPCTRL
-    | _DSBL.mjDSBL_WARMSTART | _DSBL.mjDSBL_FILTERPARENT | _DSBL.mjDSBL_REFSAFE | _DSBL.mjDSBL_SENSOR
-    | _DSBL.mjDSBL_MIDPHASE | _DSBL.mjDSBL_EULERDAMP | _DSBL.mjDSBL_AUTORESET | _DSBL.mjDSBL_NATIVECCD
-    | _DSBL.mjDSBL_ISLAND | _DSBL.mjDSBL_MULTICCD
+    _DSBL.mjDSBL_CONSTRAINT
+    | _DSBL.mjDSBL_EQUALITY
+    | _DSBL.mjDSBL_FRICTIONLOSS
+    | _DSBL.mjDSBL_LIMIT
+    | _DSBL.mjDSBL_CONTACT
+    | _DSBL.mjDSBL_SPRING
+    | _DSBL.mjDSBL_GRAVITY
+    | _DSBL.mjDSBL_CLAMPCTRL
+    | _DSBL.mjDSBL_WARMSTART
+    | _DSBL.mjDSBL_FILTERPARENT
+    | _DSBL.mjDSBL_REFSAFE
+    | _DSBL.mjDSBL_SENSOR
+    | _DSBL.mjDSBL_MIDPHASE
+    | _DSBL.mjDSBL_EULERDAMP
+    | _DSBL.mjDSBL_AUTORESET
+    | _DSBL.mjDSBL_NATIVECCD
+    | _DSBL.mjDSBL_ISLAND
+    | _DSBL.mjDSBL_MULTICCD
 )
 
 
@@ -167,10 +180,10 @@ def _check_passive_and_constraints(m: mujoco.MjModel) -> None:
     if np.any(m.body_gravcomp != 0):
         _refuse("gravity compensation (body gravcomp)")
     if constraints and not off(_DSBL.mjDSBL_EQUALITY) and m.neq and np.any(m.eq_active0):
-        _refuse(f"{m.neq} equality constraint(s) (disable them with <flag equality=\"disable\"/>)")
+        _refuse(f'{m.neq} equality constraint(s) (disable them with <flag equality="disable"/>)')
     if constraints and not off(_DSBL.mjDSBL_LIMIT) and np.any(m.jnt_limited):
         j = int(np.flatnonzero(m.jnt_limited)[0])
-        _refuse(f"joint {_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)!r} has an enforced range (limited=\"true\")")
+        _refuse(f'joint {_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)!r} has an enforced range (limited="true")')
     if constraints and not off(_DSBL.mjDSBL_FRICTIONLOSS) and np.any(m.dof_frictionloss > 0):
         _refuse("dry friction (dof_frictionloss > 0)")
     if not off(_DSBL.mjDSBL_SPRING) and (np.any(m.jnt_stiffness != 0) or np.any(m.jnt_stiffnesspoly != 0)):
@@ -187,9 +200,11 @@ def _check_passive_and_constraints(m: mujoco.MjModel) -> None:
                 if weld[a] == weld[b]:
                     continue  # same rigid body, or both fixed to the world
                 if (ct[a] & ca[b]) or (ct[b] & ca[a]):
-                    _refuse(f"geoms {_name(m, mujoco.mjtObj.mjOBJ_GEOM, a)!r} and "
-                            f"{_name(m, mujoco.mjtObj.mjOBJ_GEOM, b)!r} can collide; disable contacts "
-                            "(<flag contact=\"disable\"/>) or set their contype/conaffinity to 0")
+                    _refuse(
+                        f"geoms {_name(m, mujoco.mjtObj.mjOBJ_GEOM, a)!r} and "
+                        f"{_name(m, mujoco.mjtObj.mjOBJ_GEOM, b)!r} can collide; disable contacts "
+                        '(<flag contact="disable"/>) or set their contype/conaffinity to 0'
+                    )
 
 
 def _check_actuators(m: mujoco.MjModel, joints: JointMap) -> None:
@@ -197,9 +212,13 @@ def _check_actuators(m: mujoco.MjModel, joints: JointMap) -> None:
         name = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
         if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
             _refuse(f"actuator {name!r} does not act on a joint")
-        if (m.actuator_dyntype[a] != mujoco.mjtDyn.mjDYN_NONE or m.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_FIXED
-                or m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_NONE or m.actuator_gainprm[a, 0] != 1.0
-                or np.any(m.actuator_gainprm[a, 1:] != 0)):
+        if (
+            m.actuator_dyntype[a] != mujoco.mjtDyn.mjDYN_NONE
+            or m.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_FIXED
+            or m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_NONE
+            or m.actuator_gainprm[a, 0] != 1.0
+            or np.any(m.actuator_gainprm[a, 1:] != 0)
+        ):
             _refuse(f"actuator {name!r} is not a torque motor (gain 1, no dynamics or bias)")
         if m.actuator_forcelimited[a]:
             _refuse(f"actuator {name!r} has a force range (forcelimited)")
@@ -215,8 +234,9 @@ def _check_actuators(m: mujoco.MjModel, joints: JointMap) -> None:
     for k, a in enumerate(joints.actuator):
         jid = m.dof_jntid[joints.qvel[k]]
         if m.actuator_trnid[a, 0] != jid:
-            _refuse(f"actuator {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, int(a))!r} does not drive joint "
-                    f"{joints.names[k]!r}")
+            _refuse(
+                f"actuator {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, int(a))!r} does not drive joint {joints.names[k]!r}"
+            )
 
 
 def check_model(m: mujoco.MjModel, joints: JointMap | None = None) -> PlanarTree:
@@ -233,8 +253,10 @@ def check_model(m: mujoco.MjModel, joints: JointMap | None = None) -> PlanarTree
             _refuse(f"joint {_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)!r} is a {kind} joint; only hinges are supported")
     for b in range(m.nbody):
         if m.body_jntnum[b] > 1:
-            _refuse(f"body {_name(m, mujoco.mjtObj.mjOBJ_BODY, b)!r} has {m.body_jntnum[b]} joints; at most one "
-                    "hinge per body is supported")
+            _refuse(
+                f"body {_name(m, mujoco.mjtObj.mjOBJ_BODY, b)!r} has {m.body_jntnum[b]} joints; at most one "
+                "hinge per body is supported"
+            )
     if m.njnt == 0:
         _refuse("no joints")
     if joints is None:
@@ -259,8 +281,10 @@ def check_model(m: mujoco.MjModel, joints: JointMap | None = None) -> PlanarTree
     for j in range(1, m.njnt):
         if abs(abs(float(axis @ world_axes[j])) - 1.0) > 1e-9:
             first, other = _name(m, mujoco.mjtObj.mjOBJ_JOINT, 0), _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-            _refuse(f"hinge axes are not parallel: joint {other!r} turns about {np.round(world_axes[j], 6).tolist()} "
-                    f"(world) but joint {first!r} about {np.round(axis, 6).tolist()}")
+            _refuse(
+                f"hinge axes are not parallel: joint {other!r} turns about {np.round(world_axes[j], 6).tolist()} "
+                f"(world) but joint {first!r} about {np.round(axis, 6).tolist()}"
+            )
     helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
     e1 = np.cross(helper, axis)
     e1 /= np.linalg.norm(e1)
@@ -293,20 +317,35 @@ def check_model(m: mujoco.MjModel, joints: JointMap | None = None) -> PlanarTree
     gravity = np.zeros(2) if m.opt.disableflags & int(_DSBL.mjDSBL_GRAVITY) else plane @ m.opt.gravity
     gear = m.actuator_gear[joints.actuator, 0].astype(float)
     clamp = m.actuator_ctrllimited[joints.actuator].astype(bool) & ~bool(
-        m.opt.disableflags & int(_DSBL.mjDSBL_CLAMPCTRL))
+        m.opt.disableflags & int(_DSBL.mjDSBL_CLAMPCTRL)
+    )
     iquat = np.zeros((nb, 9))
     for i, b in enumerate(moving):
         mujoco.mju_quat2Mat(iquat[i], m.body_iquat[b])
     return PlanarTree(
-        bodies=np.array(moving, dtype=int), parent=parent, dof=dof, sigma=sigma, phi0=phi0, anchor=anchor, axis=axis,
-        plane=plane, gravity=gravity, rotation=xmat[moving], inertial_rotation=xmat[moving] @ iquat.reshape(nb, 3, 3),
-        com_proj=com_proj, offset_proj=offset_proj,
-        offset_base=offset_base, gear=gear, clamp=clamp, timestep=float(m.opt.timestep),
+        bodies=np.array(moving, dtype=int),
+        parent=parent,
+        dof=dof,
+        sigma=sigma,
+        phi0=phi0,
+        anchor=anchor,
+        axis=axis,
+        plane=plane,
+        gravity=gravity,
+        rotation=xmat[moving],
+        inertial_rotation=xmat[moving] @ iquat.reshape(nb, 3, 3),
+        com_proj=com_proj,
+        offset_proj=offset_proj,
+        offset_base=offset_base,
+        gear=gear,
+        clamp=clamp,
+        timestep=float(m.opt.timestep),
         implicit_damping=not bool(m.opt.disableflags & int(_DSBL.mjDSBL_EULERDAMP)),
     )
 
 
 # --- 2-D spatial algebra on tuples of scalars (Python 0.0 stands for a structural zero and is skipped) ---
+
 
 def _mul(a: Any, b: Any) -> Any:
     if isinstance(a, float) and a == 0.0 or isinstance(b, float) and b == 0.0:
@@ -351,9 +390,11 @@ def _dot(a: tuple, b: tuple) -> Any:
 def _symvec(m: tuple, v: tuple) -> tuple:
     """Symmetric 3 x 3 ``(m00, m01, m02, m11, m12, m22)`` times a 3-vector."""
     m00, m01, m02, m11, m12, m22 = m
-    return (_add(_mul(m00, v[0]), _mul(m01, v[1]), _mul(m02, v[2])),
-            _add(_mul(m01, v[0]), _mul(m11, v[1]), _mul(m12, v[2])),
-            _add(_mul(m02, v[0]), _mul(m12, v[1]), _mul(m22, v[2])))
+    return (
+        _add(_mul(m00, v[0]), _mul(m01, v[1]), _mul(m02, v[2])),
+        _add(_mul(m01, v[0]), _mul(m11, v[1]), _mul(m12, v[2])),
+        _add(_mul(m02, v[0]), _mul(m12, v[1]), _mul(m22, v[2])),
+    )
 
 
 def _cross_motion(v: tuple, m: tuple) -> tuple:
@@ -534,8 +575,14 @@ class PlanarSimulator(PlantBackend):
                 ui = _sub(force[k], _dot(S[i], pa))
                 W = _vscale(Ui, di)
                 a00, a01, a02, a11, a12, a22 = Ia
-                Ia = (_sub(a00, _mul(Ui[0], W[0])), _sub(a01, _mul(Ui[0], W[1])), _sub(a02, _mul(Ui[0], W[2])),
-                      _sub(a11, _mul(Ui[1], W[1])), _sub(a12, _mul(Ui[1], W[2])), _sub(a22, _mul(Ui[2], W[2])))
+                Ia = (
+                    _sub(a00, _mul(Ui[0], W[0])),
+                    _sub(a01, _mul(Ui[0], W[1])),
+                    _sub(a02, _mul(Ui[0], W[2])),
+                    _sub(a11, _mul(Ui[1], W[1])),
+                    _sub(a12, _mul(Ui[1], W[2])),
+                    _sub(a22, _mul(Ui[2], W[2])),
+                )
                 pa = _vadd(_vadd(pa, _symvec(Ia, c[i])), _vscale(W, ui))
                 U[i], inv_d[i], u[i] = Ui, di, ui
             if p >= 0:

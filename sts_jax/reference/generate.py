@@ -72,8 +72,14 @@ log = logging.getLogger(__name__)
 DEFAULT_OUT = DATA_DIR / "default.csv"
 
 _POSE_KEYS = ("final_pose_deg", "static_torque_nm_start", "static_torque_nm_end")
-_PROBLEM_KEYS = ("solve_duration_s", "initial_deg", "final_range_deg", "path_bounds_deg", "speed_bound",
-                 "activation_time_constant_s")
+_PROBLEM_KEYS = (
+    "solve_duration_s",
+    "initial_deg",
+    "final_range_deg",
+    "path_bounds_deg",
+    "speed_bound",
+    "activation_time_constant_s",
+)
 
 
 @contextlib.contextmanager
@@ -139,20 +145,24 @@ def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
         # least static effort within the allowed residual flexion.
         q_end = standing_pose(settings)
         tau_start, tau_end = static_torques(settings, np.stack([q_start, q_end]))
-        log.info("static torques (N m): seated %s, standing %s at %s deg", np.round(tau_start, 1).tolist(),
-                 np.round(tau_end, 1).tolist(), np.degrees(q_end).round(2).tolist())
+        log.info(
+            "static torques (N m): seated %s, standing %s at %s deg",
+            np.round(tau_start, 1).tolist(),
+            np.round(tau_end, 1).tolist(),
+            np.degrees(q_end).round(2).tolist(),
+        )
     for i, joint in enumerate(JOINT_TYPES):
         lo, hi = settings.path_bounds_deg[joint]
         if lagged:
             limit = settings.torque_limits_nm[joint]
-            problem.setStateInfo(f"/forceset/tau_{joint}/activation", [-1.0, 1.0],
-                                 float(tau_start[i] / limit), float(tau_end[i] / limit))
+            problem.setStateInfo(
+                f"/forceset/tau_{joint}/activation", [-1.0, 1.0], float(tau_start[i] / limit), float(tau_end[i] / limit)
+            )
             final: float | list[float] = float(q_end[i])
         else:
             final = [rad(v) for v in settings.final_range_deg]
         problem.setStateInfo(f"{coordinate_path(joint)}/value", [rad(lo), rad(hi)], float(q_start[i]), final)
-        problem.setStateInfo(f"{coordinate_path(joint)}/speed", [-settings.speed_bound, settings.speed_bound],
-                             0.0, 0.0)
+        problem.setStateInfo(f"{coordinate_path(joint)}/speed", [-settings.speed_bound, settings.speed_bound], 0.0, 0.0)
         problem.setControlInfo(f"/forceset/tau_{joint}", [-1.0, 1.0])
     problem.addGoal(osim.MocoControlGoal("effort", 1.0))
 
@@ -165,8 +175,12 @@ def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
     solver.set_verbosity(2 if verbose else 0)
     solver.set_optim_ipopt_print_level(5 if verbose else 0)
 
-    log.info("solving: %.2f s horizon, %d mesh intervals, %s", settings.solve_duration_s,
-             settings.mesh_intervals, settings.transcription)
+    log.info(
+        "solving: %.2f s horizon, %d mesh intervals, %s",
+        settings.solve_duration_s,
+        settings.mesh_intervals,
+        settings.transcription,
+    )
     t0 = time.perf_counter()
     with _silenced_stdout(not verbose):
         solution = study.solve()
@@ -182,10 +196,16 @@ def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
         info["final_pose_deg"] = dict(zip(JOINT_TYPES, np.round(np.degrees(q_end), 2).tolist()))
         info["static_torque_nm_start"] = dict(zip(JOINT_TYPES, np.round(tau_start, 2).tolist()))
         info["static_torque_nm_end"] = dict(zip(JOINT_TYPES, np.round(tau_end, 2).tolist()))
-    log.info("solver: %s after %d iterations, objective %.6f, %.1f s", info["status"], info["iterations"],
-             info["objective"], wall)
+    log.info(
+        "solver: %s after %d iterations, objective %.6f, %.1f s",
+        info["status"],
+        info["iterations"],
+        info["objective"],
+        wall,
+    )
     if not solution.success():
         raise RuntimeError(f"Moco did not converge: {info}")
+
     def column(values) -> np.ndarray:
         return np.array(values).ravel()
 
@@ -193,10 +213,17 @@ def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
     q = np.column_stack([column(solution.getStateMat(f"{coordinate_path(j)}/value")) for j in JOINT_TYPES])
     qd = np.column_stack([column(solution.getStateMat(f"{coordinate_path(j)}/speed")) for j in JOINT_TYPES])
     # torque = activation (or, without the lag, control) x optimal force
-    tau = np.column_stack([
-        column(solution.getStateMat(f"/forceset/tau_{j}/activation") if lagged
-               else solution.getControlMat(f"/forceset/tau_{j}")) * settings.torque_limits_nm[j]
-        for j in JOINT_TYPES])
+    tau = np.column_stack(
+        [
+            column(
+                solution.getStateMat(f"/forceset/tau_{j}/activation")
+                if lagged
+                else solution.getControlMat(f"/forceset/tau_{j}")
+            )
+            * settings.torque_limits_nm[j]
+            for j in JOINT_TYPES
+        ]
+    )
     return MocoResult(t, q, qd, tau, info, solution)
 
 
@@ -219,8 +246,7 @@ def standing_pose(settings: MocoSettings) -> np.ndarray:
     return np.radians(np.round(res.x, 1))
 
 
-def angle_table(t: np.ndarray, q: np.ndarray,
-                percents: Sequence[float] = range(0, 101, 10)) -> dict[str, list]:
+def angle_table(t: np.ndarray, q: np.ndarray, percents: Sequence[float] = range(0, 101, 10)) -> dict[str, list]:
     """Hip/knee/ankle angles in degrees at given % of the motion (rounded to 0.01 deg)."""
     t_pct = 100.0 * (t - t[0]) / (t[-1] - t[0])
     table: dict[str, list] = {"percent": [float(p) for p in percents]}
@@ -254,10 +280,9 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
     meta: dict[str, Any] = {
         "name": out.stem,
         "description": f"Predictive torque-driven sit-to-stand (OpenSim Moco), normalised to {MOTION_DURATION_S} "
-                       "s, 1 kHz, 6 Hz zero-lag Butterworth; symmetric (one side listed, same for both legs).",
+        "s, 1 kHz, 6 Hz zero-lag Butterworth; symmetric (one side listed, same for both legs).",
         "generator": "python -m sts_jax.reference.generate"
-                     + (f" --mesh-intervals {settings.mesh_intervals}"
-                        if settings.mesh_intervals != FULL_MESH_INTERVALS else ""),
+        + (f" --mesh-intervals {settings.mesh_intervals}" if settings.mesh_intervals != FULL_MESH_INTERVALS else ""),
         "opensim_version": osim.GetVersionAndDate(),
         "date_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "units": "time s; angles deg, velocities deg/s, accelerations deg/s^2 in the CSV; flexion positive",
@@ -266,8 +291,10 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
             "body_mass_kg": settings.body_mass,
             "height_m": settings.height,
             "sides": settings.sides,
-            "bodies": {k: v._asdict() for k, v in anth.lumped_chain(settings.body_mass, settings.height,
-                                                                   settings.sides).items()},
+            "bodies": {
+                k: v._asdict()
+                for k, v in anth.lumped_chain(settings.body_mass, settings.height, settings.sides).items()
+            },
             "shank_length_m": anth.segment_length("shank", settings.height),
             "thigh_length_m": anth.segment_length("thigh", settings.height),
             "ankle_height_m": anth.ANKLE_HEIGHT,
@@ -275,8 +302,10 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
             "coordinates": "hip_flexion, knee_angle, ankle_angle; all flexion/dorsiflexion positive",
         },
         "actuators": {
-            "type": ("CoordinateActuator" if settings.activation_time_constant_s is None
-                     else "ActivationCoordinateActuator") + ", controls and activations in [-1, 1]",
+            "type": (
+                "CoordinateActuator" if settings.activation_time_constant_s is None else "ActivationCoordinateActuator"
+            )
+            + ", controls and activations in [-1, 1]",
             "optimal_force_nm_two_sided": limits,
             "exo_limit_nm_per_side": dict(anth.TORQUE_LIMITS_NM),
         },
@@ -284,8 +313,8 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
             "goal": "MocoControlGoal 'effort' (integral of summed squared controls), weight 1",
             **{k: v for k, v in asdict(settings).items() if k in _PROBLEM_KEYS},
             "ends": "at rest (q' = 0) at both ends; with the torque lag also in static equilibrium (initial "
-                    "and final activations = static torques / optimal force), the final pose being the pose "
-                    "of least static effort in final_range_deg",
+            "and final activations = static torques / optimal force), the final pose being the pose "
+            "of least static effort in final_range_deg",
             **{k: v for k, v in res.info.items() if k in _POSE_KEYS},
         },
         "solver": {
@@ -304,7 +333,7 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
             "fs_hz": processing.FS,
             "interpolation": "cubic Hermite through Moco's q and q' (velocities divided by the time scale)",
             "filter": f"scipy.signal.butter({processing.ORDER}, {processing.CUTOFF_HZ} Hz) + sosfiltfilt "
-                      f"(zero lag), {processing.PAD_S} s hold padding at both ends",
+            f"(zero lag), {processing.PAD_S} s hold padding at both ends",
             "derivatives": "q', q'' by second-order central differences of the filtered q (numpy.gradient)",
         },
         "peak_torque_nm_two_sided": {
@@ -318,37 +347,60 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
         "wall_s": None,  # filled below
     }
     meta["wall_s"] = round(time.perf_counter() - t_start, 1)
-    write_reference(out, t, q, qd, qdd, meta,
-                    comments=[f"sts_jax reference '{out.stem}' from OpenSim Moco ({osim.GetVersion()}), "
-                              f"solved over {settings.solve_duration_s} s, {settings.mesh_intervals} mesh "
-                              f"intervals, normalised to {MOTION_DURATION_S} s"])
-    log.info("wrote %s (+ .json, %s); peak torques (N m, two-sided): Moco %s, inverse dynamics %s",
-             out, sto.name, meta["peak_torque_nm_two_sided"]["moco_solution"],
-             meta["peak_torque_nm_two_sided"]["inverse_dynamics_of_3s_reference"])
+    write_reference(
+        out,
+        t,
+        q,
+        qd,
+        qdd,
+        meta,
+        comments=[
+            f"sts_jax reference '{out.stem}' from OpenSim Moco ({osim.GetVersion()}), "
+            f"solved over {settings.solve_duration_s} s, {settings.mesh_intervals} mesh "
+            f"intervals, normalised to {MOTION_DURATION_S} s"
+        ],
+    )
+    log.info(
+        "wrote %s (+ .json, %s); peak torques (N m, two-sided): Moco %s, inverse dynamics %s",
+        out,
+        sto.name,
+        meta["peak_torque_nm_two_sided"]["moco_solution"],
+        meta["peak_torque_nm_two_sided"]["inverse_dynamics_of_3s_reference"],
+    )
     return meta
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point (``python -m sts_jax.reference.generate --help``)."""
-    parser = argparse.ArgumentParser(prog="python -m sts_jax.reference.generate",
-                                     description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help="output CSV; a .json sidecar and a _moco_solution.sto go beside it "
-                             f"(default {DEFAULT_OUT})")
-    parser.add_argument("--coarse", action="store_true",
-                        help=f"coarse mesh ({COARSE_MESH_INTERVALS} intervals) for a fast check")
-    parser.add_argument("--mesh-intervals", type=int, default=None,
-                        help=f"mesh intervals (default {FULL_MESH_INTERVALS}, "
-                             f"or {COARSE_MESH_INTERVALS} with --coarse)")
+    parser = argparse.ArgumentParser(prog="python -m sts_jax.reference.generate", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT,
+        help=f"output CSV; a .json sidecar and a _moco_solution.sto go beside it (default {DEFAULT_OUT})",
+    )
+    parser.add_argument(
+        "--coarse", action="store_true", help=f"coarse mesh ({COARSE_MESH_INTERVALS} intervals) for a fast check"
+    )
+    parser.add_argument(
+        "--mesh-intervals",
+        type=int,
+        default=None,
+        help=f"mesh intervals (default {FULL_MESH_INTERVALS}, or {COARSE_MESH_INTERVALS} with --coarse)",
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="show OpenSim / IPOPT output")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s: %(message)s")
     mesh = args.mesh_intervals or (COARSE_MESH_INTERVALS if args.coarse else FULL_MESH_INTERVALS)
     meta = generate(MocoSettings(mesh_intervals=mesh), out=args.out, verbose=args.verbose)
     table = meta["angles_deg_at_percent"]
-    log.info("angles (deg) at %% of motion:\n%s", "\n".join(
-        f"{p:5.0f} %  hip {h:7.2f}  knee {k:7.2f}  ankle {a:6.2f}"
-        for p, h, k, a in zip(table["percent"], table["hip"], table["knee"], table["ankle"])))
+    log.info(
+        "angles (deg) at %% of motion:\n%s",
+        "\n".join(
+            f"{p:5.0f} %  hip {h:7.2f}  knee {k:7.2f}  ankle {a:6.2f}"
+            for p, h, k, a in zip(table["percent"], table["hip"], table["knee"], table["ankle"])
+        ),
+    )
     log.info("total wall time %.1f s", meta["wall_s"])
     return 0
 

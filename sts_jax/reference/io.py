@@ -119,15 +119,13 @@ class Table:
     in_degrees: bool | None
 
 
-def _parse_rows(path: Path, rows: list[tuple[int, list[str]]],
-                columns: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+def _parse_rows(path: Path, rows: list[tuple[int, list[str]]], columns: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     """Numbers of the data rows ``(line number, cells)`` and their line numbers."""
     data = np.empty((len(rows), len(columns)))
     for i, (line_no, cells) in enumerate(rows):
         if len(cells) != len(columns):
             raise ReferenceFileError(
-                f"{path.name}: line {line_no} has {len(cells)} values but the header has "
-                f"{len(columns)} columns"
+                f"{path.name}: line {line_no} has {len(cells)} values but the header has {len(columns)} columns"
             )
         for j, cell in enumerate(cells):
             try:
@@ -158,7 +156,8 @@ def file_kind(path: str | os.PathLike) -> str:
         return "storage"
     raise ReferenceFileError(
         f"{path.name}: unsupported file type {path.suffix or '(no extension)'!r}; accepted: "
-        f"{', '.join(FILE_SUFFIXES)} (any case)")
+        f"{', '.join(FILE_SUFFIXES)} (any case)"
+    )
 
 
 def read_text(path: str | os.PathLike) -> str:
@@ -181,8 +180,9 @@ def read_text(path: str | os.PathLike) -> str:
         raise ReferenceFileError(f"{path.name}: UTF-16 text; save the file as UTF-8 (or plain ASCII) text")
     if b"\x00" in raw:
         line = raw.count(b"\n", 0, raw.index(b"\x00")) + 1
-        raise ReferenceFileError(f"{path.name}: line {line} holds a NUL byte: a binary file, not a text "
-                                 f"{'/'.join(FILE_SUFFIXES)} file")
+        raise ReferenceFileError(
+            f"{path.name}: line {line} holds a NUL byte: a binary file, not a text {'/'.join(FILE_SUFFIXES)} file"
+        )
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
@@ -221,13 +221,15 @@ def read_table(path: str | os.PathLike) -> Table:
         else:
             raise ReferenceFileError(f"{path.name}: no 'endheader' line; not an OpenSim .sto/.mot file")
     body = [
-        (i + 1, line) for i, line in enumerate(text[start:], start=start)
+        (i + 1, line)
+        for i, line in enumerate(text[start:], start=start)
         if line.strip() and not (not storage and line.lstrip().startswith("#"))
     ]
     if not body:
         raise ReferenceFileError(f"{path.name}: no header line with column names")
     header = body[0][1].strip()
     if storage:
+
         def split(s: str) -> list[str]:
             return s.split("\t") if "\t" in s else s.split()
     else:
@@ -235,6 +237,7 @@ def read_table(path: str | os.PathLike) -> Table:
 
         def split(s: str) -> list[str]:
             return s.split(sep)
+
     columns = tuple(c.strip() for c in split(header))
     rows = [(n, [c.strip() for c in split(line.strip())]) for n, line in body[1:]]
     data, lines = _parse_rows(path, rows, columns)
@@ -281,15 +284,20 @@ class _Column:
 
     def claim(self) -> str:
         unit = "degrees" if self.deg else "radians"
-        return {"suffix": f"its name says {unit}", "argument": f"in_degrees={self.deg}",
-                "header": f"inDegrees={'yes' if self.deg else 'no'}"}[self.source]
+        return {
+            "suffix": f"its name says {unit}",
+            "argument": f"in_degrees={self.deg}",
+            "header": f"inDegrees={'yes' if self.deg else 'no'}",
+        }[self.source]
 
     def fix(self) -> str:
-        return {"suffix": f"rename column {self.name!r}",
-                "argument": f"set scenario.reference_units = {'rad' if self.deg else 'deg'!r} "
-                            f"(in_degrees={not self.deg} in the library)",
-                "header": f"fix the inDegrees header or set scenario.reference_units = "
-                          f"{'rad' if self.deg else 'deg'!r} (in_degrees={not self.deg})"}[self.source]
+        return {
+            "suffix": f"rename column {self.name!r}",
+            "argument": f"set scenario.reference_units = {'rad' if self.deg else 'deg'!r} "
+            f"(in_degrees={not self.deg} in the library)",
+            "header": f"fix the inDegrees header or set scenario.reference_units = "
+            f"{'rad' if self.deg else 'deg'!r} (in_degrees={not self.deg})",
+        }[self.source]
 
 
 def _names(cols: Sequence[_Column]) -> str:
@@ -309,9 +317,12 @@ def _check_units(name: str, columns: Sequence[_Column]) -> None:
     deg = [c for c in cols if c.deg]
     for c in rad:
         if c.peak > RADIAN_LIMIT or c.excursion > MAX_EXCURSION_RAD:
-            what = (f"reaches |q| = {c.peak:g} (> 2 pi rad)" if c.peak > RADIAN_LIMIT else
-                    f"spans {c.excursion:g} rad (> {MAX_EXCURSION_RAD:g} rad = "
-                    f"{math.degrees(MAX_EXCURSION_RAD):.0f} deg, implausible for a sit-to-stand)")
+            what = (
+                f"reaches |q| = {c.peak:g} (> 2 pi rad)"
+                if c.peak > RADIAN_LIMIT
+                else f"spans {c.excursion:g} rad (> {MAX_EXCURSION_RAD:g} rad = "
+                f"{math.degrees(MAX_EXCURSION_RAD):.0f} deg, implausible for a sit-to-stand)"
+            )
             others = [o for o in rad if o is not c]
             also = f"; also said to be in radians: {_names(others)}" if others else ""
             claim = "the units say radians" if c.source == "suffix" else c.claim()
@@ -393,8 +404,9 @@ def angles_from_table(
         joint, side, unit = cls
         if (joint, side) in found:
             other = table.columns[found[(joint, side)][0]]
-            raise ReferenceFileError(f"{name}: columns {other!r} and {col!r} both give {joint}"
-                                     f"{'_' + side if side else ''}; keep one")
+            raise ReferenceFileError(
+                f"{name}: columns {other!r} and {col!r} both give {joint}{'_' + side if side else ''}; keep one"
+            )
         found[(joint, side)] = (idx, unit)
     missing = [j for j in JOINTS if not any(k[0] == j for k in found)]
     if time_idx is None:
@@ -431,8 +443,7 @@ def angles_from_table(
     if not (steps > 0).all():
         i = int(np.argmax(~(steps > 0))) + 1
         raise ReferenceFileError(
-            f"{name}: time is not strictly increasing at line {table.lines[i]} "
-            f"(t = {t[i]:g} s after {t[i - 1]:g} s)"
+            f"{name}: time is not strictly increasing at line {table.lines[i]} (t = {t[i]:g} s after {t[i - 1]:g} s)"
         )
     with np.errstate(over="ignore"):
         span = t[-1] - t[0]
@@ -490,8 +501,15 @@ SHIPPED_COLUMNS = (
 """Columns of a shipped reference CSV: (name, array, joint index). Degrees, flexion positive."""
 
 
-def write_reference(csv_path: str | os.PathLike, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
-                    qdd: np.ndarray, meta: Mapping, comments: Sequence[str] = ()) -> None:
+def write_reference(
+    csv_path: str | os.PathLike,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    meta: Mapping,
+    comments: Sequence[str] = (),
+) -> None:
     """Write a processed one-side reference as CSV (degrees) plus a JSON sidecar of the same stem.
 
     Args:
@@ -507,8 +525,10 @@ def write_reference(csv_path: str | os.PathLike, t: np.ndarray, q: np.ndarray, q
     cols = [arrays[a] if i is None else arrays[a][:, i] for _, a, i in SHIPPED_COLUMNS]
     table = np.column_stack(cols)
     lines = [f"# {c}" for c in comments]
-    lines.append("# units: time s; angles deg; velocities deg/s; accelerations deg/s^2; "
-                 "flexion/dorsiflexion positive; one side (the reference is symmetric)")
+    lines.append(
+        "# units: time s; angles deg; velocities deg/s; accelerations deg/s^2; "
+        "flexion/dorsiflexion positive; one side (the reference is symmetric)"
+    )
     lines.append(f"# provenance: {csv_path.with_suffix('.json').name}")
     lines.append(",".join(name for name, _, _ in SHIPPED_COLUMNS))
     fmt = ["%.3f"] + ["%.10g"] * (table.shape[1] - 1)

@@ -183,8 +183,9 @@ def _both_sides(a: np.ndarray) -> np.ndarray:
     return np.concatenate([a, a], axis=1)
 
 
-def load(name: str = "default", hold_s: float = HOLD_S, *, path: str | os.PathLike | None = None,
-         **file_options: Any) -> Reference:
+def load(
+    name: str = "default", hold_s: float = HOLD_S, *, path: str | os.PathLike | None = None, **file_options: Any
+) -> Reference:
     """Load a shipped reference by name, or a user's trajectory file with ``path=``.
 
     Args:
@@ -283,8 +284,9 @@ def load_file(
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
         raise ReferenceFileError(f"{name}: cannot process the trajectory: {e}") from None
     if not all(np.isfinite(a).all() for a in (q_m, qd_m, qdd_m)):
-        raise ReferenceFileError(f"{name}: processing gave non-finite angles or derivatives (time stamps "
-                                 "too close together for the spline?)")
+        raise ReferenceFileError(
+            f"{name}: processing gave non-finite angles or derivatives (time stamps too close together for the spline?)"
+        )
     stretched = duration is not None and not math.isclose(duration, span, rel_tol=1e-9)
     meta = {
         "source": str(path),
@@ -295,8 +297,9 @@ def load_file(
             "stretch_factor": target / span,
             "fs_hz": fs,
             "interpolation": "not-a-knot cubic spline (scipy CubicSpline) on the uniform grid",
-            "filter": None if cutoff_hz is None else
-            f"{processing.ORDER}th-order Butterworth low-pass {cutoff_hz} Hz, forward-backward (sosfiltfilt)",
+            "filter": None
+            if cutoff_hz is None
+            else f"{processing.ORDER}th-order Butterworth low-pass {cutoff_hz} Hz, forward-backward (sosfiltfilt)",
             "derivatives": "second-order central differences (np.gradient) of the filtered q, then of q'",
             "signs": dict(signs or {}),
         },
@@ -358,8 +361,9 @@ def resample(ref: Reference, fs: float) -> Reference:
     _check_samples(n_total, fs, f"reference {ref.name!r} resampled")
     n_motion = min(n_end + 1, n_total)
     if n_motion < 3:
-        raise ValueError(f"cannot resample reference {ref.name!r} to {fs:g} Hz: {n_motion} motion sample(s); "
-                         "at least 3 are needed")
+        raise ValueError(
+            f"cannot resample reference {ref.name!r} to {fs:g} Hz: {n_motion} motion sample(s); at least 3 are needed"
+        )
     t_new = np.arange(n_total) / fs
     spline = CubicHermiteSpline(t_m, np.asarray(ref.q)[m], np.asarray(ref.qd)[m], axis=0)
     t_eval = np.minimum(t_new[:n_motion], t_end)
@@ -401,8 +405,9 @@ def check_ranges(ref: Reference, joint_range_rad: Any) -> None:
     rng = np.asarray(joint_range_rad, dtype=float)
     n = len(ref.joint_names)
     if rng.shape != (n, 2):
-        raise ValueError(f"joint_range_rad must have shape ({n}, 2) (rad, order {', '.join(ref.joint_names)}), "
-                         f"got {rng.shape}")
+        raise ValueError(
+            f"joint_range_rad must have shape ({n}, 2) (rad, order {', '.join(ref.joint_names)}), got {rng.shape}"
+        )
     if not np.isfinite(rng).all() or (rng[:, 0] > rng[:, 1]).any():
         raise ValueError(f"joint_range_rad must be finite with lower <= upper per joint, got {rng.tolist()}")
     q = np.asarray(ref.q)

@@ -65,8 +65,9 @@ def build_model(settings: MocoSettings, actuators: bool = True):
         lb = chain[name]
         # Project frames are (x anterior, z up); OpenSim's are (x anterior, y up, z right). Only Izz enters
         # the planar dynamics; the other two moments are set equal so the inertia is physically valid.
-        body = osim.Body(name, lb.mass, osim.Vec3(lb.com[0], lb.com[1], 0.0),
-                         osim.Inertia(lb.inertia, lb.inertia, lb.inertia))
+        body = osim.Body(
+            name, lb.mass, osim.Vec3(lb.com[0], lb.com[1], 0.0), osim.Inertia(lb.inertia, lb.inertia, lb.inertia)
+        )
         model.addBody(body)
         bodies[name] = body
     zero = osim.Vec3(0.0, 0.0, 0.0)
@@ -74,14 +75,13 @@ def build_model(settings: MocoSettings, actuators: bool = True):
     ankle_in_ground = osim.Vec3(0.0, anth.ANKLE_HEIGHT, 0.0)
     knee_in_shank = osim.Vec3(0.0, anth.segment_length("shank", settings.height), 0.0)
     hip_in_thigh = osim.Vec3(0.0, anth.segment_length("thigh", settings.height), 0.0)
-    model.addJoint(osim.WeldJoint("foot_weld", model.getGround(), ankle_in_ground, zero,
-                                  bodies["foot"], zero, zero))
+    model.addJoint(osim.WeldJoint("foot_weld", model.getGround(), ankle_in_ground, zero, bodies["foot"], zero, zero))
     joints = {
-        "ankle": osim.PinJoint("ankle", bodies["foot"], zero, about_minus_z,
-                               bodies["shank"], zero, about_minus_z),
+        "ankle": osim.PinJoint("ankle", bodies["foot"], zero, about_minus_z, bodies["shank"], zero, about_minus_z),
         "knee": osim.PinJoint("knee", bodies["shank"], knee_in_shank, zero, bodies["thigh"], zero, zero),
-        "hip": osim.PinJoint("hip", bodies["thigh"], hip_in_thigh, about_minus_z,
-                             bodies["pelvis"], zero, about_minus_z),
+        "hip": osim.PinJoint(
+            "hip", bodies["thigh"], hip_in_thigh, about_minus_z, bodies["pelvis"], zero, about_minus_z
+        ),
     }
     for joint in ("ankle", "knee", "hip"):  # down the chain from the ground
         coord = joints[joint].updCoordinate()
@@ -124,6 +124,7 @@ def inverse_dynamics(settings: MocoSettings, q: np.ndarray, qd: np.ndarray, qdd:
     for i, coord in enumerate(coords):
         coord.setValue(state, 0.1 * (i + 1), False)
     state_q = state.getQ()
+
     def nearest_slot(v: float) -> int:
         return min(range(state_q.size()), key=lambda m: abs(state_q.get(m) - v))
 

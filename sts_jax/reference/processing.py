@@ -79,8 +79,9 @@ def stretch_resample(
     return t_out, spline(t_out)
 
 
-def lowpass(q: np.ndarray, fs: float = FS, cutoff_hz: float = CUTOFF_HZ, order: int = ORDER,
-            pad_s: float = PAD_S) -> np.ndarray:
+def lowpass(
+    q: np.ndarray, fs: float = FS, cutoff_hz: float = CUTOFF_HZ, order: int = ORDER, pad_s: float = PAD_S
+) -> np.ndarray:
     """Zero-lag Butterworth low-pass along axis 0.
 
     The signal is padded with ``pad_s`` seconds of its first and last value before filtering: a

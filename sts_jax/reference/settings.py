@@ -44,9 +44,7 @@ class MocoSettings:
     height: float = anth.SUBJECT_HEIGHT
     sides: int = 2
     solve_duration_s: float = 1.3
-    initial_deg: Mapping[str, float] = field(
-        default_factory=lambda: {"hip": 88.0, "knee": 98.0, "ankle": 15.0}
-    )
+    initial_deg: Mapping[str, float] = field(default_factory=lambda: {"hip": 88.0, "knee": 98.0, "ankle": 15.0})
     final_range_deg: tuple[float, float] = (1.0, 5.0)
     path_bounds_deg: Mapping[str, tuple[float, float]] = field(
         default_factory=lambda: {"hip": (0.0, 130.0), "knee": (0.0, 130.0), "ankle": (-15.0, 25.0)}

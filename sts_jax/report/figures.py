@@ -61,8 +61,7 @@ def _time_marks(ax, phase_times, t_motion_end, label: bool = False) -> None:
     for i, tp in enumerate(phase_times or ()):
         ax.axvline(tp, color="0.5", ls=":", lw=1, label="phase boundary" if label and i == 0 else None)
     if t_motion_end is not None:
-        ax.axvline(t_motion_end, color="0.3", ls="-.", lw=1,
-                   label="end of motion (hold after)" if label else None)
+        ax.axvline(t_motion_end, color="0.3", ls="-.", lw=1, label="end of motion (hold after)" if label else None)
         ax.axvspan(t_motion_end, ax.get_xlim()[1], color="0.93", zorder=0)
 
 
@@ -71,8 +70,16 @@ def _phase_labels(ax, phase_times, t_motion_end, t0: float) -> None:
         return
     edges = [t0, *phase_times, t_motion_end]
     for k in range(len(edges) - 1):
-        ax.text((edges[k] + edges[k + 1]) / 2, 0.98, f"P{k + 1}", transform=ax.get_xaxis_transform(),
-                ha="center", va="top", fontsize=8, color="0.35")
+        ax.text(
+            (edges[k] + edges[k + 1]) / 2,
+            0.98,
+            f"P{k + 1}",
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="top",
+            fontsize=8,
+            color="0.35",
+        )
 
 
 def plot_reference(ref: Reference, path: str | os.PathLike | None = None, ax: Axes | None = None) -> Figure:
@@ -103,8 +110,15 @@ def plot_reference(ref: Reference, path: str | os.PathLike | None = None, ax: Ax
     for x in edges[1:-1]:
         ax.axvline(x, color="0.4", ls="--", lw=1.0)
     for (lo, hi), label in zip(zip(edges[:-1], edges[1:]), PHASE_NAMES):
-        ax.text(0.5 * (lo + hi), 1.01, label.capitalize(), transform=ax.get_xaxis_transform(),
-                ha="center", va="bottom", fontsize=8.5)
+        ax.text(
+            0.5 * (lo + hi),
+            1.01,
+            label.capitalize(),
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=8.5,
+        )
     ax.set_xlim(0.0, 100.0)
     ax.set_xlabel("Sit-to-stand motion (%)")
     ax.set_ylabel("Joint angle (deg, flexion +)")
@@ -113,8 +127,9 @@ def plot_reference(ref: Reference, path: str | os.PathLike | None = None, ax: Ax
     return finish_figure(fig, path)
 
 
-def plot_tracking(t, q_ref, q: Mapping[str, np.ndarray], phase_times=(0.99, 1.98), t_motion_end=3.0,
-                  path=None, side: str = "r") -> Figure:
+def plot_tracking(
+    t, q_ref, q: Mapping[str, np.ndarray], phase_times=(0.99, 1.98), t_motion_end=3.0, path=None, side: str = "r"
+) -> Figure:
     """Tracking and error per joint type for every controller (paper's Figs 4-5).
 
     Top row: angle (deg) vs time (s), reference dashed black; bottom row: error ``q_ref - q`` (deg).
@@ -158,9 +173,14 @@ def plot_tracking(t, q_ref, q: Mapping[str, np.ndarray], phase_times=(0.99, 1.98
     return finish_figure(fig, path)
 
 
-def plot_metric_bars(controllers: Mapping[str, Mapping], metrics: Sequence[str], path=None,
-                     ylabel: str | Sequence[str] | None = None, paper: bool = False,
-                     side: str = "r") -> Figure:
+def plot_metric_bars(
+    controllers: Mapping[str, Mapping],
+    metrics: Sequence[str],
+    path=None,
+    ylabel: str | Sequence[str] | None = None,
+    paper: bool = False,
+    side: str = "r",
+) -> Figure:
     """Grouped bars (joint type x controller), one subplot per metric (paper's Figs 6-7).
 
     Args:
@@ -173,8 +193,13 @@ def plot_metric_bars(controllers: Mapping[str, Mapping], metrics: Sequence[str],
         side: ``"r"``, ``"l"`` or ``"mean"`` (of both sides).
     """
     metrics = list(metrics)
-    labels = ([ylabel] * len(metrics) if isinstance(ylabel, str) else
-              list(ylabel) if ylabel is not None else [METRIC_LABELS.get(m, m) for m in metrics])
+    labels = (
+        [ylabel] * len(metrics)
+        if isinstance(ylabel, str)
+        else list(ylabel)
+        if ylabel is not None
+        else [METRIC_LABELS.get(m, m) for m in metrics]
+    )
     names = list(controllers)
     fig = Figure(figsize=(4.2 * len(metrics), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(metrics)))
@@ -186,12 +211,18 @@ def plot_metric_bars(controllers: Mapping[str, Mapping], metrics: Sequence[str],
             vals = np.array([joint_type_value(controllers[name], metric, jt, side) for jt in JOINT_TYPES])
             xs = x + (i - (len(names) - 1) / 2) * width
             bars = ax.bar(xs, np.nan_to_num(vals, nan=0.0), width, color=_color(name, i), label=name)
-            ax.bar_label(bars, labels=["n/a" if np.isnan(v) else f"{v:.3g}" for v in vals], fontsize=7,
-                         padding=1)
+            ax.bar_label(bars, labels=["n/a" if np.isnan(v) else f"{v:.3g}" for v in vals], fontsize=7, padding=1)
             ref = PAPER_RESULTS.get(metric, {}).get(name) if paper else None
             if ref:
-                ax.plot(xs, [ref.get(jt, np.nan) for jt in JOINT_TYPES], "D", mfc="none", mec="k", ms=7,
-                        label=None if paper_drawn else "paper")
+                ax.plot(
+                    xs,
+                    [ref.get(jt, np.nan) for jt in JOINT_TYPES],
+                    "D",
+                    mfc="none",
+                    mec="k",
+                    ms=7,
+                    label=None if paper_drawn else "paper",
+                )
                 paper_drawn = True
         ax.set_xticks(x, [jt for jt in JOINT_TYPES])
         ax.set_ylabel(label)
@@ -202,8 +233,15 @@ def plot_metric_bars(controllers: Mapping[str, Mapping], metrics: Sequence[str],
     return finish_figure(fig, path)
 
 
-def plot_torques(t, tau: Mapping[str, np.ndarray], path=None, torque_limits=None, side: str = "r",
-                 t_motion_end=None, phase_times=None) -> Figure:
+def plot_torques(
+    t,
+    tau: Mapping[str, np.ndarray],
+    path=None,
+    torque_limits=None,
+    side: str = "r",
+    t_motion_end=None,
+    phase_times=None,
+) -> Figure:
     """Joint torque (N m) vs time (s) per joint type, one line per controller.
 
     Args:
@@ -222,8 +260,11 @@ def plot_torques(t, tau: Mapping[str, np.ndarray], path=None, torque_limits=None
             limits = [float(torque_limits[jt]) for jt in JOINT_TYPES]
         else:
             lim = np.asarray(torque_limits, float).ravel()
-            limits = list(lim[[joint_index(jt, side) for jt in JOINT_TYPES]] if lim.size == len(JOINTS)
-                          else lim[:len(JOINT_TYPES)])
+            limits = list(
+                lim[[joint_index(jt, side) for jt in JOINT_TYPES]]
+                if lim.size == len(JOINTS)
+                else lim[: len(JOINT_TYPES)]
+            )
     fig = Figure(figsize=(13, 3.6), layout="constrained")
     axes = fig.subplots(1, len(JOINT_TYPES), sharex=True)
     for k, (ax, jt) in enumerate(zip(axes, JOINT_TYPES)):
@@ -231,8 +272,7 @@ def plot_torques(t, tau: Mapping[str, np.ndarray], path=None, torque_limits=None
             ax.plot(t, np.asarray(tc, float)[:, joint_index(jt, side)], color=_color(name, i), lw=1.2, label=name)
         if limits is not None:
             for sgn in (1, -1):
-                ax.axhline(sgn * limits[k], color="r", ls="--", lw=1,
-                           label="torque limit" if sgn > 0 else None)
+                ax.axhline(sgn * limits[k], color="r", ls="--", lw=1, label="torque limit" if sgn > 0 else None)
         ax.set_xlim(t[0], t[-1])
         _time_marks(ax, phase_times, t_motion_end)
         ax.set_title(f"{JOINT_TITLES[jt]} torque ({side})")
@@ -251,9 +291,15 @@ def _gd_path(p, alphas, J):
     return a, np.interp(a, alphas, J)
 
 
-def plot_cost_curve(alphas, J, alpha_grid_opt: float, gd_paths=(), path=None,
-                    paper_alpha: float = PAPER_ALPHA,
-                    ylabel: str = r"$J_c = w_1\,\mathrm{RMSE_{total}} + w_2 \int \|\tau\|^2 dt$") -> Figure:
+def plot_cost_curve(
+    alphas,
+    J,
+    alpha_grid_opt: float,
+    gd_paths=(),
+    path=None,
+    paper_alpha: float = PAPER_ALPHA,
+    ylabel: str = r"$J_c = w_1\,\mathrm{RMSE_{total}} + w_2 \int \|\tau\|^2 dt$",
+) -> Figure:
     """Composite index J_c(alpha) with the grid optimum and gradient-descent paths.
 
     Args:
@@ -273,16 +319,32 @@ def plot_cost_curve(alphas, J, alpha_grid_opt: float, gd_paths=(), path=None,
     fig = Figure(figsize=(7, 4.2), layout="constrained")
     ax = fig.subplots()
     ax.plot(alphas, J, "k-", lw=1.5, label=r"$J_c(\alpha)$ (grid)")
-    ax.plot([alpha_grid_opt], [np.interp(alpha_grid_opt, alphas, J)], "*", color="gold", mec="k", ms=16,
-            zorder=5, label=rf"grid optimum $\alpha$ = {alpha_grid_opt:.3f}")
+    ax.plot(
+        [alpha_grid_opt],
+        [np.interp(alpha_grid_opt, alphas, J)],
+        "*",
+        color="gold",
+        mec="k",
+        ms=16,
+        zorder=5,
+        label=rf"grid optimum $\alpha$ = {alpha_grid_opt:.3f}",
+    )
     for i, p in enumerate(gd_paths):
         a, j = _gd_path(p, alphas, J)
         c = f"C{i % 10}"
         ax.plot(a, j, ".-", color=c, lw=0.8, ms=4, alpha=0.7)
         ax.plot(a[:1], j[:1], "o", mfc="none", mec=c, ms=8)
         b = int(np.argmin(j))  # a run's answer is its lowest-J iterate (sts_jax.tuning.evaluator.GDPath.best_alpha)
-        ax.plot(a[b:b + 1], j[b:b + 1], "o", color=c, mec="k", ms=8, zorder=6,
-                label=rf"GD from $\alpha_0$ = {a[0]:.2f} $\to$ {a[b]:.3f}")
+        ax.plot(
+            a[b : b + 1],
+            j[b : b + 1],
+            "o",
+            color=c,
+            mec="k",
+            ms=8,
+            zorder=6,
+            label=rf"GD from $\alpha_0$ = {a[0]:.2f} $\to$ {a[b]:.3f}",
+        )
     ax.axvline(paper_alpha, color="0.3", ls=":", lw=1.5, label=rf"paper $\alpha$ = {paper_alpha:g}")
     ax.set_xlim(min(0.0, alphas[0]), max(1.0, alphas[-1]))
     ax.set_xlabel(r"blend weight $\alpha$ (0 = PID, 1 = LQR)")
@@ -293,10 +355,16 @@ def plot_cost_curve(alphas, J, alpha_grid_opt: float, gd_paths=(), path=None,
     return finish_figure(fig, path)
 
 
-def plot_alpha_vs_weight_ratio(ratios, alpha_star, path=None, paper_alpha: float = PAPER_ALPHA,
-                               calibrated_ratio: float | None = None,
-                               xlabel: str = r"weight ratio $w_2/w_1$", band: tuple[float, float] | None = (0.60, 0.70),
-                               label: str = r"$\alpha^*$") -> Figure:
+def plot_alpha_vs_weight_ratio(
+    ratios,
+    alpha_star,
+    path=None,
+    paper_alpha: float = PAPER_ALPHA,
+    calibrated_ratio: float | None = None,
+    xlabel: str = r"weight ratio $w_2/w_1$",
+    band: tuple[float, float] | None = (0.60, 0.70),
+    label: str = r"$\alpha^*$",
+) -> Figure:
     """Optimal blend alpha* as a function of the weight ratio w2/w1 (log x axis).
 
     Args:
@@ -310,14 +378,17 @@ def plot_alpha_vs_weight_ratio(ratios, alpha_star, path=None, paper_alpha: float
             it are marked.
         label: Legend label of the curve.
     """
-    return plot_alpha_vs_weight_ratios({label: (ratios, alpha_star)}, path, paper_alpha, calibrated_ratio, xlabel,
-                                       band)
+    return plot_alpha_vs_weight_ratios({label: (ratios, alpha_star)}, path, paper_alpha, calibrated_ratio, xlabel, band)
 
 
-def plot_alpha_vs_weight_ratios(curves: Mapping[str, tuple], path=None, paper_alpha: float = PAPER_ALPHA,
-                                calibrated_ratio: float | None = None,
-                                xlabel: str = r"weight ratio $w_2/w_1$ (rad per N$^2$ m$^2$ s)",
-                                band: tuple[float, float] | None = (0.60, 0.70)) -> Figure:
+def plot_alpha_vs_weight_ratios(
+    curves: Mapping[str, tuple],
+    path=None,
+    paper_alpha: float = PAPER_ALPHA,
+    calibrated_ratio: float | None = None,
+    xlabel: str = r"weight ratio $w_2/w_1$ (rad per N$^2$ m$^2$ s)",
+    band: tuple[float, float] | None = (0.60, 0.70),
+) -> Figure:
     """alpha*(w2/w1) of one or more studies on one log axis: ``curves[name] = (ratios, alpha_star)``."""
     fig = Figure(figsize=(6.8, 4.2), layout="constrained")
     ax = fig.subplots()
@@ -335,8 +406,9 @@ def plot_alpha_vs_weight_ratios(curves: Mapping[str, tuple], path=None, paper_al
             ax.semilogx(ratios[inside], alpha_star[inside], "o", color=c, mec="k", ms=7)
     ax.axhline(paper_alpha, color="0.3", ls=":", lw=1.5, label=rf"paper $\alpha$ = {paper_alpha:g}")
     if calibrated_ratio is not None:
-        ax.axvline(calibrated_ratio, color="tab:purple", ls="--", lw=1,
-                   label=rf"calibrated $w_2/w_1$ = {calibrated_ratio:.3g}")
+        ax.axvline(
+            calibrated_ratio, color="tab:purple", ls="--", lw=1, label=rf"calibrated $w_2/w_1$ = {calibrated_ratio:.3g}"
+        )
     ax.set_ylim(-0.03, 1.03)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"optimal blend weight $\alpha^*$")
@@ -356,8 +428,14 @@ def plot_cost_curves(curves: Mapping[str, tuple], path=None, paper_alpha: float 
         finite = np.isfinite(J)
         jmin = np.min(J[finite]) if finite.any() else 1.0
         c = f"C{i}"
-        ax.plot(alphas, J / jmin, "-", color=c, lw=1.5, label=rf"{name}: $\alpha^*$ grid {a_opt:.2f}, GD "
-                + ", ".join(f"{a:.3f}" for a in a_gd))
+        ax.plot(
+            alphas,
+            J / jmin,
+            "-",
+            color=c,
+            lw=1.5,
+            label=rf"{name}: $\alpha^*$ grid {a_opt:.2f}, GD " + ", ".join(f"{a:.3f}" for a in a_gd),
+        )
         ax.plot([a_opt], [np.interp(a_opt, alphas, J) / jmin], "*", color=c, mec="k", ms=15, zorder=5)
         for a in a_gd:
             ax.plot([a], [np.interp(a, alphas, J) / jmin], "o", color=c, mec="k", ms=6, zorder=6)
@@ -371,8 +449,9 @@ def plot_cost_curves(curves: Mapping[str, tuple], path=None, paper_alpha: float 
     return finish_figure(fig, path)
 
 
-def plot_alpha_vs_level(curves: Mapping[str, tuple], xlabel: str, path=None, paper_alpha: float = PAPER_ALPHA,
-                        title: str = "") -> Figure:
+def plot_alpha_vs_level(
+    curves: Mapping[str, tuple], xlabel: str, path=None, paper_alpha: float = PAPER_ALPHA, title: str = ""
+) -> Figure:
     """alpha* against a swept level (noise, delay) for several studies: ``curves[name] = (levels, alpha_star)``."""
     fig = Figure(figsize=(6.5, 4), layout="constrained")
     ax = fig.subplots()

@@ -40,9 +40,17 @@ def _body_id(m, name: str):
         return None
 
 
-def posture_points(mj_model, joints_qpos_index, q_frames, side: str = "r", trunk_body: str | None = None,
-                   trunk_length: float = 0.55, head_length: float = 0.75, toe=(0.21, 0.0, -0.08),
-                   heel=(-0.05, 0.0, -0.08)) -> list[dict[str, np.ndarray]]:
+def posture_points(
+    mj_model,
+    joints_qpos_index,
+    q_frames,
+    side: str = "r",
+    trunk_body: str | None = None,
+    trunk_length: float = 0.55,
+    head_length: float = 0.75,
+    toe=(0.21, 0.0, -0.08),
+    heel=(-0.05, 0.0, -0.08),
+) -> list[dict[str, np.ndarray]]:
     """Sagittal (x, z) key points of the model for each posture, in m (world frame).
 
     For each frame ``qpos[joints_qpos_index] = q_frame`` (rad, model convention) is set on top of
@@ -101,8 +109,16 @@ def _seat_box(m):
     return (*m.geom_pos[g][[0, 2]], *m.geom_size[g][[0, 2]])
 
 
-def plot_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequence[str] | None = None,
-                          path=None, side: str = "r", spacing: float | None = None, **points_kw) -> Figure:
+def plot_posture_sequence(
+    mj_model,
+    joints_qpos_index,
+    q_frames,
+    labels: Sequence[str] | None = None,
+    path=None,
+    side: str = "r",
+    spacing: float | None = None,
+    **points_kw,
+) -> Figure:
     """Stick figure of the model at several postures side by side (sagittal plane; paper's Fig. 3 inset).
 
     Draws the floor, the seat (a static box geom named ``seat``, if any), the foot (heel-toe-ankle), the
@@ -138,8 +154,16 @@ def plot_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequenc
         off = np.array([i * spacing, 0.0])
         p = {k: v + off for k, v in f.items()}
         if seat is not None:
-            ax.add_patch(Rectangle((seat[0] - seat[2] + off[0], seat[1] - seat[3]), 2 * seat[2], 2 * seat[3],
-                                   color="tab:brown", alpha=0.25, lw=0))
+            ax.add_patch(
+                Rectangle(
+                    (seat[0] - seat[2] + off[0], seat[1] - seat[3]),
+                    2 * seat[2],
+                    2 * seat[3],
+                    color="tab:brown",
+                    alpha=0.25,
+                    lw=0,
+                )
+            )
         foot = np.array([p["ankle"], p["heel"], p["toe"], p["ankle"]])
         leg = np.array([p["ankle"], p["knee"], p["hip"]])
         trunk = np.array([p["hip"], p["shoulder"]])
@@ -160,8 +184,9 @@ def plot_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequenc
     return finish_figure(fig, path)
 
 
-def render_posture_images(mj_model, joints_qpos_index, q_frames, width: int = 320,
-                          height: int = 480) -> np.ndarray | None:
+def render_posture_images(
+    mj_model, joints_qpos_index, q_frames, width: int = 320, height: int = 480
+) -> np.ndarray | None:
     """Postures rendered by MuJoCo (side view) as RGB images ``(frames, height, width, 3)``, or None on any
     failure (e.g. no GL backend).
 
@@ -208,8 +233,15 @@ def plot_posture_images(images: np.ndarray, labels: Sequence[str] | None = None,
     return finish_figure(fig, path)
 
 
-def render_posture_sequence(mj_model, joints_qpos_index, q_frames, labels: Sequence[str] | None = None,
-                            path=None, width: int = 320, height: int = 480) -> Figure | None:
+def render_posture_sequence(
+    mj_model,
+    joints_qpos_index,
+    q_frames,
+    labels: Sequence[str] | None = None,
+    path=None,
+    width: int = 320,
+    height: int = 480,
+) -> Figure | None:
     """Posture sequence rendered by MuJoCo (side view) as a figure, or None where it cannot be rendered."""
     images = render_posture_images(mj_model, joints_qpos_index, q_frames, width, height)
     return None if images is None else plot_posture_images(images, labels, path)

@@ -32,23 +32,39 @@ from sts_jax.conventions import JOINT_TYPES, JOINTS, SIDES
 from sts_jax.fileio import write_bytes, write_text  # noqa: F401  (re-exported)
 from sts_jax.paper import PAPER_RESULTS, PAPER_RMSE_REDUCTION_PCT  # noqa: F401  (re-exported)
 
-JOINT_METRICS: tuple[str, ...] = ("rmse_deg", "mae_deg", "peak_error_deg", "overshoot_pct", "rise_time_s",
-                                  "settling_time_s", "peak_torque_Nm")
+JOINT_METRICS: tuple[str, ...] = (
+    "rmse_deg",
+    "mae_deg",
+    "peak_error_deg",
+    "overshoot_pct",
+    "rise_time_s",
+    "settling_time_s",
+    "peak_torque_Nm",
+)
 """Per-joint metric keys of a summary, in table order."""
 
 SUMMARY_METRICS: tuple[str, ...] = ("rmse_total_deg", "effort_N2m2s", "J", "diverged")
 """Per-controller keys of a summary, in table order."""
 
 METRIC_LABELS: dict[str, str] = {
-    "rmse_deg": "RMSE (deg)", "mae_deg": "MAE (deg)", "peak_error_deg": "peak |error| (deg)",
-    "overshoot_pct": "overshoot (%)", "rise_time_s": "rise time (s)", "settling_time_s": "settling time (s)",
-    "peak_torque_Nm": "peak |torque| (N m)", "rmse_total_deg": "RMSE total (deg)",
-    "effort_N2m2s": "effort (N^2 m^2 s)", "J": "J_c", "diverged": "diverged",
+    "rmse_deg": "RMSE (deg)",
+    "mae_deg": "MAE (deg)",
+    "peak_error_deg": "peak |error| (deg)",
+    "overshoot_pct": "overshoot (%)",
+    "rise_time_s": "rise time (s)",
+    "settling_time_s": "settling time (s)",
+    "peak_torque_Nm": "peak |torque| (N m)",
+    "rmse_total_deg": "RMSE total (deg)",
+    "effort_N2m2s": "effort (N^2 m^2 s)",
+    "J": "J_c",
+    "diverged": "diverged",
 }
 """Human-readable names with units, for table headers and plot axes."""
 
-SIDE_NOTE = ("sts_jax values per joint type are the mean of the right and left sides "
-             "(the plant and the reference are left/right symmetric).")
+SIDE_NOTE = (
+    "sts_jax values per joint type are the mean of the right and left sides "
+    "(the plant and the reference are left/right symmetric)."
+)
 
 
 # --------------------------------------------------------------------------------------------- writing
@@ -117,16 +133,22 @@ def metrics_table(controllers: Mapping[str, Mapping]) -> list[dict]:
         for joint in JOINTS:
             if joint not in joints:
                 continue
-            rows.append({"controller": name, "joint": joint,
-                         **{m: _num(joints[joint].get(m)) for m in JOINT_METRICS}})
+            rows.append({"controller": name, "joint": joint, **{m: _num(joints[joint].get(m)) for m in JOINT_METRICS}})
     return rows
 
 
 def summary_table(controllers: Mapping[str, Mapping]) -> list[dict]:
     """One row per controller: ``{"controller", "rmse_total_deg", "effort_N2m2s", "J", "diverged"}``."""
-    return [{"controller": name, "rmse_total_deg": _num(s.get("rmse_total_deg")),
-             "effort_N2m2s": _num(s.get("effort_N2m2s")), "J": _num(s.get("J")),
-             "diverged": bool(s.get("diverged", False))} for name, s in controllers.items()]
+    return [
+        {
+            "controller": name,
+            "rmse_total_deg": _num(s.get("rmse_total_deg")),
+            "effort_N2m2s": _num(s.get("effort_N2m2s")),
+            "J": _num(s.get("J")),
+            "diverged": bool(s.get("diverged", False)),
+        }
+        for name, s in controllers.items()
+    ]
 
 
 def _columns(rows: Sequence[Mapping], columns: Sequence[str] | None) -> list[str]:
@@ -150,6 +172,7 @@ def write_csv(path: str | os.PathLike, rows: Sequence[Mapping], columns: Sequenc
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
+
     def cell(v):
         if _is_missing(v):
             return ""
@@ -171,9 +194,12 @@ def format_value(v: Any, float_fmt: str = ".3f") -> str:
     return str(v)
 
 
-def markdown_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None,
-                   float_fmt: str | Mapping[str, str] = ".3f",
-                   headers: Mapping[str, str] | None = None) -> str:
+def markdown_table(
+    rows: Sequence[Mapping],
+    columns: Sequence[str] | None = None,
+    float_fmt: str | Mapping[str, str] = ".3f",
+    headers: Mapping[str, str] | None = None,
+) -> str:
     """Render rows as a GitHub Markdown table.
 
     Args:
@@ -188,8 +214,7 @@ def markdown_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None
     cols = _columns(rows, columns)
     headers = headers or {}
     fmt = (lambda c: float_fmt.get(c, ".3f")) if isinstance(float_fmt, Mapping) else (lambda c: float_fmt)
-    lines = ["| " + " | ".join(headers.get(c, c) for c in cols) + " |",
-             "|" + "|".join("---" for _ in cols) + "|"]
+    lines = ["| " + " | ".join(headers.get(c, c) for c in cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     for r in rows:
         lines.append("| " + " | ".join(format_value(r.get(c), fmt(c)) for c in cols) + " |")
     return "\n".join(lines) + "\n"
@@ -219,10 +244,17 @@ def paper_comparison(controllers: Mapping[str, Mapping]) -> list[dict]:
     for metric, by_ctrl in PAPER_RESULTS.items():
         for ctrl, by_joint in by_ctrl.items():
             for jt, paper in by_joint.items():
-                ours = (joint_type_value(controllers[ctrl], metric, jt) if ctrl in controllers
-                        else float("nan"))
-                rows.append({"metric": metric, "controller": ctrl, "joint": jt, "paper": paper,
-                             "sts_jax": ours, "ratio": ours / paper})
+                ours = joint_type_value(controllers[ctrl], metric, jt) if ctrl in controllers else float("nan")
+                rows.append(
+                    {
+                        "metric": metric,
+                        "controller": ctrl,
+                        "joint": jt,
+                        "paper": paper,
+                        "sts_jax": ours,
+                        "ratio": ours / paper,
+                    }
+                )
     return rows
 
 
@@ -240,8 +272,9 @@ def paper_comparison_markdown(rows: Sequence[Mapping], float_fmt: str = ".3g") -
         cells = [METRIC_LABELS.get(metric, metric), jt]
         for c in ctrls:
             r = cell.get((metric, jt, c))
-            cells += (["—", "—", "—"] if r is None else
-                      [format_value(r[k], float_fmt) for k in ("paper", "sts_jax", "ratio")])
+            cells += (
+                ["—", "—", "—"] if r is None else [format_value(r[k], float_fmt) for k in ("paper", "sts_jax", "ratio")]
+            )
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n\n" + SIDE_NOTE + "\n"
 
@@ -249,6 +282,13 @@ def paper_comparison_markdown(rows: Sequence[Mapping], float_fmt: str = ".3g") -
 def rmse_reduction(controllers: Mapping[str, Mapping], baseline: str, target: str = "Hybrid") -> float:
     """Largest RMSE reduction (%) of ``target`` below ``baseline`` over joint types (sides averaged),
     comparable with :data:`PAPER_RMSE_REDUCTION_PCT`."""
-    red = [100.0 * (1.0 - joint_type_value(controllers[target], "rmse_deg", jt)
-                    / joint_type_value(controllers[baseline], "rmse_deg", jt)) for jt in JOINT_TYPES]
+    red = [
+        100.0
+        * (
+            1.0
+            - joint_type_value(controllers[target], "rmse_deg", jt)
+            / joint_type_value(controllers[baseline], "rmse_deg", jt)
+        )
+        for jt in JOINT_TYPES
+    ]
     return float(np.nanmax(red)) if np.isfinite(red).any() else float("nan")

@@ -88,8 +88,9 @@ def locked(out_dir: Path) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             other = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
-            raise OutputBusy(f"--out {out_dir}: another run (pid {other}) is writing there; wait for it or "
-                             "choose another folder") from None
+            raise OutputBusy(
+                f"--out {out_dir}: another run (pid {other}) is writing there; wait for it or choose another folder"
+            ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
         yield
@@ -201,8 +202,12 @@ def write_run(out_dir: Path, summary: Mapping[str, Any], files: Mapping[str, Ren
             entries = sorted({Path(rel).parts[0] for rel in files} | {"summary.json", MANIFEST})
             write_json(stage / MANIFEST, {"schema": "sts_jax.manifest/1", "pid": os.getpid(), "entries": entries})
             remove = sorted(set(_owned(out_dir)) - set(entries))
-            plan = {"stage": str(stage), "backup": str(_sibling(out_dir, f"backup-{os.getpid()}")),
-                    "entries": entries, "remove": remove}
+            plan = {
+                "stage": str(stage),
+                "backup": str(_sibling(out_dir, f"backup-{os.getpid()}")),
+                "entries": entries,
+                "remove": remove,
+            }
             with _signals_held():
                 write_json(_sibling(out_dir, "swap.json"), plan)
                 _swap(out_dir, plan)

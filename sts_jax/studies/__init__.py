@@ -42,8 +42,13 @@ def kind_of(cfg: Config | None) -> str:
     return cfg.experiment.kind or "alpha"
 
 
-def run(cfg: Config | None, config_path: str | Path | None = None, progress: ProgressFn | None = None,
-        quick: bool = False, plan: Any = None) -> Output:
+def run(
+    cfg: Config | None,
+    config_path: str | Path | None = None,
+    progress: ProgressFn | None = None,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
     """Run the study of ``cfg`` (:func:`kind_of`); returns its :class:`~sts_jax.studies.contract.Output`.
 
     ``plan``: the configs the preflight checked (:func:`sts_jax.job.preflight`), used by the default and

@@ -179,17 +179,25 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
     lqr_w = tuning.lqr_weights_by_rule(scn, cfg.lqr.rule)
     lqr0 = linearize.design_lqr(lin, *lqr_w)
     if cfg.pid_tuning.enabled:
-        pid_search = tuning.tune_pid(ev, lambda g: tuning.as_hybrid(0.0, g, lqr0), cfg.pid_tuning.kp_scale,
-                                     cfg.pid_tuning.kd_scale, cfg.pid_tuning.passes, w1, w2,
-                                     base=scn.presets.pid, progress=progress)
+        pid_search = tuning.tune_pid(
+            ev,
+            lambda g: tuning.as_hybrid(0.0, g, lqr0),
+            cfg.pid_tuning.kp_scale,
+            cfg.pid_tuning.kd_scale,
+            cfg.pid_tuning.passes,
+            w1,
+            w2,
+            base=scn.presets.pid,
+            progress=progress,
+        )
     else:  # the paper protocol: Table 3's PID gains are the tuned gains
         ones = np.ones(len(JOINT_TYPES))
         pid_search = tuning.PIDSearch(scn.presets.pid, ones, ones, [])
     mark("pid_tuning_s")
     if len(cfg.lqr.q_scale) > 1:
         q_scale, lqr_gains, lqr_J = tuning.tune_lqr_scale(
-            ev, lin, lqr_w, cfg.lqr.q_scale, lambda g: tuning.as_hybrid(1.0, pid_search.gains, g), w1, w2,
-            progress)
+            ev, lin, lqr_w, cfg.lqr.q_scale, lambda g: tuning.as_hybrid(1.0, pid_search.gains, g), w1, w2, progress
+        )
     else:  # nothing to choose: no rollouts spent
         q_scale = float(cfg.lqr.q_scale[0])
         lqr_gains = linearize.design_lqr(lin, q_scale * lqr_w[0], q_scale * lqr_w[1], lqr_w[2])
@@ -204,8 +212,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
     mark("alpha_grid_s")
 
     g = cfg.gradient
-    paths = tuning.alpha_gradient_descent(ev, base, g.starts, w1, w2, g.learning_rate, g.steps, g.optimizer,
-                                          progress)
+    paths = tuning.alpha_gradient_descent(ev, base, g.starts, w1, w2, g.learning_rate, g.steps, g.optimizer, progress)
     mark("gradient_descent_s")
 
     ws = cfg.weight_sweep
@@ -227,8 +234,10 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
             preset_results[name] = paper_presets(scn.with_model(name))
     mark("paper_presets_s")
     dt_c = float(scn.sim.dt * scn.loop.physics_substeps)
-    stability = {name: linearize.sampled_pd_stability(scn.sim, scn.plant_params, scn.q_op, g.kp, g.kd, dt_c)
-                 for name, g in (("PID", pid_search.gains), ("Hybrid PID part", pid_part))}
+    stability = {
+        name: linearize.sampled_pd_stability(scn.sim, scn.plant_params, scn.q_op, g.kp, g.kd, dt_c)
+        for name, g in (("PID", pid_search.gains), ("Hybrid PID part", pid_part))
+    }
     ens = None
     if cfg.ensemble.size > 0:
         train, test = ensemble_mod.pair(scn)
@@ -237,32 +246,71 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
     lqr_d = discrete.design_dlqr(lin, q_scale * lqr_w[0], q_scale * lqr_w[1], lqr_w[2], dt_c)
     K_c, K_d = np.asarray(lqr_gains.K), np.asarray(lqr_d.K)
     as_lqr = tuning.as_hybrid(1.0, pid_search.gains, lqr_d)
-    dlqr = DiscreteLQR(lqr_d, dt_c, float(np.linalg.norm(K_d - K_c) / np.linalg.norm(K_c)),
-                       ev.costs(tuning.stack([as_lqr])),
-                       None if ens is None else ensemble_mod.evaluate(ev, ens.test, as_lqr))
+    dlqr = DiscreteLQR(
+        lqr_d,
+        dt_c,
+        float(np.linalg.norm(K_d - K_c) / np.linalg.norm(K_c)),
+        ev.costs(tuning.stack([as_lqr])),
+        None if ens is None else ensemble_mod.evaluate(ev, ens.test, as_lqr),
+    )
     mark("discrete_lqr_s")
-    lag = cfg.actuation.time_constant_s if cfg.actuation.model == "motor" and cfg.actuation.time_constant_s > 0 \
-        else None
+    lag = (
+        cfg.actuation.time_constant_s if cfg.actuation.model == "motor" and cfg.actuation.time_constant_s > 0 else None
+    )
     gains = {**tuned, "LQR (DARE)": as_lqr}
     if ens is not None:
         gains["Hybrid (ensemble alpha*)"] = base._replace(alpha=jnp.asarray(ens.alpha_star, dtype=base.lqr.K.dtype))
-    poses = {"standing (operating pose)": lin, "seated (t = 0)": linearize.linearize(scn.sim, scn.plant_params,
-                                                                            scn.trajectory.q[0])}
-    margin = {pose: {n: margins_mod.margins(lz, g, dt_c, cfg.loop.delay_samples, lag) for n, g in gains.items()}
-              for pose, lz in poses.items()}
+    poses = {
+        "standing (operating pose)": lin,
+        "seated (t = 0)": linearize.linearize(scn.sim, scn.plant_params, scn.trajectory.q[0]),
+    }
+    margin = {
+        pose: {n: margins_mod.margins(lz, g, dt_c, cfg.loop.delay_samples, lag) for n, g in gains.items()}
+        for pose, lz in poses.items()
+    }
     mark("margins_s")
-    return StudyResult(scn, lin, pid_search, lqr_w, q_scale, lqr_gains, lqr_J, pid_part, alphas, grid,
-                       alpha_grid, paths, ratios, alpha_vs_ratio, tuned, rollouts, preset_results, timings,
-                       stability, ens, dlqr, margin)
+    return StudyResult(
+        scn,
+        lin,
+        pid_search,
+        lqr_w,
+        q_scale,
+        lqr_gains,
+        lqr_J,
+        pid_part,
+        alphas,
+        grid,
+        alpha_grid,
+        paths,
+        ratios,
+        alpha_vs_ratio,
+        tuned,
+        rollouts,
+        preset_results,
+        timings,
+        stability,
+        ens,
+        dlqr,
+        margin,
+    )
 
 
-def run(cfg: Config, config_path: str | Path | None = None, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False, plan: Any = None) -> Output:
+def run(
+    cfg: Config,
+    config_path: str | Path | None = None,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
     """The alpha study of one config: compute, summarise (wall times included), and list its files."""
     clock = Clock()
     res = compute(scenario.build(cfg), progress)
     images = alpha_report.posture_images(res)
-    s = alpha_summary.build(res, config_path=None if config_path is None else str(config_path), quick=quick,
-                            posture_rendered=images is not None)
+    s = alpha_summary.build(
+        res,
+        config_path=None if config_path is None else str(config_path),
+        quick=quick,
+        posture_rendered=images is not None,
+    )
     s["wall_time_s"]["total_s"] = clock.total()
     return Output(s, alpha_report.files(s, res, images))

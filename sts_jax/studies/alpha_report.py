@@ -50,20 +50,24 @@ def _preset_rows(presets: Mapping[str, Any]) -> list[dict]:
     rows = []
     for plant_name, res in presets.items():
         for row in report.metrics_table(res["controllers"]):
-            rows.append({"plant": plant_name, **row,
-                         "diverged": res["controllers"][row["controller"]]["diverged"]})
+            rows.append({"plant": plant_name, **row, "diverged": res["controllers"][row["controller"]]["diverged"]})
     return rows
 
 
 def scenario_line(summary: Mapping[str, Any]) -> str:
     """One line naming what a study ran on: study, quick or full, plant, wearer, rates, loop stages."""
     sc = summary["scenario"]
-    wearer = (f"wearer {sc['wearer_mass_kg']:g} kg, {sc['wearer_height_m']:g} m; "
-              if sc.get("wearer_mass_kg") is not None else "no wearer; ")
-    return (f"Study `{summary.get('study', '?')}` ({'--quick run' if summary.get('quick') else 'full run'}): "
-            f"plant `{sc['model']}` ({wearer}plant {sc['plant_mass_kg']:.2f} kg), reference `{sc['reference']}`, "
-            f"control {sc['control_hz']:g} Hz, physics {sc['physics_hz']:g} Hz, sensing {sc['sensing']['model']}, "
-            f"actuation {sc['actuation']['model']}, delay {sc['delay_samples']} samples.")
+    wearer = (
+        f"wearer {sc['wearer_mass_kg']:g} kg, {sc['wearer_height_m']:g} m; "
+        if sc.get("wearer_mass_kg") is not None
+        else "no wearer; "
+    )
+    return (
+        f"Study `{summary.get('study', '?')}` ({'--quick run' if summary.get('quick') else 'full run'}): "
+        f"plant `{sc['model']}` ({wearer}plant {sc['plant_mass_kg']:.2f} kg), reference `{sc['reference']}`, "
+        f"control {sc['control_hz']:g} Hz, physics {sc['physics_hz']:g} Hz, sensing {sc['sensing']['model']}, "
+        f"actuation {sc['actuation']['model']}, delay {sc['delay_samples']} samples."
+    )
 
 
 def tables_markdown(summary: Mapping[str, Any]) -> str:
@@ -78,7 +82,8 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         "",
         f"Weights: w1 = {w['w1_per_rad']:g} 1/rad, w2 = {w['w2_per_N2m2s']:g} 1/(N^2 m^2 s). "
         f"alpha* (grid) = {_alpha(a['alpha_star_grid'], 3)}; alpha* (gradient descent, per start) = "
-        + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"]) + f"; paper: {a['paper_alpha']}.",
+        + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
+        + f"; paper: {a['paper_alpha']}.",
         "",
         "## Controllers (as tuned by this study)",
         "",
@@ -103,8 +108,14 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         "",
     ]
     for plant_name, res in summary["paper_presets"].items():
-        lines += [f"### {plant_name}", "", report.markdown_table(report.summary_table(res["controllers"])), "",
-                  report.markdown_table(report.metrics_table(res["controllers"])), ""]
+        lines += [
+            f"### {plant_name}",
+            "",
+            report.markdown_table(report.summary_table(res["controllers"])),
+            "",
+            report.markdown_table(report.metrics_table(res["controllers"])),
+            "",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -118,27 +129,34 @@ def ensemble_rows(ens: Mapping[str, Any]) -> list[dict[str, Any]]:
     level = ens["cvar_level"]
     rows = []
     for name, r in ens["test_results"].items():
-        rows.append({"controller": name, "stand rate": f"{r['stand_rate']:.0%} ({r['members'] - r['falls']}/"
-                                                        f"{r['members']})",
-                     "J median": _J(r["J"]["median"]), f"J CVaR {level:g}": _J(r["J"][f"cvar_{level:g}"]),
-                     "J worst": _J(r["J"]["worst"]),
-                     "RMSE median (deg)": f"{r['rmse_total_deg']['median']:.3g}",
-                     f"RMSE CVaR {level:g} (deg)": f"{r['rmse_total_deg'][f'cvar_{level:g}']:.3g}",
-                     "peak torque worst (N m)": f"{r['peak_torque_Nm']['worst']:.4g}",
-                     "saturated (mean / worst)": f"{r['saturated_fraction']['mean']:.1%} / "
-                                                 f"{r['saturated_fraction']['worst']:.1%}"})
+        rows.append(
+            {
+                "controller": name,
+                "stand rate": f"{r['stand_rate']:.0%} ({r['members'] - r['falls']}/{r['members']})",
+                "J median": _J(r["J"]["median"]),
+                f"J CVaR {level:g}": _J(r["J"][f"cvar_{level:g}"]),
+                "J worst": _J(r["J"]["worst"]),
+                "RMSE median (deg)": f"{r['rmse_total_deg']['median']:.3g}",
+                f"RMSE CVaR {level:g} (deg)": f"{r['rmse_total_deg'][f'cvar_{level:g}']:.3g}",
+                "peak torque worst (N m)": f"{r['peak_torque_Nm']['worst']:.4g}",
+                "saturated (mean / worst)": f"{r['saturated_fraction']['mean']:.1%} / "
+                f"{r['saturated_fraction']['worst']:.1%}",
+            }
+        )
     return rows
 
 
 def ensemble_ranges(t: Mapping[str, Any]) -> str:
     """What an ensemble's members span (:func:`sts_jax.tuning.ensemble.describe`), in words."""
-    return (f"body mass {t['body_mass_kg'][0]:.0f}-{t['body_mass_kg'][1]:.0f} kg, stature "
-            f"{t['height_m'][0]:.2f}-{t['height_m'][1]:.2f} m, asymmetry {100 * t['asymmetry'][0]:+.0f} to "
-            f"{100 * t['asymmetry'][1]:+.0f} %, actual effort {t['effort_fraction_actual'][0]:.2f}-"
-            f"{t['effort_fraction_actual'][1]:.2f} (assumed {t['effort_fraction_assumed']:g}), delay "
-            f"{t['delay_samples'][0]:g}-{t['delay_samples'][1]:g} samples, angle noise "
-            f"{t['noise_std_deg'][0]:.3f}-{t['noise_std_deg'][1]:.3f} deg rms, motor lag "
-            f"{1e3 * t['motor_lag_s'][0]:.1f}-{1e3 * t['motor_lag_s'][1]:.1f} ms.")
+    return (
+        f"body mass {t['body_mass_kg'][0]:.0f}-{t['body_mass_kg'][1]:.0f} kg, stature "
+        f"{t['height_m'][0]:.2f}-{t['height_m'][1]:.2f} m, asymmetry {100 * t['asymmetry'][0]:+.0f} to "
+        f"{100 * t['asymmetry'][1]:+.0f} %, actual effort {t['effort_fraction_actual'][0]:.2f}-"
+        f"{t['effort_fraction_actual'][1]:.2f} (assumed {t['effort_fraction_assumed']:g}), delay "
+        f"{t['delay_samples'][0]:g}-{t['delay_samples'][1]:g} samples, angle noise "
+        f"{t['noise_std_deg'][0]:.3f}-{t['noise_std_deg'][1]:.3f} deg rms, motor lag "
+        f"{1e3 * t['motor_lag_s'][0]:.1f}-{1e3 * t['motor_lag_s'][1]:.1f} ms."
+    )
 
 
 def ensemble_markdown(summary: Mapping[str, Any]) -> str:
@@ -148,22 +166,33 @@ def ensemble_markdown(summary: Mapping[str, Any]) -> str:
         return ""
     t, a = ens["test"], summary["alpha"]
     lines = [
-        "## On the held-out test ensemble (beside the nominal numbers above)", "",
+        "## On the held-out test ensemble (beside the nominal numbers above)",
+        "",
         f"{t['members']} members (seed {t['seed']}; the tuners saw only the training ensemble, seed "
-        f"{ens['train']['seed']}): {ensemble_ranges(t)} Fall: {ens['fall_criterion']}.", "",
+        f"{ens['train']['seed']}): {ensemble_ranges(t)} Fall: {ens['fall_criterion']}.",
+        "",
         f"alpha* nominal (grid) = {_alpha(a['alpha_star_grid'], 3)}; alpha* on the training ensemble (CVaR "
         f"{ens['cvar_level']:g} of J + fall penalty, grid step {ens['alpha_grid']['alphas'][1]:g}) = "
-        f"{ens['alpha_star_ensemble']:.3f}.", "",
-        report.markdown_table(ensemble_rows(ens)), "",
+        f"{ens['alpha_star_ensemble']:.3f}.",
+        "",
+        report.markdown_table(ensemble_rows(ens)),
+        "",
     ]
     d = summary.get("discrete_lqr")
     if d:
         te = d["test_ensemble"]
         cvar_key = f"cvar_{ens['cvar_level']:g}"
-        lines += [f"LQR from the DARE at {1e3 * d['dt_s']:g} ms (K differs from the CARE design by "
-                  f"{100 * d['K_rel_diff_vs_care']:.2f} %): nominal J = {report.format_value(d['nominal']['J'], '.4g')}"
-                  + ("" if te is None else f"; test ensemble stand rate {te['stand_rate']:.0%}, J CVaR "
-                     f"{_J(te['J'][cvar_key])}") + ".", ""]
+        lines += [
+            f"LQR from the DARE at {1e3 * d['dt_s']:g} ms (K differs from the CARE design by "
+            f"{100 * d['K_rel_diff_vs_care']:.2f} %): nominal J = {report.format_value(d['nominal']['J'], '.4g')}"
+            + (
+                ""
+                if te is None
+                else f"; test ensemble stand rate {te['stand_rate']:.0%}, J CVaR {_J(te['J'][cvar_key])}"
+            )
+            + ".",
+            "",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -198,20 +227,30 @@ def files(summary: Mapping[str, Any], res: StudyResult, images: np.ndarray | Non
         "paper_presets.csv": lambda p: report.write_csv(p, _preset_rows(summary["paper_presets"])),
         "tables.md": lambda p: report.write_text(p, tables_markdown(summary)),
         "fig3_reference.png": lambda p: figures.plot_reference(ref, path=p),
-        "fig4_tracking.png": lambda p: figures.plot_tracking(t, q_ref, {n: _deg(r.q) for n, r in rollouts.items()},
-                                                             phase, t_end, path=p),
-        "fig5_torques.png": lambda p: figures.plot_torques(t, {n: np.asarray(r.tau) for n, r in rollouts.items()},
-                                                           path=p, torque_limits=limits, t_motion_end=t_end,
-                                                           phase_times=phase),
+        "fig4_tracking.png": lambda p: figures.plot_tracking(
+            t, q_ref, {n: _deg(r.q) for n, r in rollouts.items()}, phase, t_end, path=p
+        ),
+        "fig5_torques.png": lambda p: figures.plot_torques(
+            t,
+            {n: np.asarray(r.tau) for n, r in rollouts.items()},
+            path=p,
+            torque_limits=limits,
+            t_motion_end=t_end,
+            phase_times=phase,
+        ),
         "fig6_rmse_mae.png": lambda p: figures.plot_metric_bars(ctrl, ["rmse_deg", "mae_deg"], path=p, paper=True),
         "fig7_transient.png": lambda p: figures.plot_metric_bars(
-            ctrl, ["overshoot_pct", "rise_time_s", "settling_time_s"], path=p, paper=True),
-        "posture_sequence.png": lambda p: posture.plot_posture_sequence(scn.plant.mj_model, qpos_index, frames,
-                                                                        labels, path=p),
-        "cost_curve.png": lambda p: figures.plot_cost_curve(res.alphas, res.J_grid, res.alpha_grid,
-                                                            [(g.alpha, g.J) for g in res.gd_paths], path=p),
-        "alpha_vs_weight_ratio.png": lambda p: figures.plot_alpha_vs_weight_ratio(res.ratios, res.alpha_vs_ratio,
-                                                                                  path=p),
+            ctrl, ["overshoot_pct", "rise_time_s", "settling_time_s"], path=p, paper=True
+        ),
+        "posture_sequence.png": lambda p: posture.plot_posture_sequence(
+            scn.plant.mj_model, qpos_index, frames, labels, path=p
+        ),
+        "cost_curve.png": lambda p: figures.plot_cost_curve(
+            res.alphas, res.J_grid, res.alpha_grid, [(g.alpha, g.J) for g in res.gd_paths], path=p
+        ),
+        "alpha_vs_weight_ratio.png": lambda p: figures.plot_alpha_vs_weight_ratio(
+            res.ratios, res.alpha_vs_ratio, path=p
+        ),
         "com_path.png": lambda p: figures.plot_com_paths(summary["outcomes"], path=p),
     }
     if images is not None:
@@ -233,17 +272,34 @@ def headline(summary: Mapping[str, Any]) -> dict[str, Any]:
     a = summary["alpha"]
     ctrl = summary["controllers"]
     return {
-        "study": summary["study"], "scenario": summary["scenario"], "weights": summary["weights"],
-        "alpha_star_grid": a["alpha_star_grid"], "alpha_star_gd": a["alpha_star_gd"],
+        "study": summary["study"],
+        "scenario": summary["scenario"],
+        "weights": summary["weights"],
+        "alpha_star_grid": a["alpha_star_grid"],
+        "alpha_star_gd": a["alpha_star_gd"],
         "grid_gd_agree_within_0.02": a["grid_gd_agree_within_0.02"],
         "weight_sweep": {k: v for k, v in a["weight_sweep"].items() if k not in ("w2_over_w1", "alpha_star")},
-        "controllers": {n: {"rmse_deg": {jt: report.joint_type_value(c, "rmse_deg", jt) for jt in JOINT_TYPES},
-                            "rmse_total_deg": c["rmse_total_deg"], "effort_N2m2s": c["effort_N2m2s"], "J": c["J"],
-                            "diverged": c["diverged"]}
-                        for n, c in ctrl.items()},
+        "controllers": {
+            n: {
+                "rmse_deg": {jt: report.joint_type_value(c, "rmse_deg", jt) for jt in JOINT_TYPES},
+                "rmse_total_deg": c["rmse_total_deg"],
+                "effort_N2m2s": c["effort_N2m2s"],
+                "J": c["J"],
+                "diverged": c["diverged"],
+            }
+            for n, c in ctrl.items()
+        },
         **({"ensemble": ensemble_headline(summary["ensemble"])} if summary.get("ensemble") else {}),
-        **({"margins": {n: {k: r[k] for k in ("spectral_radius", "delay_margin_samples", "gain_margin")}
-                        for n, r in summary["margins"][MARGIN_POSE].items()}} if summary.get("margins") else {}),
+        **(
+            {
+                "margins": {
+                    n: {k: r[k] for k in ("spectral_radius", "delay_margin_samples", "gain_margin")}
+                    for n, r in summary["margins"][MARGIN_POSE].items()
+                }
+            }
+            if summary.get("margins")
+            else {}
+        ),
     }
 
 
@@ -256,9 +312,14 @@ def margins_markdown(summary: Mapping[str, Any]) -> str:
     m = summary.get("margins")
     if not m:
         return ""
-    lines = ["## Stability margins of the sampled loop", "", m["note"] + ".", "",
-             "| pose | controller | spectral radius | delay margin (samples) | gain margin (low / high) |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "## Stability margins of the sampled loop",
+        "",
+        m["note"] + ".",
+        "",
+        "| pose | controller | spectral radius | delay margin (samples) | gain margin (low / high) |",
+        "|---|---|---|---|---|",
+    ]
     for pose, per in m.items():
         if pose == "note":
             continue
@@ -275,45 +336,71 @@ def margins_markdown(summary: Mapping[str, Any]) -> str:
 def ensemble_headline(ens: Mapping[str, Any]) -> dict[str, Any]:
     """alpha* on the training ensemble and, per controller, stand rate and CVaR J on the test ensemble."""
     level = ens["cvar_level"]
-    return {"alpha_star_ensemble": ens["alpha_star_ensemble"], "members": ens["test"]["members"],
-            "cvar_level": level,
-            "controllers": {n: {"stand_rate": r["stand_rate"], "J_cvar": r["J"][f"cvar_{level:g}"],
-                                "J_median": r["J"]["median"]} for n, r in ens["test_results"].items()}}
+    return {
+        "alpha_star_ensemble": ens["alpha_star_ensemble"],
+        "members": ens["test"]["members"],
+        "cvar_level": level,
+        "controllers": {
+            n: {"stand_rate": r["stand_rate"], "J_cvar": r["J"][f"cvar_{level:g}"], "J_median": r["J"]["median"]}
+            for n, r in ens["test_results"].items()
+        },
+    }
 
 
 def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
     """The studies side by side: alpha*, weights and band, then RMSE per joint type of each controller."""
     lines = ["# sts_jax results: the studies side by side", ""]
     lines += [f"- {scenario_line(s)}" for s in summaries.values()]
-    lines += ["", "| study | w1 (1/rad) | w2 (1/(N^2 m^2 s)) | alpha* grid | alpha* GD (per start) | "
-              "w2/w1 band with alpha* in 0.60-0.70 | reaches 0.65 |", "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| study | w1 (1/rad) | w2 (1/(N^2 m^2 s)) | alpha* grid | alpha* GD (per start) | "
+        "w2/w1 band with alpha* in 0.60-0.70 | reaches 0.65 |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, s in summaries.items():
         a, w = s["alpha"], s["weights"]
         band = a["weight_sweep"].get("band_0.60_0.70")
-        lines.append(f"| {name} | {w['w1_per_rad']:g} | {w['w2_per_N2m2s']:g} | {_alpha(a['alpha_star_grid'], 2)} | "
-                     + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
-                     + f" | {'none' if band is None else f'{band[0]:.3g} to {band[1]:.3g}'} | "
-                     f"{'yes' if a['weight_sweep'].get('reaches_0.65') else 'no'} |")
+        lines.append(
+            f"| {name} | {w['w1_per_rad']:g} | {w['w2_per_N2m2s']:g} | {_alpha(a['alpha_star_grid'], 2)} | "
+            + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
+            + f" | {'none' if band is None else f'{band[0]:.3g} to {band[1]:.3g}'} | "
+            f"{'yes' if a['weight_sweep'].get('reaches_0.65') else 'no'} |"
+        )
     ens = {n: s["ensemble"] for n, s in summaries.items() if s.get("ensemble")}
     if ens:
-        lines += ["", "On each study's held-out test ensemble (stand rate; CVaR of J):", "",
-                  "| study | alpha* nominal | alpha* ensemble | " + " | ".join(
-                      next(iter(ens.values()))["test_results"]) + " |",
-                  "|---|---|---|" + "---|" * len(next(iter(ens.values()))["test_results"])]
+        lines += [
+            "",
+            "On each study's held-out test ensemble (stand rate; CVaR of J):",
+            "",
+            "| study | alpha* nominal | alpha* ensemble | "
+            + " | ".join(next(iter(ens.values()))["test_results"])
+            + " |",
+            "|---|---|---|" + "---|" * len(next(iter(ens.values()))["test_results"]),
+        ]
         for name, e in ens.items():
             level = e["cvar_level"]
-            cells = [f"{r['stand_rate']:.0%}; {report.format_value(r['J'][f'cvar_{level:g}'], '.4g')}"
-                     for r in e["test_results"].values()]
-            lines.append(f"| {name} | {_alpha(summaries[name]['alpha']['alpha_star_grid'], 2)} | "
-                         f"{e['alpha_star_ensemble']:.2f} | " + " | ".join(cells) + " |")
-    lines += ["", "RMSE per joint type (deg, sides averaged) beside the paper's (Table 4):", "",
-              "| controller | joint | Kumbhar et al. 2026 | " + " | ".join(summaries) + " |",
-              "|---|---|---|" + "---|" * len(summaries)]
+            cells = [
+                f"{r['stand_rate']:.0%}; {report.format_value(r['J'][f'cvar_{level:g}'], '.4g')}"
+                for r in e["test_results"].values()
+            ]
+            lines.append(
+                f"| {name} | {_alpha(summaries[name]['alpha']['alpha_star_grid'], 2)} | "
+                f"{e['alpha_star_ensemble']:.2f} | " + " | ".join(cells) + " |"
+            )
+    lines += [
+        "",
+        "RMSE per joint type (deg, sides averaged) beside the paper's (Table 4):",
+        "",
+        "| controller | joint | Kumbhar et al. 2026 | " + " | ".join(summaries) + " |",
+        "|---|---|---|" + "---|" * len(summaries),
+    ]
     for ctrl in CONTROLLER_NAMES:
         for jt in JOINT_TYPES:
             paper_v = report.PAPER_RESULTS["rmse_deg"].get(ctrl, {}).get(jt)
-            ours = [report.format_value(report.joint_type_value(s["controllers"][ctrl], "rmse_deg", jt), ".2f")
-                    for s in summaries.values()]
+            ours = [
+                report.format_value(report.joint_type_value(s["controllers"][ctrl], "rmse_deg", jt), ".2f")
+                for s in summaries.values()
+            ]
             lines.append(f"| {ctrl} | {jt} | {report.format_value(paper_v, '.2f')} | " + " | ".join(ours) + " |")
     lines += [""]
     for name in summaries:
@@ -321,15 +408,18 @@ def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def combined_files(summaries: Mapping[str, Mapping[str, Any]],
-                   results: Mapping[str, StudyResult]) -> dict[str, Renderer]:
+def combined_files(
+    summaries: Mapping[str, Mapping[str, Any]], results: Mapping[str, StudyResult]
+) -> dict[str, Renderer]:
     """The default job's top-level files (see :data:`COMBINED_FILES`) but ``summary.json``."""
     return {
         "tables.md": lambda p: report.write_text(p, combined_markdown(summaries)),
         "cost_curve.png": lambda p: figures.plot_cost_curves(
-            {n: (r.alphas, r.J_grid, r.alpha_grid, r.alpha_gd) for n, r in results.items()}, path=p),
+            {n: (r.alphas, r.J_grid, r.alpha_grid, r.alpha_gd) for n, r in results.items()}, path=p
+        ),
         "alpha_vs_weight_ratio.png": lambda p: figures.plot_alpha_vs_weight_ratios(
-            {n: (r.ratios, r.alpha_vs_ratio) for n, r in results.items()}, path=p),
+            {n: (r.ratios, r.alpha_vs_ratio) for n, r in results.items()}, path=p
+        ),
     }
 
 
@@ -345,8 +435,13 @@ def realism_markdown(summary: Mapping[str, Any]) -> str:
     """The realism study as Markdown tables."""
     lines = ["# sts_jax realism study", "", "Realistic loop: " + summary["realistic_loop"], ""]
     for name, st in summary["studies"].items():
-        lines += [f"## `{name}`", "", "| run | alpha* grid | alpha* GD | J PID | J LQR | J Hybrid(alpha*) | "
-                  "RMSE hip/knee/ankle PID | LQR | Hybrid (deg) |", "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"## `{name}`",
+            "",
+            "| run | alpha* grid | alpha* GD | J PID | J LQR | J Hybrid(alpha*) | "
+            "RMSE hip/knee/ankle PID | LQR | Hybrid (deg) |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for run in ("ideal", "realistic"):
             h = st[run]
             c = h["controllers"]
@@ -355,26 +450,44 @@ def realism_markdown(summary: Mapping[str, Any]) -> str:
                 return " / ".join(f"{c[n]['rmse_deg'][jt]:.2f}" for jt in JOINT_TYPES)
 
             gd = ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"])
-            lines.append(f"| {run} | {_alpha(h['alpha_star_grid'], 2)} | " + gd
-                         + " | " + " | ".join(report.format_value(c[n]["J"], ".4g") for n in CONTROLLER_NAMES)
-                         + " | " + " | ".join(rm(n) for n in CONTROLLER_NAMES) + " |")
+            lines.append(
+                f"| {run} | {_alpha(h['alpha_star_grid'], 2)} | "
+                + gd
+                + " | "
+                + " | ".join(report.format_value(c[n]["J"], ".4g") for n in CONTROLLER_NAMES)
+                + " | "
+                + " | ".join(rm(n) for n in CONTROLLER_NAMES)
+                + " |"
+            )
         for key, label in (("noise", "angle noise (deg rms)"), ("delay", "delay (control samples)")):
             sw = st[key]
-            lines += ["", f"alpha* against {label}:", "", "| level | alpha* | J(alpha*) | J(0) | J(1) |",
-                      "|---|---|---|---|---|"]
-            for lv, a, j, j0, j1 in zip(sw["levels"], sw["alpha_star"], sw["J_star"], sw["J_alpha0"],
-                                         sw["J_alpha1"]):
-                lines.append(f"| {lv:g} | {report.format_value(a, '.2f')} | {report.format_value(j, '.4g')} | "
-                             f"{report.format_value(j0, '.4g')} | {report.format_value(j1, '.4g')} |")
+            lines += [
+                "",
+                f"alpha* against {label}:",
+                "",
+                "| level | alpha* | J(alpha*) | J(0) | J(1) |",
+                "|---|---|---|---|---|",
+            ]
+            for lv, a, j, j0, j1 in zip(sw["levels"], sw["alpha_star"], sw["J_star"], sw["J_alpha0"], sw["J_alpha1"]):
+                lines.append(
+                    f"| {lv:g} | {report.format_value(a, '.2f')} | {report.format_value(j, '.4g')} | "
+                    f"{report.format_value(j0, '.4g')} | {report.format_value(j1, '.4g')} |"
+                )
         lines.append("")
     return "\n".join(lines) + "\n"
 
 
 def sweep_dict(sw: Any) -> dict[str, Any]:
     """A realism sweep (:class:`sts_jax.studies.realism.Sweep`) as summary data."""
-    return {"parameter": sw.parameter, "levels": sw.levels.tolist(), "alpha_star": sw.alpha_star.tolist(),
-            "J_star": sw.J_star.tolist(), "J_alpha0": sw.J_pid.tolist(), "J_alpha1": sw.J_lqr.tolist(),
-            "alpha_step": float(sw.alphas[1] - sw.alphas[0])}
+    return {
+        "parameter": sw.parameter,
+        "levels": sw.levels.tolist(),
+        "alpha_star": sw.alpha_star.tolist(),
+        "J_star": sw.J_star.tolist(),
+        "J_alpha0": sw.J_pid.tolist(),
+        "J_alpha1": sw.J_lqr.tolist(),
+        "alpha_step": float(sw.alphas[1] - sw.alphas[0]),
+    }
 
 
 def realism_files(summary: Mapping[str, Any], studies: Mapping[str, Any]) -> dict[str, Renderer]:
@@ -383,10 +496,14 @@ def realism_files(summary: Mapping[str, Any], studies: Mapping[str, Any]) -> dic
         "tables.md": lambda p: report.write_text(p, realism_markdown(summary)),
         "alpha_vs_noise.png": lambda p: figures.plot_alpha_vs_level(
             {n: (st.noise.levels, st.noise.alpha_star) for n, st in studies.items()},
-            "angle noise (deg rms), velocity from the measured angle", path=p),
+            "angle noise (deg rms), velocity from the measured angle",
+            path=p,
+        ),
         "alpha_vs_delay.png": lambda p: figures.plot_alpha_vs_level(
             {n: (st.delay.levels, st.delay.alpha_star) for n, st in studies.items()},
-            "command delay (control samples of 1 ms)", path=p),
+            "command delay (control samples of 1 ms)",
+            path=p,
+        ),
     }
 
 

@@ -33,23 +33,39 @@ def realistic(cfg: Config) -> Config:
     file, e.g. ``realism.toml``) and ``_realistic`` appended to its name; ``ConfigError`` if none is set."""
     path = cfg.experiment.realistic_loop
     if not path:
-        raise config_mod.ConfigError("experiment.realistic_loop is not set (a config file with the realistic "
-                                     "[loop], [sensing] and [actuation], e.g. \"realism.toml\")")
+        raise config_mod.ConfigError(
+            "experiment.realistic_loop is not set (a config file with the realistic "
+            '[loop], [sensing] and [actuation], e.g. "realism.toml")'
+        )
     other = config_mod.load(path)
-    return dataclasses.replace(cfg, loop=other.loop, sensing=other.sensing, actuation=other.actuation,
-                               scenario=dataclasses.replace(cfg.scenario, name=f"{cfg.scenario.name}_realistic"))
+    return dataclasses.replace(
+        cfg,
+        loop=other.loop,
+        sensing=other.sensing,
+        actuation=other.actuation,
+        scenario=dataclasses.replace(cfg.scenario, name=f"{cfg.scenario.name}_realistic"),
+    )
 
 
 def header(cfg: Config, config_path: Path | str, quick: bool) -> dict[str, Any]:
     """The fields every experiment summary starts with: what ran, from which config, where and with what."""
-    return {"sts_jax_version": __import__("sts_jax").__version__, "experiment": cfg.experiment.kind,
-            "study": cfg.scenario.name, "quick": quick, "config_file": str(config_path),
-            "config": config_mod.to_dict(cfg), "machine": summary.machine(),
-            "scenario": {"model": cfg.scenario.model, "backend": cfg.scenario.backend,
-                         "wearer_mass_kg": cfg.wearer.body_mass_kg, "wearer_height_m": cfg.wearer.height_m,
-                         "wearer_effort_fraction": cfg.wearer.effort_fraction,
-                         "weights": {"w1_per_rad": cfg.weights.w1_per_rad,
-                                     "w2_per_N2m2s": cfg.weights.w2_per_N2m2s}}}
+    return {
+        "sts_jax_version": __import__("sts_jax").__version__,
+        "experiment": cfg.experiment.kind,
+        "study": cfg.scenario.name,
+        "quick": quick,
+        "config_file": str(config_path),
+        "config": config_mod.to_dict(cfg),
+        "machine": summary.machine(),
+        "scenario": {
+            "model": cfg.scenario.model,
+            "backend": cfg.scenario.backend,
+            "wearer_mass_kg": cfg.wearer.body_mass_kg,
+            "wearer_height_m": cfg.wearer.height_m,
+            "wearer_effort_fraction": cfg.wearer.effort_fraction,
+            "weights": {"w1_per_rad": cfg.weights.w1_per_rad, "w2_per_N2m2s": cfg.weights.w2_per_N2m2s},
+        },
+    }
 
 
 # ---- the held-out test ensemble -------------------------------------------------------------------------
@@ -62,9 +78,13 @@ def held_out(scn: Scenario) -> ensemble.Ensemble:
     return ensemble.sample(scn, spec, spec.test_seed)
 
 
-def ensemble_costs(ev: tuning.Evaluator, ens: ensemble.Ensemble, named_params: Mapping[str, Any],
-                   progress: tuning.ProgressFn = tuning.no_progress,
-                   stage: str = "ensemble test members") -> dict[str, ensemble.MemberCosts]:
+def ensemble_costs(
+    ev: tuning.Evaluator,
+    ens: ensemble.Ensemble,
+    named_params: Mapping[str, Any],
+    progress: tuning.ProgressFn = tuning.no_progress,
+    stage: str = "ensemble test members",
+) -> dict[str, ensemble.MemberCosts]:
     """Every named controller (parameters of ``ev``'s law) on every member of ``ens``, one batch each."""
     out = {}
     progress(stage, 0, len(named_params))
@@ -79,8 +99,9 @@ def penalized_key(level: float) -> str:
     return f"J_penalized_cvar_{level:g}"
 
 
-def ensemble_part(ens: ensemble.Ensemble, costs: Mapping[str, ensemble.MemberCosts], w1: float, w2: float,
-                  spec: Any) -> dict[str, Any]:
+def ensemble_part(
+    ens: ensemble.Ensemble, costs: Mapping[str, ensemble.MemberCosts], w1: float, w2: float, spec: Any
+) -> dict[str, Any]:
     """One test ensemble's members (``"test"``) and each controller's :func:`sts_jax.tuning.ensemble.summary`
     (``"test_results"``), with the tuners' objective on the test members beside it (:func:`penalized_key`:
     CVaR of J + fall_penalty x fell, finite where members fall)."""
@@ -95,19 +116,26 @@ def ensemble_part(ens: ensemble.Ensemble, costs: Mapping[str, ensemble.MemberCos
 
 def ensemble_header(spec: Any) -> dict[str, Any]:
     """The fields every ``"ensemble"`` section starts with."""
-    return {"fall_criterion": ensemble.FALL_CRITERION, "cvar_level": spec.cvar_level,
-            "fall_penalty": spec.fall_penalty}
+    return {"fall_criterion": ensemble.FALL_CRITERION, "cvar_level": spec.cvar_level, "fall_penalty": spec.fall_penalty}
 
 
-def ensemble_section(ev: tuning.Evaluator, scn: Scenario, named_params: Mapping[str, Any], w1: float, w2: float,
-                     progress: tuning.ProgressFn = tuning.no_progress,
-                     test: ensemble.Ensemble | None = None) -> dict[str, Any]:
+def ensemble_section(
+    ev: tuning.Evaluator,
+    scn: Scenario,
+    named_params: Mapping[str, Any],
+    w1: float,
+    w2: float,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    test: ensemble.Ensemble | None = None,
+) -> dict[str, Any]:
     """The summary's ``"ensemble"`` section: every named controller (``ev``'s law) on ``scn``'s held-out test
     ensemble (``test``, default :func:`held_out`)."""
     spec = scn.config.ensemble
     test = held_out(scn) if test is None else test
-    return {**ensemble_header(spec), **ensemble_part(test, ensemble_costs(ev, test, named_params, progress), w1, w2,
-                                                     spec)}
+    return {
+        **ensemble_header(spec),
+        **ensemble_part(test, ensemble_costs(ev, test, named_params, progress), w1, w2, spec),
+    }
 
 
 def ensemble_table(part: Mapping[str, Any], level: float) -> str:
@@ -122,17 +150,20 @@ def ensemble_table(part: Mapping[str, Any], level: float) -> str:
 def ensemble_intro(section: Mapping[str, Any], test: Mapping[str, Any]) -> str:
     """The paragraph above an ensemble table: the members, the fall criterion, the columns."""
     level = section["cvar_level"]
-    return (f"{test['members']} held-out members (seed {test['seed']}; no tuner saw them), beside the nominal "
-            f"numbers above: {alpha_report.ensemble_ranges(test)} Fall: {section['fall_criterion']}. J is inf for "
-            f"a member who fell (n/a in a CVaR or worst column that reaches one); \"J + P fell, CVaR {level:g}\" is "
-            f"the ensemble tuners' objective on these members (the fall keeps its frozen J plus P = "
-            f"{section['fall_penalty']:g}).")
+    return (
+        f"{test['members']} held-out members (seed {test['seed']}; no tuner saw them), beside the nominal "
+        f"numbers above: {alpha_report.ensemble_ranges(test)} Fall: {section['fall_criterion']}. J is inf for "
+        f'a member who fell (n/a in a CVaR or worst column that reaches one); "J + P fell, CVaR {level:g}" is '
+        f"the ensemble tuners' objective on these members (the fall keeps its frozen J plus P = "
+        f"{section['fall_penalty']:g})."
+    )
 
 
 def ensemble_markdown(section: Mapping[str, Any], heading: str = "## On the held-out test ensemble") -> str:
     """A one-ensemble ``"ensemble"`` section (:func:`ensemble_section`) as Markdown."""
-    return "\n".join([heading, "", ensemble_intro(section, section["test"]), "",
-                      ensemble_table(section, section["cvar_level"])])
+    return "\n".join(
+        [heading, "", ensemble_intro(section, section["test"]), "", ensemble_table(section, section["cvar_level"])]
+    )
 
 
 # ---- stability margins ----------------------------------------------------------------------------------
@@ -152,31 +183,39 @@ def poses(scn: Scenario) -> dict[str, linearize.Linearization]:
     return {STANDING: scn.linearization(), SEATED: linearize.linearize(scn.sim, scn.plant_params, scn.trajectory.q[0])}
 
 
-def margins_at(scn: Scenario, lin: linearize.Linearization,
-               named_params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+def margins_at(
+    scn: Scenario, lin: linearize.Linearization, named_params: Mapping[str, Any]
+) -> dict[str, dict[str, Any]]:
     """:func:`sts_jax.loop.margins.margins` of each named controller (PID, LQR or Hybrid parameters) at ``lin``
     with the scenario's control period, command delay and motor lag (delays searched up to
     :data:`DELAY_SEARCH_SAMPLES`)."""
     cfg = scn.config
     dt_c = float(scn.sim.dt * scn.loop.physics_substeps)
-    lag = cfg.actuation.time_constant_s if cfg.actuation.model == "motor" and cfg.actuation.time_constant_s > 0 \
-        else None
-    return {n: margins_mod.margins(lin, p, dt_c, cfg.loop.delay_samples, lag, d_max=DELAY_SEARCH_SAMPLES).to_dict()
-            for n, p in named_params.items()}
+    lag = (
+        cfg.actuation.time_constant_s if cfg.actuation.model == "motor" and cfg.actuation.time_constant_s > 0 else None
+    )
+    return {
+        n: margins_mod.margins(lin, p, dt_c, cfg.loop.delay_samples, lag, d_max=DELAY_SEARCH_SAMPLES).to_dict()
+        for n, p in named_params.items()
+    }
 
 
 def margins_note(extra: str = "", d_max: int = DELAY_SEARCH_SAMPLES) -> str:
     """The note of a ``"margins"`` section: what the numbers are, the search bounds, then ``extra``."""
-    return (f"{summary.MARGINS_NOTE}; delays searched up to {d_max} samples and gains up to "
-            f"{margins_mod.K_MAX:g}: a delay margin of {d_max} or a gain margin of {margins_mod.K_MAX:g} means at "
-            "least that (the search bound)" + (f"; {extra}" if extra else ""))
+    return (
+        f"{summary.MARGINS_NOTE}; delays searched up to {d_max} samples and gains up to "
+        f"{margins_mod.K_MAX:g}: a delay margin of {d_max} or a gain margin of {margins_mod.K_MAX:g} means at "
+        "least that (the search bound)" + (f"; {extra}" if extra else "")
+    )
 
 
 def margins_section(scn: Scenario, named_params: Mapping[str, Any], note: str = "") -> dict[str, Any]:
     """The summary's ``"margins"`` section: each named controller at the standing operating pose and at the
     seated start (``note`` appended to the common note, :func:`margins_note`)."""
-    return {"note": margins_note(note),
-            **{pose: margins_at(scn, lin, named_params) for pose, lin in poses(scn).items()}}
+    return {
+        "note": margins_note(note),
+        **{pose: margins_at(scn, lin, named_params) for pose, lin in poses(scn).items()},
+    }
 
 
 def margins_markdown(section: Mapping[str, Any] | None) -> str:

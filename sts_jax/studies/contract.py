@@ -49,8 +49,9 @@ def csv_file(rows: list[dict]) -> Renderer:
     return lambda path: report.write_csv(path, rows)
 
 
-def output(summary: dict[str, Any], tables_md: str, figs: Mapping[str, Figure],
-           csvs: Mapping[str, list[dict]] | None = None) -> Output:
+def output(
+    summary: dict[str, Any], tables_md: str, figs: Mapping[str, Figure], csvs: Mapping[str, list[dict]] | None = None
+) -> Output:
     """The usual research-study output: ``tables.md``, figures (``name.png``) and CSV tables."""
     files: dict[str, Renderer] = {name: csv_file(rows) for name, rows in (csvs or {}).items()}
     files.update({name: figure_file(fig) for name, fig in figs.items()})

@@ -24,8 +24,13 @@ STUDY_CONFIGS: tuple[str, ...] = ("paper.toml", "retuned.toml")
 """The default job's studies (files in :func:`sts_jax.job.config_dir`), in report order."""
 
 
-def run(cfg: Config | None, config_path: str | Path | None = None, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False, plan: list[tuple[Path, Config]] | None = None) -> Output:
+def run(
+    cfg: Config | None,
+    config_path: str | Path | None = None,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: list[tuple[Path, Config]] | None = None,
+) -> Output:
     """Run the default job over ``plan`` (the default configs as the preflight returned them; ``cfg`` and
     ``config_path`` are unused: the job has no config of its own)."""
     if not plan:
@@ -39,18 +44,28 @@ def run(cfg: Config | None, config_path: str | Path | None = None, progress: tun
         name = study_cfg.scenario.name
         res = results[name] = alpha.compute(scenario.build(study_cfg), progress)
         images = alpha_report.posture_images(res)
-        s = alpha_summary.build(res, config_path=f"tuning/{Path(path).name}", quick=quick,
-                                posture_rendered=images is not None)
+        s = alpha_summary.build(
+            res, config_path=f"tuning/{Path(path).name}", quick=quick, posture_rendered=images is not None
+        )
         s["wall_time_s"]["total_s"] = study_clock.total()
         summaries[name] = s
         files.update({f"{name}/{rel}": r for rel, r in alpha_report.files(s, res, images).items()})
         files[f"{name}/summary.json"] = _json_file(s)
     files.update(alpha_report.combined_files(summaries, results))
-    top = {"studies": {n: alpha_report.headline(s) for n, s in summaries.items()}, "quick": quick,
-           "seeds": {c.scenario.name: {"run": c.run.seed, "ensemble_train": c.ensemble.train_seed,
-                                       "ensemble_test": c.ensemble.test_seed} for _, c in plan},
-           "machine": alpha_summary.machine(),
-           "wall_time_s": {"total_s": clock.total(), **{n: s["wall_time_s"]["total_s"] for n, s in summaries.items()}}}
+    top = {
+        "studies": {n: alpha_report.headline(s) for n, s in summaries.items()},
+        "quick": quick,
+        "seeds": {
+            c.scenario.name: {
+                "run": c.run.seed,
+                "ensemble_train": c.ensemble.train_seed,
+                "ensemble_test": c.ensemble.test_seed,
+            }
+            for _, c in plan
+        },
+        "machine": alpha_summary.machine(),
+        "wall_time_s": {"total_s": clock.total(), **{n: s["wall_time_s"]["total_s"] for n, s in summaries.items()}},
+    }
     return Output(top, files, summaries)
 
 

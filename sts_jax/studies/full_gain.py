@@ -40,8 +40,12 @@ from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning import gain_space, search
 from sts_jax.tuning.gain_space import GainBase
 
-LABELS = {"preset": "paper presets (alpha 0.65)", "alpha": "alpha-only (gradient)",
-          "gradient": "full-gain gradient", "cmaes": "full-gain CMA-ES"}
+LABELS = {
+    "preset": "paper presets (alpha 0.65)",
+    "alpha": "alpha-only (gradient)",
+    "gradient": "full-gain gradient",
+    "cmaes": "full-gain CMA-ES",
+}
 COLORS = {"gradient": "tab:blue", "cmaes": "tab:orange", "alpha": "0.45"}
 
 
@@ -70,8 +74,15 @@ def _evaluate(ev: tuning.Evaluator, base: GainBase, thetas: dict[str, dict[str, 
     batch = tuning.stack([gain_space.to_params(thetas[n], base) for n in names])
     c = ev.costs(batch)
     J = c.J(*ev.scenario.weights)
-    return {n: {"J": float(J[i]), "rmse_total_deg": float(np.rad2deg(c.rmse_total[i])),
-                "effort_N2m2s": float(c.effort[i]), "diverged": bool(c.diverged[i])} for i, n in enumerate(names)}
+    return {
+        n: {
+            "J": float(J[i]),
+            "rmse_total_deg": float(np.rad2deg(c.rmse_total[i])),
+            "effort_N2m2s": float(c.effort[i]),
+            "diverged": bool(c.diverged[i]),
+        }
+        for i, n in enumerate(names)
+    }
 
 
 def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn) -> LoopResult:
@@ -89,22 +100,44 @@ def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn
     for method in fc.methods:
         if method == "gradient":
             ev_grad = tuning.Evaluator(scn, hybrid(), chunk=fc.population_size, checkpoint=True)
-            searches[method] = search.tune_gradient(ev_grad, base, theta0, w1, w2, budget, fc.learning_rate,
-                                                fc.optimizer, fc.gradient_starts, fc.sigma_init, cfg.run.seed, prog)
+            searches[method] = search.tune_gradient(
+                ev_grad,
+                base,
+                theta0,
+                w1,
+                w2,
+                budget,
+                fc.learning_rate,
+                fc.optimizer,
+                fc.gradient_starts,
+                fc.sigma_init,
+                cfg.run.seed,
+                prog,
+            )
         else:
-            searches[method] = search.tune_cmaes(ev, base, theta0, w1, w2, budget, fc.population_size, fc.sigma_init,
-                                             cfg.run.seed, prog)
+            searches[method] = search.tune_cmaes(
+                ev, base, theta0, w1, w2, budget, fc.population_size, fc.sigma_init, cfg.run.seed, prog
+            )
     points = {"preset": {}, **{m: s.theta for m, s in searches.items()}}
     evals = _evaluate(ev, base, points)
     rows = []
     for name, theta in points.items():
         s = searches.get(name)
-        rows.append({"loop": label, "controller": LABELS[name], "method": name, "tuned_on": label if s else "-",
-                     **evals[name], "alpha": float(gain_space.to_params(theta, base).alpha),
-                     "rollouts": int(s.rollouts[-1]) if s else 0,
-                     "wall_s": float(s.wall_s[-1]) if s else 0.0, "compile_s": s.compile_s if s else 0.0,
-                     "bound_use": search.bound_use(theta, base),
-                     "at_log_bound": ", ".join(search.at_log_bound(theta, base))})
+        rows.append(
+            {
+                "loop": label,
+                "controller": LABELS[name],
+                "method": name,
+                "tuned_on": label if s else "-",
+                **evals[name],
+                "alpha": float(gain_space.to_params(theta, base).alpha),
+                "rollouts": int(s.rollouts[-1]) if s else 0,
+                "wall_s": float(s.wall_s[-1]) if s else 0.0,
+                "compile_s": s.compile_s if s else 0.0,
+                "bound_use": search.bound_use(theta, base),
+                "at_log_bound": ", ".join(search.at_log_bound(theta, base)),
+            }
+        )
     return LoopResult(scn, base, ev, budget, searches, rows)
 
 
@@ -114,13 +147,15 @@ def controllers(lr: LoopResult) -> dict[str, Any]:
     return {LABELS[m]: gain_space.to_params(theta, lr.base) for m, theta in points.items()}
 
 
-def ensemble_and_margins(loops: dict[str, LoopResult],
-                         progress: tuning.ProgressFn) -> tuple[dict[str, Any], dict[str, Any]]:
+def ensemble_and_margins(
+    loops: dict[str, LoopResult], progress: tuning.ProgressFn
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """Each loop's controllers on the held-out test ensemble of that loop's scenario (the ideal loop's at the top
     of the section, the realistic loop's under ``"realistic_loop"``) and their sampled-loop margins on it."""
     ens: dict[str, Any] = {}
-    margins: dict[str, Any] = {"note": common.margins_note("each loop's controllers with that loop's control "
-                                                           "period, delay and motor lag")}
+    margins: dict[str, Any] = {
+        "note": common.margins_note("each loop's controllers with that loop's control period, delay and motor lag")
+    }
     for label, lr in loops.items():
         named = controllers(lr)
         test = common.held_out(lr.scn)
@@ -129,8 +164,11 @@ def ensemble_and_margins(loops: dict[str, LoopResult],
         if label == "ideal":
             ens.update({**common.ensemble_header(lr.scn.config.ensemble), **part})
         else:
-            ens[f"{label}_loop"] = {**part, "note": f"the {label} loop's scenario with the ensemble's loop "
-                                                    "perturbations added to it; its own tuned gains"}
+            ens[f"{label}_loop"] = {
+                **part,
+                "note": f"the {label} loop's scenario with the ensemble's loop "
+                "perturbations added to it; its own tuned gains",
+            }
         for pose, lin in common.poses(lr.scn).items():
             margins[f"{pose}, {label} loop"] = common.margins_at(lr.scn, lin, named)
     return ens, margins
@@ -143,13 +181,25 @@ def _transfer_rows(ideal: LoopResult, real: LoopResult) -> list[dict[str, Any]]:
     params = [gain_space.to_params(ideal.searches[m].theta, ideal.base) for m in names]
     c = real.ev.costs(tuning.stack(params))
     J = c.J(*real.scn.weights)
-    return [{"loop": "realistic", "controller": f"{LABELS[m]}, tuned on ideal", "method": m, "tuned_on": "ideal",
-             "J": float(J[i]), "rmse_total_deg": float(np.rad2deg(c.rmse_total[i])),
-             "effort_N2m2s": float(c.effort[i]), "diverged": bool(c.diverged[i]),
-             "alpha": float(params[i].alpha), "rollouts": None,
-             "wall_s": None, "compile_s": None, "bound_use": search.bound_use(ideal.searches[m].theta, ideal.base),
-             "at_log_bound": ", ".join(search.at_log_bound(ideal.searches[m].theta, ideal.base))}
-            for i, m in enumerate(names)]
+    return [
+        {
+            "loop": "realistic",
+            "controller": f"{LABELS[m]}, tuned on ideal",
+            "method": m,
+            "tuned_on": "ideal",
+            "J": float(J[i]),
+            "rmse_total_deg": float(np.rad2deg(c.rmse_total[i])),
+            "effort_N2m2s": float(c.effort[i]),
+            "diverged": bool(c.diverged[i]),
+            "alpha": float(params[i].alpha),
+            "rollouts": None,
+            "wall_s": None,
+            "compile_s": None,
+            "bound_use": search.bound_use(ideal.searches[m].theta, ideal.base),
+            "at_log_bound": ", ".join(search.at_log_bound(ideal.searches[m].theta, ideal.base)),
+        }
+        for i, m in enumerate(names)
+    ]
 
 
 def plot_convergence(loops: dict[str, LoopResult]) -> Figure:
@@ -187,8 +237,9 @@ def _gain_rows(loops: dict[str, LoopResult]) -> list[dict[str, Any]]:
             names = JOINT_TYPES if tied else JOINTS
             for key in ("kp", "ki", "kd", "q11", "q22", "r"):
                 vals = np.asarray(d[key], float)[: len(names)]
-                rows.append({"loop": label, "controller": LABELS[m], "gain": key,
-                             **{n: float(v) for n, v in zip(names, vals)}})
+                rows.append(
+                    {"loop": label, "controller": LABELS[m], "gain": key, **{n: float(v) for n, v in zip(names, vals)}}
+                )
     return rows
 
 
@@ -201,14 +252,17 @@ def _headline(loops: dict[str, LoopResult], transfer: list[dict[str, Any]], ens:
             parts.append(f"{r['method']} {r['J']:.4f}{extra}")
         out.append(f"{label} loop, J: " + "; ".join(parts))
     for r in transfer:
-        out.append(f"{r['controller']} on the realistic loop: J {r['J']:.4f}"
-                   + (" (diverged)" if r["diverged"] else ""))
+        out.append(
+            f"{r['controller']} on the realistic loop: J {r['J']:.4f}" + (" (diverged)" if r["diverged"] else "")
+        )
     key = common.penalized_key(ens["cvar_level"])
     ens_parts = {"ideal loop": ens, **{k.replace("_", " "): v for k, v in ens.items() if k.endswith("_loop")}}
     for label, part in ens_parts.items():
-        out.append(f"held-out test ensemble, {label} (N = {part['test']['members']}): stand rate, penalised "
-                   f"CVaR_{ens['cvar_level']:g}: " + "; ".join(f"{n} {100 * r['stand_rate']:.0f}%, {r[key]:.4g}"
-                                                               for n, r in part["test_results"].items()))
+        out.append(
+            f"held-out test ensemble, {label} (N = {part['test']['members']}): stand rate, penalised "
+            f"CVaR_{ens['cvar_level']:g}: "
+            + "; ".join(f"{n} {100 * r['stand_rate']:.0f}%, {r[key]:.4g}" for n, r in part["test_results"].items())
+        )
     return out
 
 
@@ -220,8 +274,13 @@ BOUNDS_NOTE = (
 )
 
 
-def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
-        plan: Any = None) -> Output:
+def run(
+    cfg: Config,
+    config_path: Path,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
     """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
     config)."""
     clock = Clock()
@@ -239,16 +298,21 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     gains = _gain_rows(loops)
     w2 = cfg.weights.w2_per_N2m2s
     note = BOUNDS_NOTE.format(w2=w2, b=fc.log_bound, eb=float(np.exp(fc.log_bound)))
-    failures = [f"{r['loop']} loop: {r['controller']} diverged" for r in rows
-                if r["diverged"] and r["tuned_on"] == r["loop"]]
+    failures = [
+        f"{r['loop']} loop: {r['controller']} diverged" for r in rows if r["diverged"] and r["tuned_on"] == r["loop"]
+    ]
     summary = {
         **common.header(cfg, config_path, quick),
         "headline": _headline(loops, transfer, ens),
         "failures": failures,
         "rows": rows,
-        "gains": {label: {"preset": gain_space.describe({}, lr.base),
-                          **{m: gain_space.describe(s.theta, lr.base) for m, s in lr.searches.items()}}
-                  for label, lr in loops.items()},
+        "gains": {
+            label: {
+                "preset": gain_space.describe({}, lr.base),
+                **{m: gain_space.describe(s.theta, lr.base) for m, s in lr.searches.items()},
+            }
+            for label, lr in loops.items()
+        },
         "theta": {label: {m: s.theta for m, s in lr.searches.items()} for label, lr in loops.items()},
         "traces": {label: {m: s.trace() for m, s in lr.searches.items()} for label, lr in loops.items()},
         "budgets": {label: lr.budget for label, lr in loops.items()},
@@ -266,21 +330,48 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
             "effort in rows are from one re-evaluation of each answer.",
         ],
     }
-    columns = ["loop", "controller", "tuned_on", "J", "rmse_total_deg", "effort_N2m2s", "alpha", "rollouts",
-               "wall_s",
-               "compile_s", "diverged", "bound_use", "at_log_bound"]
-    fmt = {"J": ".4f", "rmse_total_deg": ".3f", "effort_N2m2s": ".4g", "wall_s": ".1f", "compile_s": ".1f",
-           "bound_use": ".2f"}
-    tables = (f"# Full-gain tuning ({cfg.scenario.name})\n\nJ = {cfg.weights.w1_per_rad:g} RMSE_total + {w2:g} "
-              f"effort; budgets (rollouts per method): {summary['budgets']}.\n\n"
-              + report.markdown_table(rows, columns, fmt) + f"\n{note}\n\n## Tuned gains\n\n"
-              "kp N m/rad, ki N m/(rad s), kd N m s/rad; q11, q22, r the LQR weights.\n\n"
-              + report.markdown_table(gains, float_fmt=".4g") + "\n"
-              + common.ensemble_markdown(ens, "## On the held-out test ensemble (ideal loop)") + "\n"
-              + "".join(f"## On the held-out test ensemble ({label.replace('_', ' ')})\n\n{part['note'].capitalize()}."
-                        f"\n\n{common.ensemble_table(part, ens['cvar_level'])}\n"
-                        for label, part in ens.items() if label.endswith("_loop"))
-              + common.margins_markdown(margins))
+    columns = [
+        "loop",
+        "controller",
+        "tuned_on",
+        "J",
+        "rmse_total_deg",
+        "effort_N2m2s",
+        "alpha",
+        "rollouts",
+        "wall_s",
+        "compile_s",
+        "diverged",
+        "bound_use",
+        "at_log_bound",
+    ]
+    fmt = {
+        "J": ".4f",
+        "rmse_total_deg": ".3f",
+        "effort_N2m2s": ".4g",
+        "wall_s": ".1f",
+        "compile_s": ".1f",
+        "bound_use": ".2f",
+    }
+    tables = (
+        f"# Full-gain tuning ({cfg.scenario.name})\n\nJ = {cfg.weights.w1_per_rad:g} RMSE_total + {w2:g} "
+        f"effort; budgets (rollouts per method): {summary['budgets']}.\n\n"
+        + report.markdown_table(rows, columns, fmt)
+        + f"\n{note}\n\n## Tuned gains\n\n"
+        "kp N m/rad, ki N m/(rad s), kd N m s/rad; q11, q22, r the LQR weights.\n\n"
+        + report.markdown_table(gains, float_fmt=".4g")
+        + "\n"
+        + common.ensemble_markdown(ens, "## On the held-out test ensemble (ideal loop)")
+        + "\n"
+        + "".join(
+            f"## On the held-out test ensemble ({label.replace('_', ' ')})\n\n{part['note'].capitalize()}."
+            f"\n\n{common.ensemble_table(part, ens['cvar_level'])}\n"
+            for label, part in ens.items()
+            if label.endswith("_loop")
+        )
+        + common.margins_markdown(margins)
+    )
     summary["wall_time_s"] = {**clock.marks, "total_s": clock.total()}
-    return output(summary, tables, {"convergence.png": plot_convergence(loops)},
-                 {"full_gain.csv": rows, "gains.csv": gains})
+    return output(
+        summary, tables, {"convergence.png": plot_convergence(loops)}, {"full_gain.csv": rows, "gains.csv": gains}
+    )

@@ -44,8 +44,13 @@ def phase_rmse_deg(r: Rollout, phase_times: tuple[float, float], t_motion_end: f
     return [float(np.rad2deg(np.sqrt(np.mean(e[m] ** 2)))) for m in masks]
 
 
-def plot(t: np.ndarray, schedules: dict[str, np.ndarray], errors: dict[str, np.ndarray],
-         phase_times: tuple[float, float], t_motion_end: float) -> Figure:
+def plot(
+    t: np.ndarray,
+    schedules: dict[str, np.ndarray],
+    errors: dict[str, np.ndarray],
+    phase_times: tuple[float, float],
+    t_motion_end: float,
+) -> Figure:
     """alpha(t) of each controller (top) and its RMS error over the joints, deg (bottom)."""
     fig = Figure(figsize=(7.0, 5.0), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
@@ -64,8 +69,13 @@ def plot(t: np.ndarray, schedules: dict[str, np.ndarray], errors: dict[str, np.n
     return fig
 
 
-def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
-        plan: Any = None) -> Output:
+def run(
+    cfg: Config,
+    config_path: Path,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
     """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
     config)."""
     clock = Clock()
@@ -93,8 +103,9 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     s = np.clip(np.array(starts), 1e-3, 1 - 1e-3)
     theta0 = jnp.asarray(np.log(s) - np.log1p(-s), base.lqr.K.dtype)
     g = cfg.gradient
-    paths = tuning.gradient_descent(ev, phase_hybrid.with_logits, theta0, w1, w2, ph.learning_rate, ph.steps,
-                                    g.optimizer, progress, extra=p0)
+    paths = tuning.gradient_descent(
+        ev, phase_hybrid.with_logits, theta0, w1, w2, ph.learning_rate, ph.steps, g.optimizer, progress, extra=p0
+    )
     clock.mark("phase_gradient_s")
     best_path = min(paths, key=lambda p: p.J[p.best_index])
     alphas_gd = expit(best_path.theta[best_path.best_index])
@@ -117,38 +128,67 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     for name, r in rolls.items():
         rmse_ph = phase_rmse_deg(r, phase_times, t_end)
         alphas = np.asarray(p0.alphas if name == "single alpha" else phased.alphas)
-        rows.append({"controller": name, "alpha_1": alphas[0], "alpha_2": alphas[1], "alpha_3": alphas[2],
-                     "J": float(composite_cost(r, w1, w2)), "RMSE_total (deg)": float(np.rad2deg(r.rmse_total)),
-                     "RMSE phase 1 (deg)": rmse_ph[0], "RMSE phase 2 (deg)": rmse_ph[1],
-                     "RMSE phase 3 (deg)": rmse_ph[2], "effort (N^2 m^2 s)": float(r.effort),
-                     "diverged": bool(r.diverged)})
+        rows.append(
+            {
+                "controller": name,
+                "alpha_1": alphas[0],
+                "alpha_2": alphas[1],
+                "alpha_3": alphas[2],
+                "J": float(composite_cost(r, w1, w2)),
+                "RMSE_total (deg)": float(np.rad2deg(r.rmse_total)),
+                "RMSE phase 1 (deg)": rmse_ph[0],
+                "RMSE phase 2 (deg)": rmse_ph[1],
+                "RMSE phase 3 (deg)": rmse_ph[2],
+                "effort (N^2 m^2 s)": float(r.effort),
+                "diverged": bool(r.diverged),
+            }
+        )
         outc[name] = outcomes.from_rollout(scn.plant, scn.plant_params, r, t_end)
     J_single, J_phase = rows[0]["J"], rows[1]["J"]
     improvement = 100.0 * (1.0 - J_phase / J_single) if np.isfinite(J_single) and J_single > 0 else float("nan")
     t = np.asarray(rolls["single alpha"].t)
-    schedules = {"single alpha": np.asarray(phase_hybrid.alpha_at(p0, t)),
-                 "phase alpha": np.asarray(phase_hybrid.alpha_at(phased, t))}
-    errors = {n: np.rad2deg(np.sqrt(np.mean((np.asarray(r.q_ref) - np.asarray(r.q)) ** 2, axis=1)))
-              for n, r in rolls.items()}
+    schedules = {
+        "single alpha": np.asarray(phase_hybrid.alpha_at(p0, t)),
+        "phase alpha": np.asarray(phase_hybrid.alpha_at(phased, t)),
+    }
+    errors = {
+        n: np.rad2deg(np.sqrt(np.mean((np.asarray(r.q_ref) - np.asarray(r.q)) ** 2, axis=1))) for n, r in rolls.items()
+    }
     fig = plot(t, schedules, errors, phase_times, t_end)
 
     summary = common.header(cfg, config_path, quick)
-    summary.update({
-        "single_alpha": {"alpha_star_grid": single.alpha_grid, "alpha_star_gd": single.alpha_gd},
-        "phase_alpha": {
-            "phase_times_s": list(phase_times), "blend_s": ph.blend_s,
-            "grid": {"levels": levels.tolist(), "n": len(combos), "best": combos[best_grid].tolist()
-                     if best_grid >= 0 else None, "J_best": float(J_grid[best_grid]) if best_grid >= 0 else None,
-                     "diverged_fraction": float(np.mean(costs.diverged))},
-            "gradient_descent": [{"start": expit(p.theta[0]).tolist(),
-                                  "alphas_best": expit(p.theta[p.best_index]).tolist(),
-                                  "J": p.J.tolist()} for p in paths],
-            "alphas": np.asarray(phased.alphas).tolist(), "chosen_by": how,
-        },
-        "controllers": rows, "outcomes": outc, "J_reduction_pct": improvement,
-        "ensemble": ens, "margins": margins,
-        "wall_time_s": {**clock.marks, "total_s": clock.total()},
-    })
+    summary.update(
+        {
+            "single_alpha": {"alpha_star_grid": single.alpha_grid, "alpha_star_gd": single.alpha_gd},
+            "phase_alpha": {
+                "phase_times_s": list(phase_times),
+                "blend_s": ph.blend_s,
+                "grid": {
+                    "levels": levels.tolist(),
+                    "n": len(combos),
+                    "best": combos[best_grid].tolist() if best_grid >= 0 else None,
+                    "J_best": float(J_grid[best_grid]) if best_grid >= 0 else None,
+                    "diverged_fraction": float(np.mean(costs.diverged)),
+                },
+                "gradient_descent": [
+                    {
+                        "start": expit(p.theta[0]).tolist(),
+                        "alphas_best": expit(p.theta[p.best_index]).tolist(),
+                        "J": p.J.tolist(),
+                    }
+                    for p in paths
+                ],
+                "alphas": np.asarray(phased.alphas).tolist(),
+                "chosen_by": how,
+            },
+            "controllers": rows,
+            "outcomes": outc,
+            "J_reduction_pct": improvement,
+            "ensemble": ens,
+            "margins": margins,
+            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+        }
+    )
     a = np.asarray(phased.alphas)
     summary["headline"] = [
         f"single alpha* = {single.alpha_grid:.3f}: J = {J_single:.5g}",
@@ -157,12 +197,27 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         *ensemble_headline(ens),
     ]
     summary["failures"] = [f"the {r['controller']} Hybrid diverged" for r in rows if r["diverged"]]
-    md = "\n".join([
-        "# Phase-scheduled alpha", "", outputs_line(summary), "",
-        report.markdown_table(rows, float_fmt=".4g"), "",
-        "## Sit-to-stand outcomes", "", report.markdown_table(outcomes.table_rows(outc), float_fmt=".3g"), "",
-        common.ensemble_markdown(ens), ensemble_tuning_line(ens), "", common.margins_markdown(margins),
-    ]) + "\n"
+    md = (
+        "\n".join(
+            [
+                "# Phase-scheduled alpha",
+                "",
+                outputs_line(summary),
+                "",
+                report.markdown_table(rows, float_fmt=".4g"),
+                "",
+                "## Sit-to-stand outcomes",
+                "",
+                report.markdown_table(outcomes.table_rows(outc), float_fmt=".3g"),
+                "",
+                common.ensemble_markdown(ens),
+                ensemble_tuning_line(ens),
+                "",
+                common.margins_markdown(margins),
+            ]
+        )
+        + "\n"
+    )
     return output(summary, md, {"phase_alpha.png": fig}, {"controllers.csv": rows})
 
 
@@ -170,9 +225,14 @@ NOMINAL_START = "phase alpha"
 ENSEMBLE_TUNED = "phase alpha (ensemble-tuned)"
 
 
-def ensemble_study(ev: tuning.Evaluator, scn: scenario.Scenario, single: study.StudyResult,
-                   p0: phase_hybrid.PhaseHybridParams, phased: phase_hybrid.PhaseHybridParams,
-                   progress: tuning.ProgressFn) -> tuple[dict[str, Any], dict[str, phase_hybrid.PhaseHybridParams]]:
+def ensemble_study(
+    ev: tuning.Evaluator,
+    scn: scenario.Scenario,
+    single: study.StudyResult,
+    p0: phase_hybrid.PhaseHybridParams,
+    phased: phase_hybrid.PhaseHybridParams,
+    progress: tuning.ProgressFn,
+) -> tuple[dict[str, Any], dict[str, phase_hybrid.PhaseHybridParams]]:
     """The phase alphas tuned on the training ensemble's risk (:func:`sts_jax.tuning.ensemble.descend`: CVaR of
     J + P x fell over the training members, forward-mode gradient on the three logits, ``[phase_alpha]`` steps
     and learning rate) from the nominal phase alphas and from the single alpha study's ensemble alpha*; the
@@ -192,10 +252,21 @@ def ensemble_study(ev: tuning.Evaluator, scn: scenario.Scenario, single: study.S
     for label, a in starts.items():
         a = np.clip(a, 1e-3, 1 - 1e-3)
         logits = jnp.asarray(np.log(a) - np.log1p(-a), dtype)
-        paths[label] = ensemble_mod.descend(ev, phase_hybrid.with_logits, logits, p0,
-                                            train, spec, w1, w2, cfg.phase_alpha.learning_rate, cfg.phase_alpha.steps,
-                                            cfg.gradient.optimizer, progress,
-                                            f"phase alphas on the training ensemble (from the {label})")
+        paths[label] = ensemble_mod.descend(
+            ev,
+            phase_hybrid.with_logits,
+            logits,
+            p0,
+            train,
+            spec,
+            w1,
+            w2,
+            cfg.phase_alpha.learning_rate,
+            cfg.phase_alpha.steps,
+            cfg.gradient.optimizer,
+            progress,
+            f"phase alphas on the training ensemble (from the {label})",
+        )
     chosen = min(paths, key=lambda k: paths[k].objective[paths[k].best_index])
     tuned = p0._replace(alphas=jnp.asarray(expit(np.asarray(paths[chosen].best_theta)), dtype))
     named = {"single alpha": p0, NOMINAL_START: phased}
@@ -208,24 +279,35 @@ def ensemble_study(ev: tuning.Evaluator, scn: scenario.Scenario, single: study.S
     r = ens["test_results"]
     ens["tuning"] = {
         "objective": f"CVaR_{spec.cvar_level:g} of J + {spec.fall_penalty:g} x fell over the {train.size} training "
-                     f"members (seed {train.seed}), gradient descent on the three alpha logits",
-        "starts": {label: {"alphas_start": expit(np.asarray(p.theta[0])).tolist(),
-                           "alphas_best": expit(np.asarray(p.best_theta)).tolist(),
-                           "training_risk_start": float(p.objective[0]),
-                           "training_risk_best": float(p.objective[p.best_index]),
-                           "training_fall_rate_start": float(p.fall_rate[0]),
-                           "training_fall_rate_best": float(p.fall_rate[p.best_index]),
-                           "steps": len(p.objective) - 1, "rejected_steps": int((~p.accepted).sum())}
-                   for label, p in paths.items()},
-        "chosen_start": chosen, "alphas": np.asarray(tuned.alphas).tolist(),
-        "claim": {"statement": f"the ensemble-tuned phase alphas beat the nominal-tuned ones on the test members' "
-                               f"penalised CVaR_{spec.cvar_level:g} of J (the tuner's objective)",
-                  "holds": bool(r[ENSEMBLE_TUNED][key] < r[NOMINAL_START][key]),
-                  "ensemble_tuned": r[ENSEMBLE_TUNED][key], "nominal_tuned": r[NOMINAL_START][key],
-                  "stand_rate": {"ensemble_tuned": r[ENSEMBLE_TUNED]["stand_rate"],
-                                 "nominal_tuned": r[NOMINAL_START]["stand_rate"]},
-                  "note": "where the tail's members fall under both controllers, the penalised CVaR compares the "
-                          "J of their rollouts frozen at the fall: read it beside the stand rate"},
+        f"members (seed {train.seed}), gradient descent on the three alpha logits",
+        "starts": {
+            label: {
+                "alphas_start": expit(np.asarray(p.theta[0])).tolist(),
+                "alphas_best": expit(np.asarray(p.best_theta)).tolist(),
+                "training_risk_start": float(p.objective[0]),
+                "training_risk_best": float(p.objective[p.best_index]),
+                "training_fall_rate_start": float(p.fall_rate[0]),
+                "training_fall_rate_best": float(p.fall_rate[p.best_index]),
+                "steps": len(p.objective) - 1,
+                "rejected_steps": int((~p.accepted).sum()),
+            }
+            for label, p in paths.items()
+        },
+        "chosen_start": chosen,
+        "alphas": np.asarray(tuned.alphas).tolist(),
+        "claim": {
+            "statement": f"the ensemble-tuned phase alphas beat the nominal-tuned ones on the test members' "
+            f"penalised CVaR_{spec.cvar_level:g} of J (the tuner's objective)",
+            "holds": bool(r[ENSEMBLE_TUNED][key] < r[NOMINAL_START][key]),
+            "ensemble_tuned": r[ENSEMBLE_TUNED][key],
+            "nominal_tuned": r[NOMINAL_START][key],
+            "stand_rate": {
+                "ensemble_tuned": r[ENSEMBLE_TUNED]["stand_rate"],
+                "nominal_tuned": r[NOMINAL_START]["stand_rate"],
+            },
+            "note": "where the tail's members fall under both controllers, the penalised CVaR compares the "
+            "J of their rollouts frozen at the fall: read it beside the stand rate",
+        },
     }
     return ens, named
 
@@ -234,49 +316,67 @@ def phase_margins(scn: scenario.Scenario, named: dict[str, phase_hybrid.PhaseHyb
     """Margins of each phase-scheduled controller as the Hybrid it is at each pose: alpha(0) (the first
     phase's alpha) at the seated start, alpha at the end of the motion (the extension phase's, held after it)
     at the standing operating pose."""
+
     def at(p: phase_hybrid.PhaseHybridParams, t: float) -> HybridParams:
         return HybridParams(phase_hybrid.alpha_at(p, t), p.pid, p.lqr)
 
     lins = common.poses(scn)
     times = {common.STANDING: scn.t_motion_end, common.SEATED: 0.0}
-    return {"note": common.margins_note("a phase-scheduled alpha is a time-varying law: each pose is scored as "
-                                        "the fixed Hybrid at alpha(t) of its time (seated: t = 0, phase 1; "
-                                        "standing: the end of the motion, phase 3 and the hold)"),
-            **{pose: common.margins_at(scn, lins[pose], {n: at(p, t) for n, p in named.items()})
-               for pose, t in times.items()}}
+    return {
+        "note": common.margins_note(
+            "a phase-scheduled alpha is a time-varying law: each pose is scored as "
+            "the fixed Hybrid at alpha(t) of its time (seated: t = 0, phase 1; "
+            "standing: the end of the motion, phase 3 and the hold)"
+        ),
+        **{
+            pose: common.margins_at(scn, lins[pose], {n: at(p, t) for n, p in named.items()})
+            for pose, t in times.items()
+        },
+    }
 
 
 def ensemble_headline(ens: dict[str, Any]) -> list[str]:
     """The ensemble lines of the headline: stand rates and penalised CVaR on the test members, the claim."""
     key = common.penalized_key(ens["cvar_level"])
     c = ens["tuning"]["claim"]
-    return [f"held-out test ensemble (N = {ens['test']['members']}): stand rate, penalised CVaR_{ens['cvar_level']:g}: "
-            + "; ".join(f"{n} {100 * r['stand_rate']:.0f}%, {r[key]:.4g}" for n, r in ens["test_results"].items()),
-            "ensemble-tuned phase alphas " + "/".join(f"{x:.3f}" for x in ens["tuning"]["alphas"])
-            + f" vs nominal-tuned on the test members: penalised CVaR {c['ensemble_tuned']:.4g} vs "
-            f"{c['nominal_tuned']:.4g} ({'better' if c['holds'] else 'NOT better'}), stand rate "
-            f"{100 * c['stand_rate']['ensemble_tuned']:.0f}% vs {100 * c['stand_rate']['nominal_tuned']:.0f}%"]
+    return [
+        f"held-out test ensemble (N = {ens['test']['members']}): stand rate, penalised CVaR_{ens['cvar_level']:g}: "
+        + "; ".join(f"{n} {100 * r['stand_rate']:.0f}%, {r[key]:.4g}" for n, r in ens["test_results"].items()),
+        "ensemble-tuned phase alphas "
+        + "/".join(f"{x:.3f}" for x in ens["tuning"]["alphas"])
+        + f" vs nominal-tuned on the test members: penalised CVaR {c['ensemble_tuned']:.4g} vs "
+        f"{c['nominal_tuned']:.4g} ({'better' if c['holds'] else 'NOT better'}), stand rate "
+        f"{100 * c['stand_rate']['ensemble_tuned']:.0f}% vs {100 * c['stand_rate']['nominal_tuned']:.0f}%",
+    ]
 
 
 def ensemble_tuning_line(ens: dict[str, Any]) -> str:
     """How the ensemble-tuned phase alphas were found, and the claim, for the tables."""
     t = ens["tuning"]
-    starts = "; ".join(f"from the {k} " + "/".join(f"{x:.3f}" for x in v["alphas_start"])
-                       + f": training risk {v['training_risk_start']:.4g} -> {v['training_risk_best']:.4g}"
-                       for k, v in t["starts"].items())
-    return (f"Ensemble-tuned phase alphas: {t['objective']}; {starts}; chosen: from the {t['chosen_start']}, "
-            + "/".join(f"{x:.3f}" for x in t["alphas"]) + f". Claim: {t['claim']['statement']}: "
-            f"**{'holds' if t['claim']['holds'] else 'does not hold'}** (stand rate "
-            f"{t['claim']['stand_rate']['ensemble_tuned']:.0%} ensemble-tuned vs "
-            f"{t['claim']['stand_rate']['nominal_tuned']:.0%} nominal-tuned; {t['claim']['note']}).")
+    starts = "; ".join(
+        f"from the {k} "
+        + "/".join(f"{x:.3f}" for x in v["alphas_start"])
+        + f": training risk {v['training_risk_start']:.4g} -> {v['training_risk_best']:.4g}"
+        for k, v in t["starts"].items()
+    )
+    return (
+        f"Ensemble-tuned phase alphas: {t['objective']}; {starts}; chosen: from the {t['chosen_start']}, "
+        + "/".join(f"{x:.3f}" for x in t["alphas"])
+        + f". Claim: {t['claim']['statement']}: "
+        f"**{'holds' if t['claim']['holds'] else 'does not hold'}** (stand rate "
+        f"{t['claim']['stand_rate']['ensemble_tuned']:.0%} ensemble-tuned vs "
+        f"{t['claim']['stand_rate']['nominal_tuned']:.0%} nominal-tuned; {t['claim']['note']})."
+    )
 
 
 def outputs_line(summary: dict[str, Any]) -> str:
     """One line of what was compared, for the tables."""
     p = summary["phase_alpha"]
-    return (f"Plant {summary['scenario']['model']} ({summary['scenario']['backend']}), weights w1 = "
-            f"{summary['scenario']['weights']['w1_per_rad']:g}, w2 = "
-            f"{summary['scenario']['weights']['w2_per_N2m2s']:g}; "
-            f"phases switch at {p['phase_times_s'][0]:.2f} s and {p['phase_times_s'][1]:.2f} s (blend "
-            f"{p['blend_s']:g} s); grid of {p['grid']['n']} alpha triples, then gradient descent; single alpha* = "
-            f"{summary['single_alpha']['alpha_star_grid']:.3f}.")
+    return (
+        f"Plant {summary['scenario']['model']} ({summary['scenario']['backend']}), weights w1 = "
+        f"{summary['scenario']['weights']['w1_per_rad']:g}, w2 = "
+        f"{summary['scenario']['weights']['w2_per_N2m2s']:g}; "
+        f"phases switch at {p['phase_times_s'][0]:.2f} s and {p['phase_times_s'][1]:.2f} s (blend "
+        f"{p['blend_s']:g} s); grid of {p['grid']['n']} alpha triples, then gradient descent; single alpha* = "
+        f"{summary['single_alpha']['alpha_star_grid']:.3f}."
+    )

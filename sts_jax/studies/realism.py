@@ -70,12 +70,24 @@ class RealismStudy:
 
 def with_loop(base: Config, realism: Config) -> Config:
     """The base study's config with the realism config's ``[loop]``, ``[sensing]`` and ``[actuation]``."""
-    return dataclasses.replace(base, loop=realism.loop, sensing=realism.sensing, actuation=realism.actuation,
-                               scenario=dataclasses.replace(base.scenario, name=f"{base.scenario.name}_realistic"))
+    return dataclasses.replace(
+        base,
+        loop=realism.loop,
+        sensing=realism.sensing,
+        actuation=realism.actuation,
+        scenario=dataclasses.replace(base.scenario, name=f"{base.scenario.name}_realistic"),
+    )
 
 
-def _sweep(scn: scenario.Scenario, base: Any, parameter: str, levels, loop_params: list[LoopParams],
-           alpha_step: float, progress: tuning.ProgressFn) -> Sweep:
+def _sweep(
+    scn: scenario.Scenario,
+    base: Any,
+    parameter: str,
+    levels,
+    loop_params: list[LoopParams],
+    alpha_step: float,
+    progress: tuning.ProgressFn,
+) -> Sweep:
     alphas = np.linspace(0.0, 1.0, int(round(1.0 / alpha_step)) + 1)
     L, A = len(levels), len(alphas)
     ev = tuning.Evaluator(scn, controllers.hybrid(), chunk=scn.config.run.batch_chunk, vary_loop=True)
@@ -98,9 +110,10 @@ def noise_sweep(base_cfg: Config, realism: Config, gains: Any, progress: tuning.
     scn = scenario.build(cfg)
     levels = realism.realism.noise_std_deg
     lp0 = scn.loop_params
-    lps = [lp0._replace(sensor=lp0.sensor._replace(noise_std_rad=jnp.full_like(lp0.sensor.noise_std_rad,
-                                                                                 np.deg2rad(v))))
-           for v in levels]
+    lps = [
+        lp0._replace(sensor=lp0.sensor._replace(noise_std_rad=jnp.full_like(lp0.sensor.noise_std_rad, np.deg2rad(v))))
+        for v in levels
+    ]
     return _sweep(scn, gains, "noise_std_deg", levels, lps, realism.realism.alpha_step, progress)
 
 
@@ -120,8 +133,9 @@ def study_configs(realism: Config, realism_path: str | Path) -> list[tuple[Path,
     return [(folder / name, config_mod.load(folder / name)) for name in realism.realism.studies]
 
 
-def compute(realism: Config, bases: list[Config], progress: tuning.ProgressFn = tuning.no_progress,
-            quick: bool = False) -> dict[str, RealismStudy]:
+def compute(
+    realism: Config, bases: list[Config], progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False
+) -> dict[str, RealismStudy]:
     """Run the realism study over the base study configs (see the module docstring); writes nothing."""
     out = {}
     for base in bases:
@@ -130,8 +144,13 @@ def compute(realism: Config, bases: list[Config], progress: tuning.ProgressFn = 
         ideal = study.compute(scenario.build(base), progress)
         realistic = study.compute(scenario.build(with_loop(base, realism)), progress)
         gains = ideal.controllers["Hybrid"]
-        out[name] = RealismStudy(name, ideal, realistic, noise_sweep(base, realism, gains, progress),
-                                 delay_sweep(base, realism, gains, progress))
+        out[name] = RealismStudy(
+            name,
+            ideal,
+            realistic,
+            noise_sweep(base, realism, gains, progress),
+            delay_sweep(base, realism, gains, progress),
+        )
     return out
 
 
@@ -139,27 +158,43 @@ def loop_description(cfg: Config) -> str:
     """One line naming the realistic loop's rates, delay, sensing and actuation."""
     loop, se, ac = cfg.loop, cfg.sensing, cfg.actuation
     velocity = f"estimated, {se.velocity_cutoff_hz:g} Hz low-pass" if se.estimate_velocity else "true"
-    return (f"control {loop.control_hz:g} Hz, physics x{loop.physics_substeps}, delay {loop.delay_samples} "
-            f"samples; sensing {se.model} ({se.counts_per_rev:g} counts/rev, noise {se.noise_std_deg:g} deg, "
-            f"velocity {velocity}); "
-            f"actuation {ac.model} (lag {ac.time_constant_s:g} s, rate limit {ac.rate_limit_Nm_per_s:g} N m/s, "
-            f"gear {ac.gear_ratio:g}, rotor {ac.rotor_inertia_kgm2:g} kg m^2)")
+    return (
+        f"control {loop.control_hz:g} Hz, physics x{loop.physics_substeps}, delay {loop.delay_samples} "
+        f"samples; sensing {se.model} ({se.counts_per_rev:g} counts/rev, noise {se.noise_std_deg:g} deg, "
+        f"velocity {velocity}); "
+        f"actuation {ac.model} (lag {ac.time_constant_s:g} s, rate limit {ac.rate_limit_Nm_per_s:g} N m/s, "
+        f"gear {ac.gear_ratio:g}, rotor {ac.rotor_inertia_kgm2:g} kg m^2)"
+    )
 
 
-def run(cfg: Config, config_path: str | Path | None = None, progress: tuning.ProgressFn = tuning.no_progress,
-        quick: bool = False, plan: list[tuple[Path, Config]] | None = None) -> Output:
+def run(
+    cfg: Config,
+    config_path: str | Path | None = None,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: list[tuple[Path, Config]] | None = None,
+) -> Output:
     """The realism study of a config with ``[realism] studies`` (``plan``: its base configs, as the
     preflight returned them; loaded from ``config_path`` when None)."""
     clock = Clock()
     bases = [base for _, base in (plan or study_configs(cfg, config_path or "."))]
     res = compute(cfg, bases, progress, quick)
     s: dict[str, Any] = {
-        "study": cfg.scenario.name, "quick": quick, "config": config_mod.to_dict(cfg),
-        "config_file": str(config_path), "realistic_loop": loop_description(cfg), "machine": alpha_summary.machine(),
-        "studies": {name: {"ideal": alpha_report.headline(alpha_summary.build(st.ideal, quick=quick)),
-                           "realistic": alpha_report.headline(alpha_summary.build(st.realistic, quick=quick)),
-                           "noise": alpha_report.sweep_dict(st.noise), "delay": alpha_report.sweep_dict(st.delay)}
-                    for name, st in res.items()},
+        "study": cfg.scenario.name,
+        "quick": quick,
+        "config": config_mod.to_dict(cfg),
+        "config_file": str(config_path),
+        "realistic_loop": loop_description(cfg),
+        "machine": alpha_summary.machine(),
+        "studies": {
+            name: {
+                "ideal": alpha_report.headline(alpha_summary.build(st.ideal, quick=quick)),
+                "realistic": alpha_report.headline(alpha_summary.build(st.realistic, quick=quick)),
+                "noise": alpha_report.sweep_dict(st.noise),
+                "delay": alpha_report.sweep_dict(st.delay),
+            }
+            for name, st in res.items()
+        },
     }
     s["wall_time_s"] = {"total_s": clock.total()}
     return Output(s, alpha_report.realism_files(s, res))

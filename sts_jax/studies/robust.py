@@ -70,8 +70,13 @@ def distribution(c: PopulationCosts, w1: float, w2: float, level: float, penalty
     return out
 
 
-def alpha_grid(ev: tuning.Evaluator, ctrl: HybridParams, members: population.Members, alphas: np.ndarray,
-               progress: tuning.ProgressFn) -> list[PopulationCosts]:
+def alpha_grid(
+    ev: tuning.Evaluator,
+    ctrl: HybridParams,
+    members: population.Members,
+    alphas: np.ndarray,
+    progress: tuning.ProgressFn,
+) -> list[PopulationCosts]:
     """Every member's costs at every alpha of the grid with ``ctrl``'s gains (one population batch per alpha)."""
     out = []
     progress("alpha grid per member", 0, len(alphas))
@@ -81,11 +86,12 @@ def alpha_grid(ev: tuning.Evaluator, ctrl: HybridParams, members: population.Mem
     return out
 
 
-def per_member_optimum(grid: list[PopulationCosts], alphas: np.ndarray, w1: float,
-                       w2: float) -> tuple[np.ndarray, PopulationCosts, np.ndarray]:
+def per_member_optimum(
+    grid: list[PopulationCosts], alphas: np.ndarray, w1: float, w2: float
+) -> tuple[np.ndarray, PopulationCosts, np.ndarray]:
     """alpha* per member (NaN where it falls at every alpha), its costs there, and the smallest alpha that
     holds each member (NaN: none)."""
-    J = np.stack([c.J(w1, w2) for c in grid])                     # (A, N)
+    J = np.stack([c.J(w1, w2) for c in grid])  # (A, N)
     held = np.isfinite(J)
     best = np.argmin(np.where(held, J, np.inf), axis=0)
     cols = np.arange(J.shape[1])
@@ -110,9 +116,19 @@ def regression(y: np.ndarray, pop: population.Population) -> dict[str, Any]:
     coef, *_ = np.linalg.lstsq(X, y[ok], rcond=None)
     resid = y[ok] - X @ coef
     r2 = float(1 - resid.var() / y[ok].var()) if y[ok].var() > 0 else float("nan")
-    return {"n": int(ok.sum()), "slope_per_10kg_mass_only": float(slope), "pearson_r_mass": r,
-            "joint_fit": {"intercept": float(coef[0]), "per_10kg": float(coef[1]), "per_0.1m": float(coef[2]),
-                          "per_10pct_abs_asymmetry": float(coef[3]), "per_0.1_effort": float(coef[4]), "r2": r2}}
+    return {
+        "n": int(ok.sum()),
+        "slope_per_10kg_mass_only": float(slope),
+        "pearson_r_mass": r,
+        "joint_fit": {
+            "intercept": float(coef[0]),
+            "per_10kg": float(coef[1]),
+            "per_0.1m": float(coef[2]),
+            "per_10pct_abs_asymmetry": float(coef[3]),
+            "per_0.1_effort": float(coef[4]),
+            "r2": r2,
+        },
+    }
 
 
 def by_mass(results: dict[str, PopulationCosts], pop: population.Population, w1: float, w2: float) -> list[dict]:
@@ -146,8 +162,7 @@ def plot_distributions(results: dict[str, PopulationCosts], w1: float, w2: float
         finite_max = max(finite_max, float(fin.max()) if fin.size else 0.0)
         y = np.arange(1, fin.size + 1) / n
         ls = ":" if name == ORACLE else "-"
-        ax.step(fin, y, where="post", color=f"C{i}", ls=ls,
-                label=f"{name}: {100 * c.success_rate:.0f}% stand")
+        ax.step(fin, y, where="post", color=f"C{i}", ls=ls, label=f"{name}: {100 * c.success_rate:.0f}% stand")
     ax.axhline(level, color="0.5", lw=0.8, ls=":")
     ax.text(ax.get_xlim()[0], level, f" CVaR level {level:g}", va="bottom", fontsize=8, color="0.4")
     ax.set_xlabel(f"J = {w1:g} RMSE_total + {w2:g} effort")
@@ -158,8 +173,13 @@ def plot_distributions(results: dict[str, PopulationCosts], w1: float, w2: float
     return fig
 
 
-def plot_vs_mass(pop: population.Population, alpha_star: np.ndarray, alpha_hold: np.ndarray,
-                 results: dict[str, PopulationCosts], fits: dict[str, dict[str, Any]]) -> Figure:
+def plot_vs_mass(
+    pop: population.Population,
+    alpha_star: np.ndarray,
+    alpha_hold: np.ndarray,
+    results: dict[str, PopulationCosts],
+    fits: dict[str, dict[str, Any]],
+) -> Figure:
     """Left: each test member's alpha* (base gains; dots coloured by effort fraction) and the smallest alpha
     that holds it (triangles) against body mass, with least-squares lines. Right: each controller's
     RMSE_total against body mass (x: the member fell, drawn at the top)."""
@@ -169,15 +189,23 @@ def plot_vs_mass(pop: population.Population, alpha_star: np.ndarray, alpha_hold:
     ok = np.isfinite(alpha_star)
     sc = ax1.scatter(m[ok], alpha_star[ok], c=np.asarray(pop.effort_fraction)[ok], cmap="viridis", s=22)
     fig.colorbar(sc, ax=ax1, label="wearer effort fraction f")
-    ax1.scatter(m[ok], alpha_hold[ok], marker="^", facecolors="none", edgecolors="0.4", s=22,
-                label="smallest alpha that holds")
+    ax1.scatter(
+        m[ok], alpha_hold[ok], marker="^", facecolors="none", edgecolors="0.4", s=22, label="smallest alpha that holds"
+    )
     xs = np.array([m.min(), m.max()])
-    for y, fit, style, what in ((alpha_star, fits["alpha_star"], "k--", "alpha*"),
-                                (alpha_hold, fits["alpha_lowest_holding"], "k:", "holding")):
+    for y, fit, style, what in (
+        (alpha_star, fits["alpha_star"], "k--", "alpha*"),
+        (alpha_hold, fits["alpha_lowest_holding"], "k:", "holding"),
+    ):
         if "slope_per_10kg_mass_only" in fit:
             b = np.polyfit(m[ok], y[ok], 1)
-            ax1.plot(xs, np.polyval(b, xs), style, lw=1, label=f"{what}: {fit['slope_per_10kg_mass_only']:+.3f} "
-                                                               f"per 10 kg (r = {fit['pearson_r_mass']:.2f})")
+            ax1.plot(
+                xs,
+                np.polyval(b, xs),
+                style,
+                lw=1,
+                label=f"{what}: {fit['slope_per_10kg_mass_only']:+.3f} per 10 kg (r = {fit['pearson_r_mass']:.2f})",
+            )
     if (~ok).any():
         ax1.plot(m[~ok], np.ones((~ok).sum()), "rx", label="falls at every alpha")
     ax1.legend(fontsize=7, loc="lower right")
@@ -206,12 +234,23 @@ def _population_summary(pop: population.Population, seed: int) -> dict[str, Any]
         x = np.asarray(x, float)
         return {"min": float(x.min()), "mean": float(x.mean()), "max": float(x.max())}
 
-    return {"seed": seed, "size": pop.size, "body_mass_kg": stats(pop.body_mass_kg), "height_m": stats(pop.height_m),
-            "asymmetry": stats(pop.asymmetry), "effort_fraction": stats(pop.effort_fraction)}
+    return {
+        "seed": seed,
+        "size": pop.size,
+        "body_mass_kg": stats(pop.body_mass_kg),
+        "height_m": stats(pop.height_m),
+        "asymmetry": stats(pop.asymmetry),
+        "effort_fraction": stats(pop.effort_fraction),
+    }
 
 
-def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
-        plan: Any = None) -> Output:
+def run(
+    cfg: Config,
+    config_path: Path,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
     """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
     config)."""
     clock = Clock()
@@ -223,10 +262,13 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     theta0 = gain_space.initial_theta(rb.groups, base, rb.tie_sides)
     train = population.sample(scn.plant, cfg.population, jax.random.key(seed), scn.plant_params)
     test = population.sample(scn.plant, cfg.population, jax.random.key(seed + 1), scn.plant_params)
-    nominal = population.members(scn.plant_params, cfg.wearer.body_mass_kg, cfg.wearer.height_m, 0.0,
-                                 cfg.wearer.effort_fraction)
-    batches = {name: population.batch(scn.sim, pop, scn.trajectory, scn.reference.qdd)
-               for name, pop in (("train", train), ("test", test), ("nominal", nominal))}
+    nominal = population.members(
+        scn.plant_params, cfg.wearer.body_mass_kg, cfg.wearer.height_m, 0.0, cfg.wearer.effort_fraction
+    )
+    batches = {
+        name: population.batch(scn.sim, pop, scn.trajectory, scn.reference.qdd)
+        for name, pop in (("train", train), ("test", test), ("nominal", nominal))
+    }
     ev = tuning.Evaluator(scn, hybrid(), chunk=cfg.population.size)
     clock.mark("setup_s")
 
@@ -236,10 +278,23 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     paths: dict[str, robust_tuning.RobustPath] = {}
     for name, (kind, on) in tuners.items():
         obj = robust_tuning.Objective(kind, rb.cvar_level, rb.fall_penalty)
-        paths[name] = robust_tuning.tune(ev, gain_space.to_params, theta0, base, batches[on], obj, w1, w2,
-                                         rb.learning_rate, rb.steps, rb.optimizer, progress, mode=rb.gradient_mode,
-                                         reject_new_falls=rb.reject_new_falls,
-                                         stage=f"gradient descent (robust: {name})")
+        paths[name] = robust_tuning.tune(
+            ev,
+            gain_space.to_params,
+            theta0,
+            base,
+            batches[on],
+            obj,
+            w1,
+            w2,
+            rb.learning_rate,
+            rb.steps,
+            rb.optimizer,
+            progress,
+            mode=rb.gradient_mode,
+            reject_new_falls=rb.reject_new_falls,
+            stage=f"gradient descent (robust: {name})",
+        )
         clock.mark(f"tune_{name}_s")
     ctrls = {"paper": gain_space.to_params(theta0, base)}
     ctrls.update({n: gain_space.to_params(jax.tree.map(np.asarray, pt.best_theta), base) for n, pt in paths.items()})
@@ -253,9 +308,11 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     alpha_star, oracle, alpha_hold = per_member_optimum(grid, alphas, w1, w2)
     clock.mark("alpha_grid_s")
     ens = common.ensemble_section(ev, scn, ctrls, w1, w2, progress)
-    ens["note"] = ("the [ensemble] test members (wearers, segment masses, effort error and loops) beside the "
-                   f"[population] test population; the {ORACLE} oracle is not scored (it is not a controller: "
-                   "one alpha per wearer, chosen on that wearer's own rollouts)")
+    ens["note"] = (
+        "the [ensemble] test members (wearers, segment masses, effort error and loops) beside the "
+        f"[population] test population; the {ORACLE} oracle is not scored (it is not a controller: "
+        "one alpha per wearer, chosen on that wearer's own rollouts)"
+    )
     clock.mark("ensemble_s")
     margins = common.margins_section(scn, ctrls, f"the {ORACLE} oracle has no margins (not one controller)")
     clock.mark("margins_s")
@@ -264,70 +321,102 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     shown = {**test_costs, ORACLE: oracle}
     dist = {n: distribution(c, w1, w2, level, pen) for n, c in shown.items()}
     fits = {"alpha_star": regression(alpha_star, test), "alpha_lowest_holding": regression(alpha_hold, test)}
-    fits.update({f"rmse_deg_{n}": regression(np.where(c.diverged, np.nan, np.rad2deg(c.rmse_total)), test)
-                 for n, c in shown.items()})
+    fits.update(
+        {
+            f"rmse_deg_{n}": regression(np.where(c.diverged, np.nan, np.rad2deg(c.rmse_total)), test)
+            for n, c in shown.items()
+        }
+    )
     tail = rb.risk if rb.risk != "mean" else "mean"
     cv = f"J_penalized_cvar{level:g}"
     holds = dist[tail][cv] < dist["nominal"][cv]
 
     out = common.header(cfg, config_path, quick)
-    out.update({
-        "design": {"base": "paper protocol: Table 3 Hybrid PID part, paper Q/R (CARE at the standing pose), "
-                           f"alpha {p.alpha}", "u_op": "designed once for the nominal wearer of [wearer] "
-                           f"({cfg.wearer.body_mass_kg:g} kg, {cfg.wearer.height_m:g} m, symmetric, effort "
-                           f"{cfg.wearer.effort_fraction:g}); the same for every member",
-                   "groups": list(rb.groups), "tie_sides": rb.tie_sides,
-                   "n_params": gain_space.n_params(theta0),
-                   "gradient_mode": tuning.gradient_mode(theta0, rb.gradient_mode), "risk": rb.risk,
-                   "cvar_level": level,
-                   "fall_penalty": pen, "reject_new_falls": rb.reject_new_falls,
-                   "objective": "risk of J_i = w1 RMSE_i + w2 effort_i + fall_penalty x fell_i"},
-        "populations": {"train": _population_summary(train, seed), "test": _population_summary(test, seed + 1)},
-        "tuners": {n: _tuner_summary(pt, *tuners[n], base) for n, pt in paths.items()},
-        "test": dist,
-        "train": {n: distribution(c, w1, w2, level, pen) for n, c in train_costs.items()},
-        "nominal_wearer": {n: {"J": float(c.J(w1, w2)[0]), "rmse_total_deg": float(np.rad2deg(c.rmse_total[0])),
-                               "fell": bool(c.diverged[0])} for n, c in nominal_costs.items()},
-        "alpha_star_test": {"alphas_step": rb.alpha_step, "per_member": alpha_star.tolist(),
-                            "lowest_holding": alpha_hold.tolist(), "fits": fits,
-                            "members_never_held": int(np.isnan(alpha_star).sum())},
-        "by_body_mass_test": by_mass(shown, test, w1, w2),
-        "tail_claim": {"statement": f"{tail}-tuned beats nominal-tuned on the test population's penalised "
-                                    f"CVaR_{level:g} of J", "holds": bool(holds),
-                       tail: dist[tail][cv], "nominal": dist["nominal"][cv]},
-        "ensemble": ens,
-        "tail_claim_ensemble": _ensemble_claim(ens, tail),
-        "margins": margins,
-        "notes": ["J is +inf for a member who fell: null in this file, inf in tables.md",
-                  "quantiles are members' own values (inverted CDF); rmse_deg_* over members who stood",
-                  "J_penalized_*: the tuner's objective terms, J_i + fall_penalty for a fall (finite RMSE and "
-                  "effort of the rollout frozen at the fall)"],
-        "wall_time_s": {**clock.marks, "total_s": clock.total()},
-    })
+    out.update(
+        {
+            "design": {
+                "base": "paper protocol: Table 3 Hybrid PID part, paper Q/R (CARE at the standing pose), "
+                f"alpha {p.alpha}",
+                "u_op": "designed once for the nominal wearer of [wearer] "
+                f"({cfg.wearer.body_mass_kg:g} kg, {cfg.wearer.height_m:g} m, symmetric, effort "
+                f"{cfg.wearer.effort_fraction:g}); the same for every member",
+                "groups": list(rb.groups),
+                "tie_sides": rb.tie_sides,
+                "n_params": gain_space.n_params(theta0),
+                "gradient_mode": tuning.gradient_mode(theta0, rb.gradient_mode),
+                "risk": rb.risk,
+                "cvar_level": level,
+                "fall_penalty": pen,
+                "reject_new_falls": rb.reject_new_falls,
+                "objective": "risk of J_i = w1 RMSE_i + w2 effort_i + fall_penalty x fell_i",
+            },
+            "populations": {"train": _population_summary(train, seed), "test": _population_summary(test, seed + 1)},
+            "tuners": {n: _tuner_summary(pt, *tuners[n], base) for n, pt in paths.items()},
+            "test": dist,
+            "train": {n: distribution(c, w1, w2, level, pen) for n, c in train_costs.items()},
+            "nominal_wearer": {
+                n: {
+                    "J": float(c.J(w1, w2)[0]),
+                    "rmse_total_deg": float(np.rad2deg(c.rmse_total[0])),
+                    "fell": bool(c.diverged[0]),
+                }
+                for n, c in nominal_costs.items()
+            },
+            "alpha_star_test": {
+                "alphas_step": rb.alpha_step,
+                "per_member": alpha_star.tolist(),
+                "lowest_holding": alpha_hold.tolist(),
+                "fits": fits,
+                "members_never_held": int(np.isnan(alpha_star).sum()),
+            },
+            "by_body_mass_test": by_mass(shown, test, w1, w2),
+            "tail_claim": {
+                "statement": f"{tail}-tuned beats nominal-tuned on the test population's penalised CVaR_{level:g} of J",
+                "holds": bool(holds),
+                tail: dist[tail][cv],
+                "nominal": dist["nominal"][cv],
+            },
+            "ensemble": ens,
+            "tail_claim_ensemble": _ensemble_claim(ens, tail),
+            "margins": margins,
+            "notes": [
+                "J is +inf for a member who fell: null in this file, inf in tables.md",
+                "quantiles are members' own values (inverted CDF); rmse_deg_* over members who stood",
+                "J_penalized_*: the tuner's objective terms, J_i + fall_penalty for a fall (finite RMSE and "
+                "effort of the rollout frozen at the fall)",
+            ],
+            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+        }
+    )
     fmt = ", ".join
     out["headline"] = [
-        f"test population (N = {test.size}, seed {seed + 1}): success rate " + fmt(
-            f"{n} {100 * d['success_rate']:.0f}%" for n, d in dist.items()),
+        f"test population (N = {test.size}, seed {seed + 1}): success rate "
+        + fmt(f"{n} {100 * d['success_rate']:.0f}%" for n, d in dist.items()),
         f"penalised CVaR_{level:g} of J (test): " + fmt(f"{n} {d[cv]:.4g}" for n, d in dist.items()),
         "median J (test): " + fmt(f"{n} {d['J_q50']:.4g}" for n, d in dist.items()),
         f"alpha* (base gains) vs body mass: {fits['alpha_star'].get('slope_per_10kg_mass_only', float('nan')):+.3f} "
         f"per 10 kg (r = {fits['alpha_star'].get('pearson_r_mass', float('nan')):.2f}); "
         f"{out['alpha_star_test']['members_never_held']} members fall at every alpha",
         f"tail claim ({tail}-tuned < nominal-tuned on test CVaR): {'holds' if holds else 'does NOT hold'}",
-        f"[ensemble] test ensemble (N = {ens['test']['members']}, seed {ens['test']['seed']}): stand rate " + fmt(
-            f"{n} {100 * r['stand_rate']:.0f}%" for n, r in ens["test_results"].items())
-        + f"; penalised CVaR_{ens['cvar_level']:g} " + fmt(
-            f"{n} {r[common.penalized_key(ens['cvar_level'])]:.4g}" for n, r in ens["test_results"].items()),
+        f"[ensemble] test ensemble (N = {ens['test']['members']}, seed {ens['test']['seed']}): stand rate "
+        + fmt(f"{n} {100 * r['stand_rate']:.0f}%" for n, r in ens["test_results"].items())
+        + f"; penalised CVaR_{ens['cvar_level']:g} "
+        + fmt(f"{n} {r[common.penalized_key(ens['cvar_level'])]:.4g}" for n, r in ens["test_results"].items()),
         f"tail claim on the [ensemble] test ensemble: "
         f"{'holds' if out['tail_claim_ensemble']['holds'] else 'does NOT hold'}",
     ]
-    out["failures"] = [f"tuner {n}: no step lowered its objective ({pt.objective[0]:.4g})"
-                       for n, pt in paths.items() if pt.best_index == 0 and rb.steps > 1]
+    out["failures"] = [
+        f"tuner {n}: no step lowered its objective ({pt.objective[0]:.4g})"
+        for n, pt in paths.items()
+        if pt.best_index == 0 and rb.steps > 1
+    ]
     if not np.isfinite(alpha_star).any():
         out["failures"].append("alpha grid: no test member is held at any alpha")
 
-    figs = {"robust_J_cdf.png": plot_distributions(shown, w1, w2, level),
-            "robust_vs_mass.png": plot_vs_mass(test, alpha_star, alpha_hold, test_costs, fits)}
+    figs = {
+        "robust_J_cdf.png": plot_distributions(shown, w1, w2, level),
+        "robust_vs_mass.png": plot_vs_mass(test, alpha_star, alpha_hold, test_costs, fits),
+    }
     csv = _member_rows(test, alpha_star, alpha_hold, shown, w1, w2)
     return output(out, tables(out, level), figs, {"test_members.csv": csv})
 
@@ -336,26 +425,45 @@ def _ensemble_claim(ens: dict[str, Any], tail: str) -> dict[str, Any]:
     """The tail claim again on the ``[ensemble]`` test members (its own CVaR level and fall penalty)."""
     key = common.penalized_key(ens["cvar_level"])
     r = ens["test_results"]
-    return {"statement": f"{tail}-tuned beats nominal-tuned on the [ensemble] test members' penalised "
-                         f"CVaR_{ens['cvar_level']:g} of J (fall penalty {ens['fall_penalty']:g})",
-            "holds": bool(r[tail][key] < r["nominal"][key]), tail: r[tail][key], "nominal": r["nominal"][key],
-            "stand_rate": {tail: r[tail]["stand_rate"], "nominal": r["nominal"]["stand_rate"]},
-            "note": "where the tail's members fall under both controllers, the penalised CVaR compares the J of "
-                    "their rollouts frozen at the fall: read it beside the stand rate"}
+    return {
+        "statement": f"{tail}-tuned beats nominal-tuned on the [ensemble] test members' penalised "
+        f"CVaR_{ens['cvar_level']:g} of J (fall penalty {ens['fall_penalty']:g})",
+        "holds": bool(r[tail][key] < r["nominal"][key]),
+        tail: r[tail][key],
+        "nominal": r["nominal"][key],
+        "stand_rate": {tail: r[tail]["stand_rate"], "nominal": r["nominal"]["stand_rate"]},
+        "note": "where the tail's members fall under both controllers, the penalised CVaR compares the J of "
+        "their rollouts frozen at the fall: read it beside the stand rate",
+    }
 
 
 def _tuner_summary(pt: robust_tuning.RobustPath, objective: str, on: str, base: gain_space.GainBase) -> dict:
     b = pt.best_index
-    return {"objective": objective, "population": on, "steps": len(pt.objective) - 1,
-            "objective_start": float(pt.objective[0]), "objective_best": float(pt.objective[b]), "best_step": b,
-            "fall_rate_start": float(pt.fall_rate[0]), "fall_rate_best": float(pt.fall_rate[b]),
-            "rejected_steps": int((~pt.accepted).sum()), "objective_path": pt.objective.tolist(),
-            "fall_rate_path": pt.fall_rate.tolist(), "accepted_path": pt.accepted.tolist(),
-            "tuned": gain_space.describe(jax.tree.map(np.asarray, pt.best_theta), base)}
+    return {
+        "objective": objective,
+        "population": on,
+        "steps": len(pt.objective) - 1,
+        "objective_start": float(pt.objective[0]),
+        "objective_best": float(pt.objective[b]),
+        "best_step": b,
+        "fall_rate_start": float(pt.fall_rate[0]),
+        "fall_rate_best": float(pt.fall_rate[b]),
+        "rejected_steps": int((~pt.accepted).sum()),
+        "objective_path": pt.objective.tolist(),
+        "fall_rate_path": pt.fall_rate.tolist(),
+        "accepted_path": pt.accepted.tolist(),
+        "tuned": gain_space.describe(jax.tree.map(np.asarray, pt.best_theta), base),
+    }
 
 
-def _member_rows(pop: population.Population, alpha_star: np.ndarray, alpha_hold: np.ndarray,
-                 results: dict[str, PopulationCosts], w1: float, w2: float) -> list[dict]:
+def _member_rows(
+    pop: population.Population,
+    alpha_star: np.ndarray,
+    alpha_hold: np.ndarray,
+    results: dict[str, PopulationCosts],
+    w1: float,
+    w2: float,
+) -> list[dict]:
     rows = population.table(pop)
     for i, row in enumerate(rows):
         row["alpha_star"] = float(alpha_star[i])
@@ -375,58 +483,132 @@ def _inf(v: Any) -> Any:
 def tables(s: dict[str, Any], level: float) -> str:
     """``tables.md``: the populations, the tuners, the test distributions, by body mass and alpha* fits."""
     sc, d = s["scenario"], s["design"]
-    pops = [{"population": k, "seed": v["seed"], "N": v["size"],
-             **{f"{t} min/mean/max": f"{v[t]['min']:.3g} / {v[t]['mean']:.3g} / {v[t]['max']:.3g}"
-                for t in ("body_mass_kg", "height_m", "asymmetry", "effort_fraction")}}
-            for k, v in s["populations"].items()]
-    tun = [{"controller": n, "objective": t["objective"], "tuned on": t["population"], "steps": t["steps"],
-            "objective start": t["objective_start"], "objective best": t["objective_best"],
-            "best step": t["best_step"], "fall rate start": t["fall_rate_start"], "fall rate best": t["fall_rate_best"],
+    pops = [
+        {
+            "population": k,
+            "seed": v["seed"],
+            "N": v["size"],
+            **{
+                f"{t} min/mean/max": f"{v[t]['min']:.3g} / {v[t]['mean']:.3g} / {v[t]['max']:.3g}"
+                for t in ("body_mass_kg", "height_m", "asymmetry", "effort_fraction")
+            },
+        }
+        for k, v in s["populations"].items()
+    ]
+    tun = [
+        {
+            "controller": n,
+            "objective": t["objective"],
+            "tuned on": t["population"],
+            "steps": t["steps"],
+            "objective start": t["objective_start"],
+            "objective best": t["objective_best"],
+            "best step": t["best_step"],
+            "fall rate start": t["fall_rate_start"],
+            "fall rate best": t["fall_rate_best"],
             "alpha": t["tuned"]["alpha"],
-            **{f"{g} x (hip/knee/ankle)": "/".join(f"{x:.2f}" for x in t["tuned"][f"{g}_multiplier"])
-               for g in ("kp", "ki", "kd") if f"{g}_multiplier" in t["tuned"]}}
-           for n, t in s["tuners"].items()]
-    cols = ["n", "success_rate", "J_q05", "J_q25", "J_q50", "J_q75", "J_q95", "J_mean", f"J_cvar{level:g}",
-            "J_worst", f"J_penalized_cvar{level:g}", "J_mean_standing", "rmse_deg_q05", "rmse_deg_q50",
-            "rmse_deg_q95"]
+            **{
+                f"{g} x (hip/knee/ankle)": "/".join(f"{x:.2f}" for x in t["tuned"][f"{g}_multiplier"])
+                for g in ("kp", "ki", "kd")
+                if f"{g}_multiplier" in t["tuned"]
+            },
+        }
+        for n, t in s["tuners"].items()
+    ]
+    cols = [
+        "n",
+        "success_rate",
+        "J_q05",
+        "J_q25",
+        "J_q50",
+        "J_q75",
+        "J_q95",
+        "J_mean",
+        f"J_cvar{level:g}",
+        "J_worst",
+        f"J_penalized_cvar{level:g}",
+        "J_mean_standing",
+        "rmse_deg_q05",
+        "rmse_deg_q50",
+        "rmse_deg_q95",
+    ]
     dist = [{"controller": n, **{k: _inf(v[k]) for k in cols}} for n, v in s["test"].items()]
     train = [{"controller": n, **{k: _inf(v[k]) for k in cols}} for n, v in s["train"].items()]
     nom = [{"controller": n, **v} for n, v in s["nominal_wearer"].items()]
     fits = []
     for name, f in s["alpha_star_test"]["fits"].items():
         if "joint_fit" in f:
-            fits.append({"quantity": name, "n": f["n"], "slope per 10 kg (mass only)": f["slope_per_10kg_mass_only"],
-                         "r (mass)": f["pearson_r_mass"], **{k: v for k, v in f["joint_fit"].items()}})
+            fits.append(
+                {
+                    "quantity": name,
+                    "n": f["n"],
+                    "slope per 10 kg (mass only)": f["slope_per_10kg_mass_only"],
+                    "r (mass)": f["pearson_r_mass"],
+                    **{k: v for k, v in f["joint_fit"].items()},
+                }
+            )
     claim = s["tail_claim"]
     mass_rows = [{k: _inf(v) for k, v in r.items()} for r in s["by_body_mass_test"]]
-    return "\n".join([
-        "# Population-robust tuning", "",
-        f"Plant {sc['model']} ({sc['backend']} backend); weights w1 = {sc['weights']['w1_per_rad']:g} 1/rad, "
-        f"w2 = {sc['weights']['w2_per_N2m2s']:g} 1/(N^2 m^2 s). Base: {d['base']}. u_op: {d['u_op']}. Tuned: "
-        f"{', '.join(d['groups'])} ({d['n_params']} parameters, {d['gradient_mode']} mode). Objective: "
-        f"{d['objective']} (fall_penalty = {d['fall_penalty']:g}). J = inf where the member fell; CVaR_{level:g} "
-        f"is the mean of the worst {100 * (1 - level):.0f}% of members.", "",
-        "## Populations", "", report.markdown_table(pops), "",
-        "## Tuners (same budget; objective on the population each was tuned on)", "",
-        report.markdown_table(tun, float_fmt=".4g"), "",
-        "## Held-out test population", "",
-        "Quantiles are members' own values (inverted CDF); RMSE (deg) over members who stood.", "",
-        report.markdown_table(dist, float_fmt=".4g"), "",
-        f"Tail claim: {claim['statement']}: **{'holds' if claim['holds'] else 'does not hold'}**.", "",
-        "## Training population", "", report.markdown_table(train, float_fmt=".4g"), "",
-        "## The nominal wearer alone", "",
-        report.markdown_table(nom, float_fmt=".4g"), "",
-        "## By body mass (test population)", "", report.markdown_table(mass_rows, float_fmt=".3g"), "",
-        "## alpha* and RMSE against the wearer (test population; least squares)", "",
-        "alpha_star: each member's alpha* with the base gains on the alpha grid; alpha_lowest_holding: the "
-        "smallest alpha of the grid that holds the member; rmse_deg_*: RMSE of members who stood. Joint fit "
-        "coefficients per 10 kg body mass, 0.1 m stature, 10 % |asymmetry| and 0.1 effort fraction.", "",
-        report.markdown_table(fits, float_fmt=".4g"), "",
-        common.ensemble_markdown(s["ensemble"], "## On the held-out test ensemble ([ensemble]: wearers and loops)"),
-        f"{s['ensemble']['note'][0].upper()}{s['ensemble']['note'][1:]}.", "",
-        f"Tail claim on these members: {s['tail_claim_ensemble']['statement']}: "
-        f"**{'holds' if s['tail_claim_ensemble']['holds'] else 'does not hold'}** (stand rate "
-        + ", ".join(f"{k} {v:.0%}" for k, v in s["tail_claim_ensemble"]["stand_rate"].items())
-        + f"; {s['tail_claim_ensemble']['note']}).", "",
-        common.margins_markdown(s["margins"]),
-    ]) + "\n"
+    return (
+        "\n".join(
+            [
+                "# Population-robust tuning",
+                "",
+                f"Plant {sc['model']} ({sc['backend']} backend); weights w1 = {sc['weights']['w1_per_rad']:g} 1/rad, "
+                f"w2 = {sc['weights']['w2_per_N2m2s']:g} 1/(N^2 m^2 s). Base: {d['base']}. u_op: {d['u_op']}. Tuned: "
+                f"{', '.join(d['groups'])} ({d['n_params']} parameters, {d['gradient_mode']} mode). Objective: "
+                f"{d['objective']} (fall_penalty = {d['fall_penalty']:g}). J = inf where the member fell; "
+                f"CVaR_{level:g} "
+                f"is the mean of the worst {100 * (1 - level):.0f}% of members.",
+                "",
+                "## Populations",
+                "",
+                report.markdown_table(pops),
+                "",
+                "## Tuners (same budget; objective on the population each was tuned on)",
+                "",
+                report.markdown_table(tun, float_fmt=".4g"),
+                "",
+                "## Held-out test population",
+                "",
+                "Quantiles are members' own values (inverted CDF); RMSE (deg) over members who stood.",
+                "",
+                report.markdown_table(dist, float_fmt=".4g"),
+                "",
+                f"Tail claim: {claim['statement']}: **{'holds' if claim['holds'] else 'does not hold'}**.",
+                "",
+                "## Training population",
+                "",
+                report.markdown_table(train, float_fmt=".4g"),
+                "",
+                "## The nominal wearer alone",
+                "",
+                report.markdown_table(nom, float_fmt=".4g"),
+                "",
+                "## By body mass (test population)",
+                "",
+                report.markdown_table(mass_rows, float_fmt=".3g"),
+                "",
+                "## alpha* and RMSE against the wearer (test population; least squares)",
+                "",
+                "alpha_star: each member's alpha* with the base gains on the alpha grid; alpha_lowest_holding: the "
+                "smallest alpha of the grid that holds the member; rmse_deg_*: RMSE of members who stood. Joint fit "
+                "coefficients per 10 kg body mass, 0.1 m stature, 10 % |asymmetry| and 0.1 effort fraction.",
+                "",
+                report.markdown_table(fits, float_fmt=".4g"),
+                "",
+                common.ensemble_markdown(
+                    s["ensemble"], "## On the held-out test ensemble ([ensemble]: wearers and loops)"
+                ),
+                f"{s['ensemble']['note'][0].upper()}{s['ensemble']['note'][1:]}.",
+                "",
+                f"Tail claim on these members: {s['tail_claim_ensemble']['statement']}: "
+                f"**{'holds' if s['tail_claim_ensemble']['holds'] else 'does not hold'}** (stand rate "
+                + ", ".join(f"{k} {v:.0%}" for k, v in s["tail_claim_ensemble"]["stand_rate"].items())
+                + f"; {s['tail_claim_ensemble']['note']}).",
+                "",
+                common.margins_markdown(s["margins"]),
+            ]
+        )
+        + "\n"
+    )

@@ -84,8 +84,15 @@ def timed_design(scn: Scenario, weights, tv) -> tuple[tvlqr.TVLQRDesign, dict[st
     opts = dict(final=tv.final_cost, rtol=tv.rtol, atol=tv.atol, max_steps=tv.max_steps)
 
     def design_full(**o: Any) -> tvlqr.TVLQRDesign:
-        return tvlqr.design_full(scn.sim, scn.plant_params, scn.trajectory, scn.reference_qdd(), *weights,
-                              physics_substeps=scn.loop.physics_substeps, **o)
+        return tvlqr.design_full(
+            scn.sim,
+            scn.plant_params,
+            scn.trajectory,
+            scn.reference_qdd(),
+            *weights,
+            physics_substeps=scn.loop.physics_substeps,
+            **o,
+        )
 
     t0 = time.perf_counter()
     jax.block_until_ready(design_full(**opts))
@@ -103,23 +110,30 @@ def timed_design(scn: Scenario, weights, tv) -> tuple[tvlqr.TVLQRDesign, dict[st
     _, ric = _best_of(lambda: tvlqr.design_from(d.t, d.A, d.B, d.params.u_ff, *weights, **opts))
     fine = design_full(**{**opts, "rtol": tv.rtol / 100, "atol": tv.atol / 100})
     K, K_fine = np.asarray(d.params.K), np.asarray(fine.params.K)
-    timing = {"samples": int(K.shape[0]), "design_first_call_s": round(cold, 3), "design_warm_s": round(warm, 4),
-              "linearisation_warm_s": round(lin, 4), "riccati_warm_s": round(ric, 4),
-              "ode_steps": int(d.ode_steps), "ode_steps_at_tol_over_100": int(fine.ode_steps),
-              "K_rel_dev_vs_tol_over_100": float(np.abs(K - K_fine).max() / np.abs(K_fine).max()),
-              "K_finite": bool(np.all(np.isfinite(K)))}
+    timing = {
+        "samples": int(K.shape[0]),
+        "design_first_call_s": round(cold, 3),
+        "design_warm_s": round(warm, 4),
+        "linearisation_warm_s": round(lin, 4),
+        "riccati_warm_s": round(ric, 4),
+        "ode_steps": int(d.ode_steps),
+        "ode_steps_at_tol_over_100": int(fine.ode_steps),
+        "K_rel_dev_vs_tol_over_100": float(np.abs(K - K_fine).max() / np.abs(K_fine).max()),
+        "K_finite": bool(np.all(np.isfinite(K))),
+    }
     return d, timing
 
 
-def grid_rollouts(ev: tuning.Evaluator, base: Any, alphas: np.ndarray, progress: tuning.ProgressFn,
-                  stage: str) -> Rollout:
+def grid_rollouts(
+    ev: tuning.Evaluator, base: Any, alphas: np.ndarray, progress: tuning.ProgressFn, stage: str
+) -> Rollout:
     """Full rollouts (numpy records) of ``base`` at every alpha, in chunks of the evaluator's size: the grid's
     costs and the chosen controllers' records come from the same rollouts."""
     a = jnp.asarray(alphas, jnp.asarray(base.alpha).dtype)
     parts, n, c = [], alphas.size, ev.chunk
     progress(stage, 0, n)
     for start in range(0, n, c):
-        sub = a[start:start + c]
+        sub = a[start : start + c]
         parts.append(ev.trajectories(tuning.broadcast(base, sub.size)._replace(alpha=sub)))
         progress(stage, min(start + c, n), n)
     return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
@@ -143,8 +157,14 @@ def controller_row(name: str, alpha: float | None, s: dict[str, Any]) -> dict[st
     return row
 
 
-def plot(rule: str, rollouts: dict[str, Rollout], design: tvlqr.TVLQRDesign, lqr: controllers.LQRParams,
-         t_motion_end: float, side: str = "r") -> Figure:
+def plot(
+    rule: str,
+    rollouts: dict[str, Rollout],
+    design: tvlqr.TVLQRDesign,
+    lqr: controllers.LQRParams,
+    t_motion_end: float,
+    side: str = "r",
+) -> Figure:
     """Top: tracking error q_ref - q (deg, symmetric-log axis) per joint of one side for the four controllers;
     middle: TVLQR's position-gain diagonal K_jj(t) against the fixed LQR's; bottom: u_ff(t) against u_op."""
     fig = Figure(figsize=(13, 9.5), layout="constrained")
@@ -156,8 +176,9 @@ def plot(rule: str, rollouts: dict[str, Rollout], design: tvlqr.TVLQRDesign, lqr
         ax_e, ax_k, ax_u = axes[:, k]
         for name, r in rollouts.items():
             e = np.rad2deg(np.asarray(r.q_ref)[:, j] - np.asarray(r.q)[:, j])
-            ax_e.plot(np.asarray(r.t), e, STYLES[name], color=COLORS[name], lw=1.6 if STYLES[name] == "-" else 1.1,
-                      label=name)
+            ax_e.plot(
+                np.asarray(r.t), e, STYLES[name], color=COLORS[name], lw=1.6 if STYLES[name] == "-" else 1.1, label=name
+            )
         ax_e.set_yscale("symlog", linthresh=1e-2)
         ax_e.set_title(f"{jt} ({side}): error q_ref - q")
         ax_k.plot(t, K[:, j, j], color=COLORS["TVLQR"], lw=1.3, label="TVLQR K(t)")
@@ -196,8 +217,9 @@ def plot_alpha(curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> Figure:
     return fig
 
 
-def study_rule(scn: Scenario, rule: str, cfg: Config, evs: dict[str, tuning.Evaluator],
-               progress: tuning.ProgressFn) -> dict[str, Any]:
+def study_rule(
+    scn: Scenario, rule: str, cfg: Config, evs: dict[str, tuning.Evaluator], progress: tuning.ProgressFn
+) -> dict[str, Any]:
     """The four controllers for one Q, R rule: designs, alpha grids, full rollouts, summaries."""
     tv = cfg.tvlqr
     w1, w2 = scn.weights
@@ -207,8 +229,10 @@ def study_rule(scn: Scenario, rule: str, cfg: Config, evs: dict[str, tuning.Eval
     pid = controllers.check_pid(tuning.hybrid_pid_part(scn.presets.pid, cfg.hybrid.pid_part))
     alphas = np.linspace(0.0, 1.0, int(round(1.0 / tv.alpha_step)) + 1)
     dtype = lqr.K.dtype
-    bases: dict[str, Any] = {"Hybrid": tuning.as_hybrid(1.0, pid, lqr),
-                             "TVLQR-Hybrid": tvlqr.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid, design.params)}
+    bases: dict[str, Any] = {
+        "Hybrid": tuning.as_hybrid(1.0, pid, lqr),
+        "TVLQR-Hybrid": tvlqr.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid, design.params),
+    }
     grids, best, rollouts, params = {}, {}, {}, {}
     for name, fixed in (("Hybrid", "LQR"), ("TVLQR-Hybrid", "TVLQR")):
         batch = grid_rollouts(evs[name], bases[name], alphas, progress, f"{rule} Q,R: {name} alpha grid")
@@ -222,28 +246,42 @@ def study_rule(scn: Scenario, rule: str, cfg: Config, evs: dict[str, tuning.Eval
         params[name] = bases[name]._replace(alpha=jnp.asarray(alphas[i], dtype))
     rollouts = {n: rollouts[n] for n in NAMES}
     n_ctrl = design.params.K.shape[0]
-    params[ABLATION] = tvlqr.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid,
-                                            tvlqr.TVLQRParams(tvlqr.constant(lqr, n_ctrl).K, design.params.u_ff))
+    params[ABLATION] = tvlqr.TVLQRHybridParams(
+        jnp.asarray(1.0, dtype), pid, tvlqr.TVLQRParams(tvlqr.constant(lqr, n_ctrl).K, design.params.u_ff)
+    )
     t_end = scn.t_motion_end
     sums = {n: summary.controller_summary(r, t_end, w1, w2) for n, r in rollouts.items()}
     alpha_of = {"LQR": 1.0, "TVLQR": 1.0, "Hybrid": best["Hybrid"], "TVLQR-Hybrid": best["TVLQR-Hybrid"]}
-    return {"rule": rule, "weights": weights, "lqr": lqr, "design": design, "timing": timing, "alphas": alphas,
-            "J_grid": grids, "alpha_star": best, "alpha_of": alpha_of, "rollouts": rollouts, "summaries": sums,
-            "params": params}
+    return {
+        "rule": rule,
+        "weights": weights,
+        "lqr": lqr,
+        "design": design,
+        "timing": timing,
+        "alphas": alphas,
+        "J_grid": grids,
+        "alpha_star": best,
+        "alpha_of": alpha_of,
+        "rollouts": rollouts,
+        "summaries": sums,
+        "params": params,
+    }
 
 
 ON_EVALUATOR = {"Hybrid": ("LQR", "Hybrid"), "TVLQR-Hybrid": ("TVLQR", "TVLQR-Hybrid", ABLATION)}
 """Which controllers run through which compiled law (the fixed-gain ablation is a TVLQR with K(t) = K)."""
 
 
-def wearer_cases(scn: Scenario, res: dict[str, Any], evs: dict[str, tuning.Evaluator],
-                 masses: tuple[float, ...]) -> list[dict[str, Any]]:
+def wearer_cases(
+    scn: Scenario, res: dict[str, Any], evs: dict[str, tuning.Evaluator], masses: tuple[float, ...]
+) -> list[dict[str, Any]]:
     """The nominal designs (gains, feed-forward and alpha of the nominal wearer's design) on wearers of these
     body masses (kg; stature and the rest of the wearer as configured): one batch of (controller, wearer)
     cases per evaluator. Rows per mass: RMSE_total (deg), J and whether the wearer falls, per controller."""
     w1, w2 = scn.weights
-    wearers = [scenario.wearer_params(scn.plant, dataclasses.replace(scn.config.wearer, body_mass_kg=float(m)))
-               for m in masses]
+    wearers = [
+        scenario.wearer_params(scn.plant, dataclasses.replace(scn.config.wearer, body_mass_kg=float(m))) for m in masses
+    ]
     rows: list[dict[str, Any]] = [{"rule": res["rule"], "body_mass_kg": float(m)} for m in masses]
     for ev_name, names in ON_EVALUATOR.items():
         cases = [tuning.Case(ctrl=res["params"][n], plant=p) for n in names for p in wearers]
@@ -261,8 +299,9 @@ ENSEMBLE_ORDER = ("LQR", ABLATION, "TVLQR", "Hybrid", "TVLQR-Hybrid")
 then the two Hybrids)."""
 
 
-def ensemble_part(scn: Scenario, results: dict[str, dict[str, Any]], evs: dict[str, tuning.Evaluator],
-                  progress: tuning.ProgressFn) -> dict[str, Any]:
+def ensemble_part(
+    scn: Scenario, results: dict[str, dict[str, Any]], evs: dict[str, tuning.Evaluator], progress: tuning.ProgressFn
+) -> dict[str, Any]:
     """Every rule's five controllers, designed for the nominal wearer, on ``scn``'s held-out test ensemble (each
     through its own law: ``evs`` by :data:`ON_EVALUATOR`). The members' masses differ from the design's, so
     TVLQR's inverse-dynamics feed-forward is the nominal model's, wrong for them."""
@@ -271,8 +310,15 @@ def ensemble_part(scn: Scenario, results: dict[str, dict[str, Any]], evs: dict[s
     for rule, res in results.items():
         per: dict[str, Any] = {}
         for ev_name, names in ON_EVALUATOR.items():
-            per.update(common.ensemble_costs(evs[ev_name], test, {n: res["params"][n] for n in names}, progress,
-                                             f"{rule} Q,R: ensemble test members ({ev_name} law)"))
+            per.update(
+                common.ensemble_costs(
+                    evs[ev_name],
+                    test,
+                    {n: res["params"][n] for n in names},
+                    progress,
+                    f"{rule} Q,R: ensemble test members ({ev_name} law)",
+                )
+            )
         costs.update({f"{n} ({rule} Q,R)": per[n] for n in ENSEMBLE_ORDER})
     return common.ensemble_part(test, costs, *scn.weights, scn.config.ensemble)
 
@@ -291,9 +337,12 @@ def margin_params(scn: Scenario, res: dict[str, Any]) -> dict[str, Any]:
     p = res["params"]
     k_end = end_of_motion_lqr(scn, res["design"])
     tvh = p["TVLQR-Hybrid"]
-    return {f"LQR ({res['rule']} Q,R)": p["LQR"], f"TVLQR ({res['rule']} Q,R)": k_end,
-            f"Hybrid ({res['rule']} Q,R)": p["Hybrid"],
-            f"TVLQR-Hybrid ({res['rule']} Q,R)": controllers.HybridParams(tvh.alpha, tvh.pid, k_end)}
+    return {
+        f"LQR ({res['rule']} Q,R)": p["LQR"],
+        f"TVLQR ({res['rule']} Q,R)": k_end,
+        f"Hybrid ({res['rule']} Q,R)": p["Hybrid"],
+        f"TVLQR-Hybrid ({res['rule']} Q,R)": controllers.HybridParams(tvh.alpha, tvh.pid, k_end),
+    }
 
 
 def ensemble_headline(ens: dict[str, Any], rules: list[str]) -> list[str]:
@@ -303,37 +352,53 @@ def ensemble_headline(ens: dict[str, Any], rules: list[str]) -> list[str]:
     out = []
     for loop, part in parts.items():
         r = part["test_results"]
-        out += [f"[{rule} Q,R{loop}] held-out test ensemble (N = {part['test']['members']}): stand rate, penalised "
-                f"CVaR_{ens['cvar_level']:g}: " + "; ".join(f"{n} {100 * r[f'{n} ({rule} Q,R)']['stand_rate']:.0f}%, "
-                                                          f"{r[f'{n} ({rule} Q,R)'][key]:.4g}" for n in ENSEMBLE_ORDER)
-                for rule in rules]
+        out += [
+            f"[{rule} Q,R{loop}] held-out test ensemble (N = {part['test']['members']}): stand rate, penalised "
+            f"CVaR_{ens['cvar_level']:g}: "
+            + "; ".join(
+                f"{n} {100 * r[f'{n} ({rule} Q,R)']['stand_rate']:.0f}%, {r[f'{n} ({rule} Q,R)'][key]:.4g}"
+                for n in ENSEMBLE_ORDER
+            )
+            for rule in rules
+        ]
     return out
 
 
-MARGINS_NOTE = ("standing operating pose only; TVLQR and TVLQR-Hybrid: K(t) and u_ff(t) at the end of the motion "
-                "(standing, where the linearisation is taken) frozen as a fixed LQR, a frozen-time view, not a "
-                "proof of stability of the time-varying loop (with final_cost = \"care\" the Riccati ODE starts "
-                "from the fixed LQR's CARE solution, so K there is close to the fixed LQR's K); no seated margins "
-                "(K(t) there belongs to the seated pose of the reference, not to one fixed law); "
-                f"{ABLATION} is left out: its feedback is the fixed LQR's K (the feed-forward does not enter the "
-                "margins), so its margins are the LQR's")
+MARGINS_NOTE = (
+    "standing operating pose only; TVLQR and TVLQR-Hybrid: K(t) and u_ff(t) at the end of the motion "
+    "(standing, where the linearisation is taken) frozen as a fixed LQR, a frozen-time view, not a "
+    'proof of stability of the time-varying loop (with final_cost = "care" the Riccati ODE starts '
+    "from the fixed LQR's CARE solution, so K there is close to the fixed LQR's K); no seated margins "
+    "(K(t) there belongs to the seated pose of the reference, not to one fixed law); "
+    f"{ABLATION} is left out: its feedback is the fixed LQR's K (the feed-forward does not enter the "
+    "margins), so its margins are the LQR's"
+)
 
 
 def ablation_row(label: str, nominal: dict[str, Any]) -> dict[str, Any]:
     """LQR, the fixed K with u_ff(t) and TVLQR side by side, from a :func:`wearer_cases` row."""
-    return {"rule": label, **{f"{n} {k}": nominal[f"{n} {k}"] for n in ("LQR", ABLATION, "TVLQR")
-                              for k in ("RMSE_total (deg)", "falls")}}
+    return {
+        "rule": label,
+        **{f"{n} {k}": nominal[f"{n} {k}"] for n in ("LQR", ABLATION, "TVLQR") for k in ("RMSE_total (deg)", "falls")},
+    }
 
 
-def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
-        plan: Any = None) -> Output:
+def run(
+    cfg: Config,
+    config_path: Path,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
     """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
     config)."""
     clock = Clock()
     scn = scenario.build(cfg)
     chunk = cfg.run.batch_chunk
-    evs = {"Hybrid": tuning.Evaluator(scn, controllers.hybrid(), chunk=chunk),
-           "TVLQR-Hybrid": tuning.Evaluator(scn, tvlqr.tvlqr_hybrid(), chunk=chunk)}
+    evs = {
+        "Hybrid": tuning.Evaluator(scn, controllers.hybrid(), chunk=chunk),
+        "TVLQR-Hybrid": tuning.Evaluator(scn, tvlqr.tvlqr_hybrid(), chunk=chunk),
+    }
     masses = (cfg.wearer.body_mass_kg, *cfg.tvlqr.mismatch_body_mass_kg)  # the nominal wearer first
     n_cases = max(len(v) for v in ON_EVALUATOR.values()) * len(masses)  # (controller, wearer) pairs per batch
     case_evs = {k: dataclasses.replace(ev, chunk=n_cases) for k, ev in evs.items()}
@@ -362,21 +427,32 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
             ablation.append(ablation_row(f"{rule} (realistic loop)", nominal))
         clock.mark("realistic_ablation_s")
 
-    ens = {**common.ensemble_header(cfg.ensemble), **ensemble_part(scn, results, evs, progress),
-           "note": "the controllers designed for the nominal wearer (gains, feed-forward, alpha*) on wearers of "
-                   "other masses, statures, segment masses and effort, and perturbed loops: TVLQR's feed-forward "
-                   "u_ff(t) is the nominal model's inverse dynamics, wrong for every member"}
-    margins = {"note": common.margins_note(MARGINS_NOTE),
-               f"{common.STANDING}, ideal loop": {n: m for res in results.values()
-                                                  for n, m in common.margins_at(scn, scn.linearization(),
-                                                                                margin_params(scn, res)).items()}}
+    ens = {
+        **common.ensemble_header(cfg.ensemble),
+        **ensemble_part(scn, results, evs, progress),
+        "note": "the controllers designed for the nominal wearer (gains, feed-forward, alpha*) on wearers of "
+        "other masses, statures, segment masses and effort, and perturbed loops: TVLQR's feed-forward "
+        "u_ff(t) is the nominal model's inverse dynamics, wrong for every member",
+    }
+    margins = {
+        "note": common.margins_note(MARGINS_NOTE),
+        f"{common.STANDING}, ideal loop": {
+            n: m
+            for res in results.values()
+            for n, m in common.margins_at(scn, scn.linearization(), margin_params(scn, res)).items()
+        },
+    }
     if realistic:
-        ens["realistic_loop"] = {**ensemble_part(scn_r, realistic, evs_r, progress),
-                                 "note": "the realistic loop's designs (alpha re-tuned there) on its scenario with "
-                                         "the ensemble's loop perturbations added"}
+        ens["realistic_loop"] = {
+            **ensemble_part(scn_r, realistic, evs_r, progress),
+            "note": "the realistic loop's designs (alpha re-tuned there) on its scenario with "
+            "the ensemble's loop perturbations added",
+        }
         margins[f"{common.STANDING}, realistic loop"] = {
-            n: m for res in realistic.values()
-            for n, m in common.margins_at(scn_r, scn_r.linearization(), margin_params(scn_r, res)).items()}
+            n: m
+            for res in realistic.values()
+            for n, m in common.margins_at(scn_r, scn_r.linearization(), margin_params(scn_r, res)).items()
+        }
     clock.mark("ensemble_and_margins_s")
 
     out = common.header(cfg, config_path, quick)
@@ -387,24 +463,52 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         d = res["design"]
         studies[rule] = {
             "lqr_weights": {"Q11": res["weights"][0], "Q22": res["weights"][1], "R": res["weights"][2]},
-            "alpha_grid": {"alphas": res["alphas"], "J_Hybrid": res["J_grid"]["Hybrid"],
-                           "J_TVLQR_Hybrid": res["J_grid"]["TVLQR-Hybrid"]},
-            "alpha_star": res["alpha_star"], "design": res["timing"],
-            "K_position_diag_Nm_per_rad": {"fixed_LQR": np.diag(np.asarray(res["lqr"].K)[:, :6]),
-                                           "TVLQR_start": np.diag(np.asarray(d.params.K[0])[:, :6]),
-                                           "TVLQR_end": np.diag(np.asarray(d.params.K[-1])[:, :6])},
-            "u_op_Nm": res["lqr"].u_op, "u_ff_peak_abs_Nm": np.abs(np.asarray(d.params.u_ff)).max(0),
-            "controllers": res["summaries"]}
+            "alpha_grid": {
+                "alphas": res["alphas"],
+                "J_Hybrid": res["J_grid"]["Hybrid"],
+                "J_TVLQR_Hybrid": res["J_grid"]["TVLQR-Hybrid"],
+            },
+            "alpha_star": res["alpha_star"],
+            "design": res["timing"],
+            "K_position_diag_Nm_per_rad": {
+                "fixed_LQR": np.diag(np.asarray(res["lqr"].K)[:, :6]),
+                "TVLQR_start": np.diag(np.asarray(d.params.K[0])[:, :6]),
+                "TVLQR_end": np.diag(np.asarray(d.params.K[-1])[:, :6]),
+            },
+            "u_op_Nm": res["lqr"].u_op,
+            "u_ff_peak_abs_Nm": np.abs(np.asarray(d.params.u_ff)).max(0),
+            "controllers": res["summaries"],
+        }
         figs[f"tvlqr_{rule}.png"] = plot(rule, res["rollouts"], d, res["lqr"], scn.t_motion_end)
-    figs["alpha_curves.png"] = plot_alpha({f"{n} ({rule})": (res["alphas"], res["J_grid"][n])
-                                           for rule, res in results.items() for n in ("Hybrid", "TVLQR-Hybrid")})
-    rows_r = [{"rule": rule, **controller_row(n, res["alpha_of"][n], res["summaries"][n])}
-              for rule, res in realistic.items() for n in NAMES]
-    out["realistic_loop"] = {"config": cfg.experiment.realistic_loop or None,
-                             "studies": {rule: {"alpha_star": res["alpha_star"], "controllers": res["summaries"]}
-                                         for rule, res in realistic.items()}}
-    out.update({"studies": studies, "feedforward_only_ablation": ablation, "model_mismatch": mism,
-                "ensemble": ens, "margins": margins, "wall_time_s": {**clock.marks, "total_s": clock.total()}})
+    figs["alpha_curves.png"] = plot_alpha(
+        {
+            f"{n} ({rule})": (res["alphas"], res["J_grid"][n])
+            for rule, res in results.items()
+            for n in ("Hybrid", "TVLQR-Hybrid")
+        }
+    )
+    rows_r = [
+        {"rule": rule, **controller_row(n, res["alpha_of"][n], res["summaries"][n])}
+        for rule, res in realistic.items()
+        for n in NAMES
+    ]
+    out["realistic_loop"] = {
+        "config": cfg.experiment.realistic_loop or None,
+        "studies": {
+            rule: {"alpha_star": res["alpha_star"], "controllers": res["summaries"]} for rule, res in realistic.items()
+        },
+    }
+    out.update(
+        {
+            "studies": studies,
+            "feedforward_only_ablation": ablation,
+            "model_mismatch": mism,
+            "ensemble": ens,
+            "margins": margins,
+            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+        }
+    )
+
     def rmse(s: dict[str, Any], name: str) -> str:
         return f"{s[name]['rmse_total_deg']:.4g} deg" + (" (falls)" if s[name]["diverged"] else "")
 
@@ -412,60 +516,98 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
     for rule, res in results.items():
         s = res["summaries"]
         lq, tv_ = s["LQR"]["rmse_total_deg"], s["TVLQR"]["rmse_total_deg"]
-        headline.append(f"[{rule} Q,R] RMSE_total: TVLQR {rmse(s, 'TVLQR')} vs fixed LQR {rmse(s, 'LQR')} "
-                        f"({100 * (tv_ - lq) / lq:+.1f} %); Hybrid {rmse(s, 'Hybrid')} (alpha* "
-                        f"{res['alpha_star']['Hybrid']:.2f}), TVLQR-Hybrid {rmse(s, 'TVLQR-Hybrid')} (alpha* "
-                        f"{res['alpha_star']['TVLQR-Hybrid']:.2f})")
+        headline.append(
+            f"[{rule} Q,R] RMSE_total: TVLQR {rmse(s, 'TVLQR')} vs fixed LQR {rmse(s, 'LQR')} "
+            f"({100 * (tv_ - lq) / lq:+.1f} %); Hybrid {rmse(s, 'Hybrid')} (alpha* "
+            f"{res['alpha_star']['Hybrid']:.2f}), TVLQR-Hybrid {rmse(s, 'TVLQR-Hybrid')} (alpha* "
+            f"{res['alpha_star']['TVLQR-Hybrid']:.2f})"
+        )
         tm = res["timing"]
-        headline.append(f"[{rule} Q,R] design of {tm['samples']} samples: {tm['design_warm_s']:.3f} s warm "
-                        f"(linearisation {tm['linearisation_warm_s']:.3f} s, Riccati ODE {tm['riccati_warm_s']:.3f} s, "
-                        f"{tm['ode_steps']} steps), {tm['design_first_call_s']:.1f} s first call")
+        headline.append(
+            f"[{rule} Q,R] design of {tm['samples']} samples: {tm['design_warm_s']:.3f} s warm "
+            f"(linearisation {tm['linearisation_warm_s']:.3f} s, Riccati ODE {tm['riccati_warm_s']:.3f} s, "
+            f"{tm['ode_steps']} steps), {tm['design_first_call_s']:.1f} s first call"
+        )
         failures += [f"[{rule}] {n} diverged on the nominal wearer" for n in NAMES if s[n]["diverged"]]
         if not tm["K_finite"]:
             failures.append(f"[{rule}] the TVLQR design is not finite")
         if tm["K_rel_dev_vs_tol_over_100"] > 1e-4:
-            failures.append(f"[{rule}] K(t) moves by {tm['K_rel_dev_vs_tol_over_100']:.2g} (relative) when the "
-                            "Riccati tolerances are divided by 100: loosely converged")
+            failures.append(
+                f"[{rule}] K(t) moves by {tm['K_rel_dev_vs_tol_over_100']:.2g} (relative) when the "
+                "Riccati tolerances are divided by 100: loosely converged"
+            )
     for row in ablation:
+
         def cell(n: str, r: dict[str, Any] = row) -> str:
             return f"{r[f'{n} RMSE_total (deg)']:.4g} deg" + (" (falls)" if r[f"{n} falls"] else "")
 
-        headline.append(f"[{row['rule']} Q,R] fixed K with u_ff(t): RMSE_total {cell(ABLATION)} (LQR {cell('LQR')}, "
-                        f"TVLQR {cell('TVLQR')})")
+        headline.append(
+            f"[{row['rule']} Q,R] fixed K with u_ff(t): RMSE_total {cell(ABLATION)} (LQR {cell('LQR')}, "
+            f"TVLQR {cell('TVLQR')})"
+        )
     for rule, res in realistic.items():
         s = res["summaries"]
-        headline.append(f"[{rule} Q,R, realistic loop] RMSE_total: TVLQR {rmse(s, 'TVLQR')} vs fixed LQR "
-                        f"{rmse(s, 'LQR')}; Hybrid {rmse(s, 'Hybrid')} (alpha* {res['alpha_star']['Hybrid']:.2f}), "
-                        f"TVLQR-Hybrid {rmse(s, 'TVLQR-Hybrid')} (alpha* {res['alpha_star']['TVLQR-Hybrid']:.2f})")
+        headline.append(
+            f"[{rule} Q,R, realistic loop] RMSE_total: TVLQR {rmse(s, 'TVLQR')} vs fixed LQR "
+            f"{rmse(s, 'LQR')}; Hybrid {rmse(s, 'Hybrid')} (alpha* {res['alpha_star']['Hybrid']:.2f}), "
+            f"TVLQR-Hybrid {rmse(s, 'TVLQR-Hybrid')} (alpha* {res['alpha_star']['TVLQR-Hybrid']:.2f})"
+        )
     headline += ensemble_headline(ens, list(results))
     out["headline"], out["failures"] = headline, failures
     sc = out["scenario"]
-    md = [f"# Time-varying LQR along the reference{' (quick run)' if quick else ''}", "",
-          f"Plant {sc['model']} ({sc['backend']} backend), wearer {sc['wearer_mass_kg']:g} kg / "
-          f"{sc['wearer_height_m']:g} m, control {cfg.loop.control_hz:g} Hz x {cfg.loop.physics_substeps} "
-          f"physics substeps, J weights w1 = {sc['weights']['w1_per_rad']:g}, w2 = {sc['weights']['w2_per_N2m2s']:g}; "
-          f"Hybrid PID part `{cfg.hybrid.pid_part}`; alpha grid step {cfg.tvlqr.alpha_step:g}. RMSE per joint "
-          "type: mean of both sides over the motion window; effort and peak torque over motion + hold.", "",
-          "## Controllers", "", report.markdown_table(rows, float_fmt=".4g"), "",
-          "## Design (linearisation at every control sample + Riccati ODE)", "",
-          report.markdown_table([{"rule": r, **res["timing"]} for r, res in results.items()], float_fmt=".4g"), "",
-          f"## Feed-forward or time-varying gain? ({ABLATION}: the fixed K with TVLQR's u_ff(t), nominal wearer)",
-          "", report.markdown_table(ablation, float_fmt=".4g"), "",
-          f"## Model mismatch: the designs for {sc['wearer_mass_kg']:g} kg run on other wearers", "",
-          report.markdown_table(mism, float_fmt=".4g"), ""]
+    md = [
+        f"# Time-varying LQR along the reference{' (quick run)' if quick else ''}",
+        "",
+        f"Plant {sc['model']} ({sc['backend']} backend), wearer {sc['wearer_mass_kg']:g} kg / "
+        f"{sc['wearer_height_m']:g} m, control {cfg.loop.control_hz:g} Hz x {cfg.loop.physics_substeps} "
+        f"physics substeps, J weights w1 = {sc['weights']['w1_per_rad']:g}, w2 = {sc['weights']['w2_per_N2m2s']:g}; "
+        f"Hybrid PID part `{cfg.hybrid.pid_part}`; alpha grid step {cfg.tvlqr.alpha_step:g}. RMSE per joint "
+        "type: mean of both sides over the motion window; effort and peak torque over motion + hold.",
+        "",
+        "## Controllers",
+        "",
+        report.markdown_table(rows, float_fmt=".4g"),
+        "",
+        "## Design (linearisation at every control sample + Riccati ODE)",
+        "",
+        report.markdown_table([{"rule": r, **res["timing"]} for r, res in results.items()], float_fmt=".4g"),
+        "",
+        f"## Feed-forward or time-varying gain? ({ABLATION}: the fixed K with TVLQR's u_ff(t), nominal wearer)",
+        "",
+        report.markdown_table(ablation, float_fmt=".4g"),
+        "",
+        f"## Model mismatch: the designs for {sc['wearer_mass_kg']:g} kg run on other wearers",
+        "",
+        report.markdown_table(mism, float_fmt=".4g"),
+        "",
+    ]
     if realistic:
         lc = scn_r.config
-        md += [f"## Realistic loop ({Path(cfg.experiment.realistic_loop).name}: {lc.loop.physics_substeps} physics "
-               f"substeps, {lc.loop.delay_samples}-sample delay, sensing {lc.sensing.model}, actuation "
-               f"{lc.actuation.model}; designs redone, alpha re-tuned by the same grid)", "",
-               report.markdown_table(rows_r, float_fmt=".4g"), ""]
-    md += [common.ensemble_markdown(ens, "## On the held-out test ensemble (ideal loop)"),
-           f"{ens['note'][0].upper()}{ens['note'][1:]}.", ""]
+        md += [
+            f"## Realistic loop ({Path(cfg.experiment.realistic_loop).name}: {lc.loop.physics_substeps} physics "
+            f"substeps, {lc.loop.delay_samples}-sample delay, sensing {lc.sensing.model}, actuation "
+            f"{lc.actuation.model}; designs redone, alpha re-tuned by the same grid)",
+            "",
+            report.markdown_table(rows_r, float_fmt=".4g"),
+            "",
+        ]
+    md += [
+        common.ensemble_markdown(ens, "## On the held-out test ensemble (ideal loop)"),
+        f"{ens['note'][0].upper()}{ens['note'][1:]}.",
+        "",
+    ]
     if realistic:
         part = ens["realistic_loop"]
-        md += ["## On the held-out test ensemble (realistic loop)", "", f"{part['note'][0].upper()}{part['note'][1:]}.",
-               "", common.ensemble_table(part, ens["cvar_level"])]
+        md += [
+            "## On the held-out test ensemble (realistic loop)",
+            "",
+            f"{part['note'][0].upper()}{part['note'][1:]}.",
+            "",
+            common.ensemble_table(part, ens["cvar_level"]),
+        ]
     md += [common.margins_markdown(margins)]
-    csvs = {"controllers.csv": [{"loop": "ideal", **r} for r in rows] + [{"loop": "realistic", **r} for r in rows_r],
-            "model_mismatch.csv": mism}
+    csvs = {
+        "controllers.csv": [{"loop": "ideal", **r} for r in rows] + [{"loop": "realistic", **r} for r in rows_r],
+        "model_mismatch.csv": mism,
+    }
     return output(out, "\n".join(md) + "\n", figs, csvs)

@@ -37,8 +37,13 @@ from sts_jax.tuning import ensemble
 from sts_jax.tuning import evaluator as tuning
 
 
-def plot(fractions: np.ndarray, alpha_grid: np.ndarray, alpha_gd: np.ndarray,
-         rmse: dict[str, np.ndarray], diverged: dict[str, np.ndarray]) -> Figure:
+def plot(
+    fractions: np.ndarray,
+    alpha_grid: np.ndarray,
+    alpha_gd: np.ndarray,
+    rmse: dict[str, np.ndarray],
+    diverged: dict[str, np.ndarray],
+) -> Figure:
     """alpha* against the wearer's fraction (left) and each controller's RMSE_total (right; x: it falls)."""
     fig = Figure(figsize=(9.0, 3.8), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
@@ -66,7 +71,8 @@ ENSEMBLE_NOTE = (
     "alpha*, and the Hybrid at the alpha study's ensemble alpha*, tuned on training members around f), on a test "
     "ensemble drawn around f: the controller assumes f, each member supplies f + U(-effort_error, effort_error) "
     "(clipped to [0, 1]), and its body mass, stature, segment masses, asymmetry and loop differ too, so a change "
-    "here is not the effort error's alone (effort_error_split: members supplying less or more than assumed)")
+    "here is not the effort error's alone (effort_error_split: members supplying less or more than assumed)"
+)
 
 
 def effort_split(res: study.StudyResult) -> dict[str, Any]:
@@ -80,9 +86,15 @@ def effort_split(res: study.StudyResult) -> dict[str, Any]:
     out: dict[str, Any] = {k: int(m.sum()) for k, m in groups.items()}
     for name, c in ens.test_costs.items():
         J = c.J(w1, w2)
-        out[name] = {k: None if not m.any() else {"stand_rate": float(np.mean(~c.diverged[m])),
-                                                   "J_median": float(np.quantile(J[m], 0.5, method="inverted_cdf"))}
-                     for k, m in groups.items()}
+        out[name] = {
+            k: None
+            if not m.any()
+            else {
+                "stand_rate": float(np.mean(~c.diverged[m])),
+                "J_median": float(np.quantile(J[m], 0.5, method="inverted_cdf")),
+            }
+            for k, m in groups.items()
+        }
     return out
 
 
@@ -91,28 +103,52 @@ def ensemble_level(res: study.StudyResult, f: float) -> dict[str, Any]:
     ens, cfg = res.ensemble, res.scenario.config
     assert ens is not None
     part = common.ensemble_part(ens.test, ens.test_costs, *res.scenario.weights, cfg.ensemble)
-    return {"effort_fraction": f, "alpha_star_nominal": res.alpha_grid, "alpha_star_ensemble": ens.alpha_star,
-            "train": ensemble.describe(ens.train), **part, "effort_error_split": effort_split(res)}
+    return {
+        "effort_fraction": f,
+        "alpha_star_nominal": res.alpha_grid,
+        "alpha_star_ensemble": ens.alpha_star,
+        "train": ensemble.describe(ens.train),
+        **part,
+        "effort_error_split": effort_split(res),
+    }
 
 
 def ensemble_markdown(ens: dict[str, Any]) -> list[str]:
     """One table per effort level: its controllers on the test ensemble drawn around it."""
-    lines = ["## On the held-out test ensembles (one per effort level)", "", f"{ens['note'][0].upper()}"
-             f"{ens['note'][1:]}.", ""]
+    lines = [
+        "## On the held-out test ensembles (one per effort level)",
+        "",
+        f"{ens['note'][0].upper()}{ens['note'][1:]}.",
+        "",
+    ]
     for lv in ens["levels"]:
         t, split = lv["test"], lv["effort_error_split"]
         cells = []
         for name in lv["test_results"]:
             per = split[name]
-            cells.append(f"{name} " + ", ".join(
-                f"{k.replace('_', ' ')}: " + ("none" if v is None else f"{v['stand_rate']:.0%} stand, median J "
-                                              f"{report.format_value(v['J_median'], '.4g')}")
-                for k, v in per.items()))
-        lines += [f"### f = {lv['effort_fraction']:g} (alpha* nominal {lv['alpha_star_nominal']:.2f}, ensemble "
-                  f"{lv['alpha_star_ensemble']:.2f})", "", common.ensemble_intro(ens, t), "",
-                  common.ensemble_table(lv, ens["cvar_level"]),
-                  f"By effort error ({split['less_than_assumed']} members supply less than assumed, "
-                  f"{split['more_than_assumed']} more): " + "; ".join(cells) + ".", ""]
+            cells.append(
+                f"{name} "
+                + ", ".join(
+                    f"{k.replace('_', ' ')}: "
+                    + (
+                        "none"
+                        if v is None
+                        else f"{v['stand_rate']:.0%} stand, median J {report.format_value(v['J_median'], '.4g')}"
+                    )
+                    for k, v in per.items()
+                )
+            )
+        lines += [
+            f"### f = {lv['effort_fraction']:g} (alpha* nominal {lv['alpha_star_nominal']:.2f}, ensemble "
+            f"{lv['alpha_star_ensemble']:.2f})",
+            "",
+            common.ensemble_intro(ens, t),
+            "",
+            common.ensemble_table(lv, ens["cvar_level"]),
+            f"By effort error ({split['less_than_assumed']} members supply less than assumed, "
+            f"{split['more_than_assumed']} more): " + "; ".join(cells) + ".",
+            "",
+        ]
     return lines
 
 
@@ -122,8 +158,13 @@ def _nearest(values: list[float], target: float) -> float:
     return min(finite, key=lambda v: abs(v - target)) if finite else float("nan")
 
 
-def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_progress, quick: bool = False,
-        plan: Any = None) -> Output:
+def run(
+    cfg: Config,
+    config_path: Path,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
     """Run the study (see the module docstring); returns its summary and files (``plan`` is not used: one
     config)."""
     clock = Clock()
@@ -138,19 +179,30 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         if res.ensemble is not None:
             ens_levels.append(ensemble_level(res, float(f)))
         margins.update({f"{pose}, f = {f:g}": per for pose, per in s["margins"].items() if pose != "note"})
-        margins.setdefault("note", common.margins_note("the alpha study's margins at each effort level",
-                                                      margins_mod.D_MAX))
+        margins.setdefault(
+            "note", common.margins_note("the alpha study's margins at each effort level", margins_mod.D_MAX)
+        )
         hyb = s["controllers"]["Hybrid"]
         out = {k: v for k, v in s["outcomes"]["Hybrid"].items() if k != "com_path_m"}
-        levels.append({"effort_fraction": float(f), "alpha_star_grid": res.alpha_grid,
-                       "alpha_star_gd": res.alpha_gd, "u_op_Nm": s["scenario"]["u_op_Nm"],
-                       "controllers": {n: {k: s["controllers"][n][k] for k in ("J", "rmse_total_deg",
-                                                                              "effort_N2m2s", "diverged")}
-                                       for n in CONTROLLER_NAMES},
-                       "paper_presets": {n: {k: v[k] for k in ("J", "rmse_total_deg", "diverged")}
-                                         for n, v in s["paper_presets"][cfg.scenario.model]["controllers"].items()}
-                       if cfg.scenario.model in s["paper_presets"] else {},
-                       "hybrid_outcomes": out})
+        levels.append(
+            {
+                "effort_fraction": float(f),
+                "alpha_star_grid": res.alpha_grid,
+                "alpha_star_gd": res.alpha_gd,
+                "u_op_Nm": s["scenario"]["u_op_Nm"],
+                "controllers": {
+                    n: {k: s["controllers"][n][k] for k in ("J", "rmse_total_deg", "effort_N2m2s", "diverged")}
+                    for n in CONTROLLER_NAMES
+                },
+                "paper_presets": {
+                    n: {k: v[k] for k in ("J", "rmse_total_deg", "diverged")}
+                    for n, v in s["paper_presets"][cfg.scenario.model]["controllers"].items()
+                }
+                if cfg.scenario.model in s["paper_presets"]
+                else {},
+                "hybrid_outcomes": out,
+            }
+        )
         row = {"f": float(f), "alpha* grid": res.alpha_grid, "alpha* GD": _nearest(res.alpha_gd, res.alpha_grid)}
         for n in CONTROLLER_NAMES:
             c_ = s["controllers"][n]
@@ -165,18 +217,28 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         return np.array([lv["controllers"][name][key] if name else lv[key] for lv in levels], dtype=float)
 
     alpha_gd = np.array([_nearest(lv["alpha_star_gd"], lv["alpha_star_grid"]) for lv in levels])
-    fig = plot(fractions, col("alpha_star_grid"), alpha_gd,
-               {n: col("rmse_total_deg", n) for n in CONTROLLER_NAMES},
-               {n: col("diverged", n).astype(bool) for n in CONTROLLER_NAMES})
+    fig = plot(
+        fractions,
+        col("alpha_star_grid"),
+        alpha_gd,
+        {n: col("rmse_total_deg", n) for n in CONTROLLER_NAMES},
+        {n: col("diverged", n).astype(bool) for n in CONTROLLER_NAMES},
+    )
     ens = {**common.ensemble_header(cfg.ensemble), "note": ENSEMBLE_NOTE, "levels": ens_levels}
     out_summary = common.header(cfg, config_path, quick)
-    out_summary.update({"levels": levels, "ensemble": ens, "margins": margins,
-                        "wall_time_s": {**clock.marks, "total_s": clock.total()}})
+    out_summary.update(
+        {
+            "levels": levels,
+            "ensemble": ens,
+            "margins": margins,
+            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+        }
+    )
     a = col("alpha_star_grid")
     out_summary["headline"] = [
         "alpha* (grid) vs wearer fraction: " + ", ".join(f"f={f:g}: {x:.2f}" for f, x in zip(fractions, a)),
-        "Hybrid RMSE_total (deg): " + ", ".join(f"f={f:g}: {x:.3f}" for f, x in
-                                                zip(fractions, col("rmse_total_deg", "Hybrid"))),
+        "Hybrid RMSE_total (deg): "
+        + ", ".join(f"f={f:g}: {x:.3f}" for f, x in zip(fractions, col("rmse_total_deg", "Hybrid"))),
     ]
     key = common.penalized_key(ens["cvar_level"])
     out_summary["headline"] += [
@@ -184,16 +246,30 @@ def run(cfg: Config, config_path: Path, progress: tuning.ProgressFn = tuning.no_
         f"{lv['test']['effort_fraction_actual'][0]:.2f}-{lv['test']['effort_fraction_actual'][1]:.2f}): "
         f"stand rate, penalised CVaR_{ens['cvar_level']:g}: "
         + "; ".join(f"{n} {100 * r['stand_rate']:.0f}%, {r[key]:.4g}" for n, r in lv["test_results"].items())
-        for lv in ens_levels]
-    out_summary["failures"] = [f"the tuned Hybrid diverged at wearer fraction {lv['effort_fraction']:g}"
-                               for lv in levels if lv["controllers"]["Hybrid"]["diverged"]]
+        for lv in ens_levels
+    ]
+    out_summary["failures"] = [
+        f"the tuned Hybrid diverged at wearer fraction {lv['effort_fraction']:g}"
+        for lv in levels
+        if lv["controllers"]["Hybrid"]["diverged"]
+    ]
     sc = out_summary["scenario"]
-    md = "\n".join([
-        "# Partial wearer effort", "",
-        f"Plant {sc['model']} ({sc['backend']}); the wearer supplies f x the inverse-dynamics torque along the "
-        "reference, the exoskeleton the rest; each row is the whole alpha study at that f (gains of the "
-        f"config's protocol; weights w1 = {sc['weights']['w1_per_rad']:g}, w2 = {sc['weights']['w2_per_N2m2s']:g}).",
-        "", report.markdown_table(rows, float_fmt=".4g"), "",
-        *ensemble_markdown(ens), common.margins_markdown(margins),
-    ]) + "\n"
+    md = (
+        "\n".join(
+            [
+                "# Partial wearer effort",
+                "",
+                f"Plant {sc['model']} ({sc['backend']}); the wearer supplies f x the inverse-dynamics torque along the "
+                "reference, the exoskeleton the rest; each row is the whole alpha study at that f (gains of the "
+                f"config's protocol; weights w1 = {sc['weights']['w1_per_rad']:g}, "
+                f"w2 = {sc['weights']['w2_per_N2m2s']:g}).",
+                "",
+                report.markdown_table(rows, float_fmt=".4g"),
+                "",
+                *ensemble_markdown(ens),
+                common.margins_markdown(margins),
+            ]
+        )
+        + "\n"
+    )
     return output(out_summary, md, {"wearer_effort.png": fig}, {"levels.csv": rows})

@@ -85,13 +85,24 @@ def _realistic_loop(scn: Scenario, max_extra_delay: int) -> tuple[Loop, LoopPara
     base = scn.loop
     sensor = scn.loop_params.sensor if base.sensing is sensing.ENCODER else sensing.ideal_params()
     motor = scn.loop_params.actuator if base.actuation is actuation.MOTOR else actuation.ideal_params()
-    loop = Loop(sensing=sensing.ENCODER, actuation=actuation.MOTOR, physics_substeps=base.physics_substeps,
-                max_delay=base.max_delay + int(max_extra_delay))
+    loop = Loop(
+        sensing=sensing.ENCODER,
+        actuation=actuation.MOTOR,
+        physics_substeps=base.physics_substeps,
+        max_delay=base.max_delay + int(max_extra_delay),
+    )
     return loop, LoopParams(sensor, motor, jnp.asarray(scn.loop_params.delay_steps))
 
 
-def build(scn: Scenario, wearers: population.Population, delay_samples: Any, noise_std_deg: Any,
-          motor_lag_s: Any, keys: Array, seed: int | None = None) -> Ensemble:
+def build(
+    scn: Scenario,
+    wearers: population.Population,
+    delay_samples: Any,
+    noise_std_deg: Any,
+    motor_lag_s: Any,
+    keys: Array,
+    seed: int | None = None,
+) -> Ensemble:
     """An ensemble of these wearers and loop perturbations on ``scn`` (arrays of N; keys (N,))."""
     d = np.asarray(delay_samples, dtype=int)
     noise = np.asarray(noise_std_deg, dtype=float)
@@ -103,15 +114,21 @@ def build(scn: Scenario, wearers: population.Population, delay_samples: Any, noi
     extra = jnp.deg2rad(jnp.asarray(noise))[:, None]
     # Noise adds in quadrature; where a member adds none its loop is exactly the scenario's.
     noise_rad = jnp.where(extra > 0, jnp.sqrt(base_noise**2 + extra**2), base_noise)
-    lag_s = jnp.where(jnp.asarray(lag)[:, None] > 0, stacked.actuator.time_constant_s + jnp.asarray(lag)[:, None],
-                      stacked.actuator.time_constant_s)
-    loop_params = stacked._replace(sensor=stacked.sensor._replace(noise_std_rad=noise_rad),
-                                   actuator=stacked.actuator._replace(time_constant_s=lag_s),
-                                   delay_steps=stacked.delay_steps + jnp.asarray(d))
+    lag_s = jnp.where(
+        jnp.asarray(lag)[:, None] > 0,
+        stacked.actuator.time_constant_s + jnp.asarray(lag)[:, None],
+        stacked.actuator.time_constant_s,
+    )
+    loop_params = stacked._replace(
+        sensor=stacked.sensor._replace(noise_std_rad=noise_rad),
+        actuator=stacked.actuator._replace(time_constant_s=lag_s),
+        delay_steps=stacked.delay_steps + jnp.asarray(d),
+    )
     qdd = np.asarray(scn.reference.qdd)[: scn.trajectory.t.shape[0]]  # a shortened trajectory: its own span
     tau = population.wearer_torques(scn.sim, wearers, scn.trajectory, qdd)
-    return Ensemble(wearers, tau, loop, loop_params, keys, d, noise, lag,
-                    float(scn.config.wearer.effort_fraction), seed)
+    return Ensemble(
+        wearers, tau, loop, loop_params, keys, d, noise, lag, float(scn.config.wearer.effort_fraction), seed
+    )
 
 
 def nominal(scn: Scenario) -> Ensemble:
@@ -124,11 +141,15 @@ def nominal(scn: Scenario) -> Ensemble:
 
 def _segment_scales(plant: model.Plant, key: Array, spread: float, n: int) -> np.ndarray:
     """(N, 8) segment mass factors U(1 - s, 1 + s), each row renormalised so the wearer's total mass is kept."""
-    raw = np.asarray(jax.random.uniform(key, (n, len(model.SEGMENTS)), minval=1.0 - spread, maxval=1.0 + spread),
-                     dtype=float)
+    raw = np.asarray(
+        jax.random.uniform(key, (n, len(model.SEGMENTS)), minval=1.0 - spread, maxval=1.0 + spread), dtype=float
+    )
     mass, wearer, seg, _ = plant.all_parts
-    seg_mass = np.bincount(np.asarray(seg)[np.asarray(wearer) > 0], weights=np.asarray(mass)[np.asarray(wearer) > 0],
-                           minlength=len(model.SEGMENTS))
+    seg_mass = np.bincount(
+        np.asarray(seg)[np.asarray(wearer) > 0],
+        weights=np.asarray(mass)[np.asarray(wearer) > 0],
+        minlength=len(model.SEGMENTS),
+    )
     return raw * (seg_mass.sum() / (raw @ seg_mass))[:, None]
 
 
@@ -136,21 +157,33 @@ def sample(scn: Scenario, spec: EnsembleSpec, seed: int) -> Ensemble:
     """``spec.size`` members drawn from ``seed`` (see the module docstring) around ``scn``'s wearer and loop."""
     key = jax.random.key(seed)
     f0 = float(scn.config.wearer.effort_fraction)
-    pop_spec = PopulationSpec(size=spec.size, body_mass_kg=spec.body_mass_kg, height_m=spec.height_m,
-                              asymmetry=spec.asymmetry, effort_fraction=(f0 - spec.effort_error,
-                                                                        f0 + spec.effort_error))
+    pop_spec = PopulationSpec(
+        size=spec.size,
+        body_mass_kg=spec.body_mass_kg,
+        height_m=spec.height_m,
+        asymmetry=spec.asymmetry,
+        effort_fraction=(f0 - spec.effort_error, f0 + spec.effort_error),
+    )
     wearers = population.sample(scn.plant, pop_spec, key, scn.plant_params)
     n = spec.size
     k_seg, k_d, k_noise, k_lag, k_seeds = (jax.random.fold_in(key, i) for i in range(100, 105))
     wearers = wearers._replace(effort_fraction=jnp.clip(wearers.effort_fraction, 0.0, 1.0))
     if scn.plant.has_wearer and spec.segment_mass_spread > 0:
         seg = _segment_scales(scn.plant, k_seg, spec.segment_mass_spread, n)
-        wearers = wearers._replace(params=wearers.params._replace(
-            segment_mass_scale=wearers.params.segment_mass_scale * jnp.asarray(seg)))
+        wearers = wearers._replace(
+            params=wearers.params._replace(segment_mass_scale=wearers.params.segment_mass_scale * jnp.asarray(seg))
+        )
     lo, hi = (int(x) for x in spec.delay_samples)
     d = np.asarray(jax.random.randint(k_d, (n,), lo, hi + 1))
-    return build(scn, wearers, d, _uniform(k_noise, spec.noise_std_deg, n), _uniform(k_lag, spec.motor_lag_s, n),
-                 jax.random.split(k_seeds, n), seed)
+    return build(
+        scn,
+        wearers,
+        d,
+        _uniform(k_noise, spec.noise_std_deg, n),
+        _uniform(k_lag, spec.motor_lag_s, n),
+        jax.random.split(k_seeds, n),
+        seed,
+    )
 
 
 def pair(scn: Scenario, cfg: Config | None = None) -> tuple[Ensemble, Ensemble]:
@@ -162,8 +195,13 @@ def pair(scn: Scenario, cfg: Config | None = None) -> tuple[Ensemble, Ensemble]:
 def cases(ens: Ensemble, ctrl: Any, per_member: bool = False) -> tuning.Case:
     """One :class:`~sts_jax.tuning.evaluator.Case` per member, all with controller parameters ``ctrl`` (or,
     with ``per_member``, ``ctrl`` already stacked with one row per member)."""
-    return tuning.Case(ctrl if per_member else tuning.broadcast(ctrl, ens.size), loop=ens.loop_params,
-                       plant=ens.wearers.params, tau_wearer=ens.tau_wearer, key=ens.keys)
+    return tuning.Case(
+        ctrl if per_member else tuning.broadcast(ctrl, ens.size),
+        loop=ens.loop_params,
+        plant=ens.wearers.params,
+        tau_wearer=ens.tau_wearer,
+        key=ens.keys,
+    )
 
 
 class MemberCosts(NamedTuple):
@@ -192,8 +230,9 @@ class MemberCosts(NamedTuple):
 
 
 @functools.partial(jax.jit, static_argnames=("static",))
-def _member_costs(batch: tuning.Case, plant_params: Any, trajectory: Any, key: Any, t_motion_end: Any, *,
-                  static: tuning.Static) -> tuple[Array, ...]:
+def _member_costs(
+    batch: tuning.Case, plant_params: Any, trajectory: Any, key: Any, t_motion_end: Any, *, static: tuning.Static
+) -> tuple[Array, ...]:
     def one(case: tuning.Case) -> tuple[Array, ...]:
         out = tuning.rollout_case(static, case, None, plant_params, trajectory, key)
         window = (out.t <= t_motion_end + 1e-9)[:, None]
@@ -224,8 +263,13 @@ def evaluate(ev: tuning.Evaluator, ens: Ensemble, ctrl: Any, per_member: bool = 
     return MemberCosts(*(np.asarray(x)[:n] for x in out))
 
 
-def grid(ev: tuning.Evaluator, ens: Ensemble, batch: Any, progress: tuning.ProgressFn = tuning.no_progress,
-         stage: str = "ensemble grid") -> list[MemberCosts]:
+def grid(
+    ev: tuning.Evaluator,
+    ens: Ensemble,
+    batch: Any,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    stage: str = "ensemble grid",
+) -> list[MemberCosts]:
     """:func:`evaluate` for each row of a stacked batch of controller parameters (one compile for all)."""
     n = jax.tree.leaves(batch)[0].shape[0]
     out = []
@@ -242,17 +286,43 @@ def member_cases(ens: Ensemble) -> tuning.Case:
     return tuning.Case(None, loop=ens.loop_params, plant=ens.wearers.params, tau_wearer=ens.tau_wearer, key=ens.keys)
 
 
-def descend(ev: tuning.Evaluator, to_params: Any, theta0: Any, extra: Any, ens: Ensemble, spec: EnsembleSpec,
-            w1: float, w2: float, learning_rate: float, steps: int, optimizer: str = "rprop",
-            progress: tuning.ProgressFn = tuning.no_progress,
-            stage: str = "gradient descent (training ensemble)") -> robust_tuning.RobustPath:
+def descend(
+    ev: tuning.Evaluator,
+    to_params: Any,
+    theta0: Any,
+    extra: Any,
+    ens: Ensemble,
+    spec: EnsembleSpec,
+    w1: float,
+    w2: float,
+    learning_rate: float,
+    steps: int,
+    optimizer: str = "rprop",
+    progress: tuning.ProgressFn = tuning.no_progress,
+    stage: str = "gradient descent (training ensemble)",
+) -> robust_tuning.RobustPath:
     """Gradient descent of :func:`training_risk` (CVaR_level of J + P x fell over ``ens``'s members, the
     ``[ensemble]`` level and penalty) over ``to_params(theta, extra)`` from ``theta0``: the robust tuner
     (:func:`sts_jax.tuning.robust_descent.tune`, a step that fells more members is rolled back) on an
     ensemble's wearers and loops, with ``ev``'s simulator and controller."""
     objective = robust_tuning.Objective("cvar", spec.cvar_level, spec.fall_penalty)
-    return robust_tuning.tune(ev, to_params, theta0, extra, member_cases(ens), objective, w1, w2, learning_rate,
-                              steps, optimizer, progress, reject_new_falls=True, stage=stage, loop=ens.loop)
+    return robust_tuning.tune(
+        ev,
+        to_params,
+        theta0,
+        extra,
+        member_cases(ens),
+        objective,
+        w1,
+        w2,
+        learning_rate,
+        steps,
+        optimizer,
+        progress,
+        reject_new_falls=True,
+        stage=stage,
+        loop=ens.loop,
+    )
 
 
 def training_risk(costs: MemberCosts, w1: float, w2: float, level: float, penalty: float) -> float:
@@ -269,14 +339,19 @@ def summary(costs: MemberCosts, w1: float, w2: float, level: float) -> dict[str,
     peak = costs.peak_torque.max(axis=1)
 
     def stats(x: np.ndarray) -> dict[str, float]:
-        return {"median": float(risk.quantiles(x, (0.5,))[0]), f"cvar_{level:g}": float(risk.cvar(x, level)),
-                "worst": float(np.max(x))}
+        return {
+            "median": float(risk.quantiles(x, (0.5,))[0]),
+            f"cvar_{level:g}": float(risk.cvar(x, level)),
+            "worst": float(np.max(x)),
+        }
 
     return {
-        "members": int(J.shape[0]), "stand_rate": float(np.mean(~costs.diverged)),
-        "falls": int(np.sum(costs.diverged)), "J": stats(J),
-        "rmse_total_deg": stats(rmse_deg), "peak_torque_Nm": {"median": float(np.median(peak)),
-                                                               "worst": float(np.max(peak))},
+        "members": int(J.shape[0]),
+        "stand_rate": float(np.mean(~costs.diverged)),
+        "falls": int(np.sum(costs.diverged)),
+        "J": stats(J),
+        "rmse_total_deg": stats(rmse_deg),
+        "peak_torque_Nm": {"median": float(np.median(peak)), "worst": float(np.max(peak))},
         "saturated_fraction": {"mean": float(np.mean(costs.saturated)), "worst": float(np.max(costs.saturated))},
     }
 
@@ -289,10 +364,18 @@ def describe(ens: Ensemble) -> dict[str, Any]:
         a = np.asarray(x, dtype=float)
         return [float(a.min()), float(a.max())]
 
-    return {"seed": ens.seed, "members": ens.size, "body_mass_kg": rng(w.body_mass_kg), "height_m": rng(w.height_m),
-            "asymmetry": rng(w.asymmetry), "effort_fraction_actual": rng(w.effort_fraction),
-            "effort_fraction_assumed": ens.assumed_effort, "delay_samples": rng(ens.delay_samples),
-            "noise_std_deg": rng(ens.noise_std_deg), "motor_lag_s": rng(ens.motor_lag_s)}
+    return {
+        "seed": ens.seed,
+        "members": ens.size,
+        "body_mass_kg": rng(w.body_mass_kg),
+        "height_m": rng(w.height_m),
+        "asymmetry": rng(w.asymmetry),
+        "effort_fraction_actual": rng(w.effort_fraction),
+        "effort_fraction_assumed": ens.assumed_effort,
+        "delay_samples": rng(ens.delay_samples),
+        "noise_std_deg": rng(ens.noise_std_deg),
+        "motor_lag_s": rng(ens.motor_lag_s),
+    }
 
 
 class AdaptiveAlpha(NamedTuple):
@@ -312,15 +395,16 @@ class AdaptiveAlpha(NamedTuple):
     def alpha(self, body_mass_kg: Any, height_m: Any) -> np.ndarray:
         """The fitted alpha for wearers of these masses (kg) and statures (m), in [0, 1]."""
         c = self.coef
-        return np.clip(c[0] + c[1] * (np.asarray(body_mass_kg) - 75.0) + c[2] * (np.asarray(height_m) - 1.75),
-                       0.0, 1.0)
+        return np.clip(c[0] + c[1] * (np.asarray(body_mass_kg) - 75.0) + c[2] * (np.asarray(height_m) - 1.75), 0.0, 1.0)
 
 
-def fit_adaptive_alpha(alphas: np.ndarray, grid_costs: list[MemberCosts], train: Ensemble, w1: float, w2: float,
-                       penalty: float) -> AdaptiveAlpha:
+def fit_adaptive_alpha(
+    alphas: np.ndarray, grid_costs: list[MemberCosts], train: Ensemble, w1: float, w2: float, penalty: float
+) -> AdaptiveAlpha:
     """Fit :class:`AdaptiveAlpha` on the training members (``grid_costs``: their outcomes at each alpha)."""
-    J = np.stack([np.asarray(metrics.composite_index(c.rmse_total, c.effort, w1, w2)) + penalty * c.diverged
-                  for c in grid_costs])  # (A, N)
+    J = np.stack(
+        [np.asarray(metrics.composite_index(c.rmse_total, c.effort, w1, w2)) + penalty * c.diverged for c in grid_costs]
+    )  # (A, N)
     best = alphas[np.argmin(J, axis=0)]
     m, h = np.asarray(train.wearers.body_mass_kg), np.asarray(train.wearers.height_m)
     X = np.column_stack([np.ones_like(m), m - 75.0, h - 1.75])
@@ -356,9 +440,17 @@ class AlphaEnsemble(NamedTuple):
     adaptive: AdaptiveAlpha | None = None
 
 
-def alpha_study(ev: tuning.Evaluator, train: Ensemble, test: Ensemble, controllers: dict[str, Any], base: Any,
-                spec: EnsembleSpec, w1: float, w2: float, progress: tuning.ProgressFn = tuning.no_progress
-                ) -> AlphaEnsemble:
+def alpha_study(
+    ev: tuning.Evaluator,
+    train: Ensemble,
+    test: Ensemble,
+    controllers: dict[str, Any],
+    base: Any,
+    spec: EnsembleSpec,
+    w1: float,
+    w2: float,
+    progress: tuning.ProgressFn = tuning.no_progress,
+) -> AlphaEnsemble:
     """Score ``controllers`` (name -> Hybrid parameters) on ``test``; tune alpha of ``base`` on ``train``'s
     risk (:func:`training_risk`) over the ``[ensemble] alpha_step`` grid and score it on ``test`` as
     ``"Hybrid (ensemble alpha*)"``."""
@@ -369,8 +461,10 @@ def alpha_study(ev: tuning.Evaluator, train: Ensemble, test: Ensemble, controlle
     stand = np.array([float(np.mean(~c.diverged)) for c in grid_costs])
     best = int(np.lexsort((-stand, train_risk))[0])
     alpha_star = float(alphas[best])
-    tuned = {**controllers, "Hybrid (ensemble alpha*)": base._replace(alpha=jnp.asarray(alpha_star,
-                                                                                         dtype=base.lqr.K.dtype))}
+    tuned = {
+        **controllers,
+        "Hybrid (ensemble alpha*)": base._replace(alpha=jnp.asarray(alpha_star, dtype=base.lqr.K.dtype)),
+    }
     test_costs = {}
     progress("ensemble test members", 0, len(tuned) + 1)
     for i, (name, params) in enumerate(tuned.items()):
@@ -384,24 +478,36 @@ def alpha_study(ev: tuning.Evaluator, train: Ensemble, test: Ensemble, controlle
     return AlphaEnsemble(train, test, alphas, train_risk, stand, alpha_star, test_costs, adaptive)
 
 
-FALL_CRITERION = ("a member falls when its rollout leaves a joint's range of motion or a joint speed exceeds "
-                  "50 rad/s (the welded-feet plant cannot lose balance otherwise)")
+FALL_CRITERION = (
+    "a member falls when its rollout leaves a joint's range of motion or a joint speed exceeds "
+    "50 rad/s (the welded-feet plant cannot lose balance otherwise)"
+)
 """The fall criterion, as every summary states it."""
 
 
 def alpha_summary(res: AlphaEnsemble, w1: float, w2: float, level: float) -> dict[str, Any]:
     """The ``"ensemble"`` section of an alpha study's summary."""
     return {
-        "fall_criterion": FALL_CRITERION, "cvar_level": level,
-        "train": describe(res.train), "test": describe(res.test),
+        "fall_criterion": FALL_CRITERION,
+        "cvar_level": level,
+        "train": describe(res.train),
+        "test": describe(res.test),
         "test_results": {name: summary(c, w1, w2, level) for name, c in res.test_costs.items()},
         "alpha_star_ensemble": res.alpha_star,
-        "adaptive_alpha": None if res.adaptive is None else {
+        "adaptive_alpha": None
+        if res.adaptive is None
+        else {
             "model": "alpha = clip(c0 + c1 (mass - 75 kg) + c2 (stature - 1.75 m), 0, 1), least squares on the "
-                     "training members' own best alphas",
-            "c0": float(res.adaptive.coef[0]), "c1_per_kg": float(res.adaptive.coef[1]),
-            "c2_per_m": float(res.adaptive.coef[2]), "r2_train": res.adaptive.r2,
-            "train_best_alpha": res.adaptive.train_best.tolist()},
-        "alpha_grid": {"alphas": res.alphas.tolist(), "training_risk": res.training_risk.tolist(),
-                       "training_stand_rate": res.training_stand_rate.tolist()},
+            "training members' own best alphas",
+            "c0": float(res.adaptive.coef[0]),
+            "c1_per_kg": float(res.adaptive.coef[1]),
+            "c2_per_m": float(res.adaptive.coef[2]),
+            "r2_train": res.adaptive.r2,
+            "train_best_alpha": res.adaptive.train_best.tolist(),
+        },
+        "alpha_grid": {
+            "alphas": res.alphas.tolist(),
+            "training_risk": res.training_risk.tolist(),
+            "training_stand_rate": res.training_stand_rate.tolist(),
+        },
     }

@@ -110,14 +110,23 @@ class Case(NamedTuple):
     key: Any = None
 
 
-def _rollout(static: Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any,
-             key: Any) -> Rollout:
-    return rollout_closed_loop(static.sim, static.controller, ctrl_params, plant_params, trajectory,
-                               loop=static.loop, loop_params=loop_params, key=key, checkpoint=static.checkpoint)
+def _rollout(
+    static: Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any
+) -> Rollout:
+    return rollout_closed_loop(
+        static.sim,
+        static.controller,
+        ctrl_params,
+        plant_params,
+        trajectory,
+        loop=static.loop,
+        loop_params=loop_params,
+        key=key,
+        checkpoint=static.checkpoint,
+    )
 
 
-def rollout_case(static: Static, case: Case, loop_params: Any, plant_params: Any, trajectory: Any,
-                 key: Any) -> Rollout:
+def rollout_case(static: Static, case: Case, loop_params: Any, plant_params: Any, trajectory: Any, key: Any) -> Rollout:
     """One rollout of a :class:`Case`, the scenario's values where the case leaves a field ``None``."""
     lp = loop_params if case.loop is None else case.loop
     pp = plant_params if case.plant is None else case.plant
@@ -126,8 +135,9 @@ def rollout_case(static: Static, case: Case, loop_params: Any, plant_params: Any
 
 
 @functools.partial(jax.jit, static_argnames=("static", "vary_loop"))
-def _batch_rollouts(batch: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any, *,
-                    static: Static, vary_loop: bool) -> Rollout:
+def _batch_rollouts(
+    batch: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any, *, static: Static, vary_loop: bool
+) -> Rollout:
     def one(element):
         if isinstance(element, Case):
             return rollout_case(static, element, loop_params, plant_params, trajectory, key)
@@ -171,8 +181,9 @@ class Evaluator:
 
     def _batch(self, batch: Any) -> Rollout:
         sc = self.scenario
-        return _batch_rollouts(batch, sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=self.static,
-                               vary_loop=self.vary_loop)
+        return _batch_rollouts(
+            batch, sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=self.static, vary_loop=self.vary_loop
+        )
 
     @property
     def padded_chunk(self) -> int:
@@ -199,8 +210,10 @@ class Evaluator:
         """Scalar costs of a batch of any size (leading axis of every leaf), in batch order."""
         if _batch_size(batch) == 0:  # an empty sweep has empty costs (no compile, no rollout)
             return Costs(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
-        outs = [(np.asarray(o.rmse_total)[:m], np.asarray(o.effort)[:m], np.asarray(o.diverged)[:m])
-                for o, m in self._chunks(batch, progress, stage)]
+        outs = [
+            (np.asarray(o.rmse_total)[:m], np.asarray(o.effort)[:m], np.asarray(o.diverged)[:m])
+            for o, m in self._chunks(batch, progress, stage)
+        ]
         return Costs(*(np.concatenate(c) for c in zip(*outs)))
 
     def trajectories(self, batch: Any) -> Rollout:
@@ -233,8 +246,9 @@ def broadcast(params: Any, n: int) -> Any:
     return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), params)
 
 
-def grid_search(ev: Evaluator, batch: Any, w1: float, w2: float, progress: ProgressFn = no_progress,
-                stage: str = "grid") -> tuple[Costs, int]:
+def grid_search(
+    ev: Evaluator, batch: Any, w1: float, w2: float, progress: ProgressFn = no_progress, stage: str = "grid"
+) -> tuple[Costs, int]:
     """Costs of every candidate of a batch and the index of the lowest finite J (-1 if every one diverged)."""
     costs = ev.costs(batch, progress, stage)
     J = costs.J(w1, w2)
@@ -264,8 +278,17 @@ def _scaled_pid(base: PIDParams, kp_scale: np.ndarray, kd_scale: np.ndarray) -> 
     return PIDParams(kp=base.kp * s_p, ki=base.ki * s_p, kd=base.kd * s_d)
 
 
-def tune_pid(ev: Evaluator, as_params: Callable[[PIDParams], Any], kp_scales, kd_scales, passes: int,
-             w1: float, w2: float, base: PIDParams | None = None, progress: ProgressFn = no_progress) -> PIDSearch:
+def tune_pid(
+    ev: Evaluator,
+    as_params: Callable[[PIDParams], Any],
+    kp_scales,
+    kd_scales,
+    passes: int,
+    w1: float,
+    w2: float,
+    base: PIDParams | None = None,
+    progress: ProgressFn = no_progress,
+) -> PIDSearch:
     """Tune PID gains per joint type on J, starting from the paper's gains (``base``).
 
     ``as_params`` turns PID gains into the evaluator's controller parameters (``lambda g: g`` for a
@@ -288,8 +311,9 @@ def tune_pid(ev: Evaluator, as_params: Callable[[PIDParams], Any], kp_scales, kd
     best = int(np.argmin(J))
     if np.isfinite(J[best]):
         s_p[:], s_d[:] = grid[best]
-    history.append({"pass": 0, "joint": "all", "kp_scale": [g[0] for g in grid],
-                    "kd_scale": [g[1] for g in grid], "J": J.tolist()})
+    history.append(
+        {"pass": 0, "joint": "all", "kp_scale": [g[0] for g in grid], "kd_scale": [g[1] for g in grid], "J": J.tolist()}
+    )
     for p in range(passes):
         for j, joint in enumerate(JOINT_TYPES):
             batch = []
@@ -301,8 +325,15 @@ def tune_pid(ev: Evaluator, as_params: Callable[[PIDParams], Any], kp_scales, kd
             best = int(np.argmin(J))
             if np.isfinite(J[best]):
                 s_p[j], s_d[j] = grid[best]
-            history.append({"pass": p + 1, "joint": joint, "kp_scale": [g[0] for g in grid],
-                            "kd_scale": [g[1] for g in grid], "J": J.tolist()})
+            history.append(
+                {
+                    "pass": p + 1,
+                    "joint": joint,
+                    "kp_scale": [g[0] for g in grid],
+                    "kd_scale": [g[1] for g in grid],
+                    "J": J.tolist(),
+                }
+            )
     return PIDSearch(_scaled_pid(base, s_p, s_d), s_p, s_d, history)
 
 
@@ -339,8 +370,16 @@ def lqr_weights_by_rule(scenario: Scenario, rule: str):
     return q11 * inertia**2, q22 * inertia, r
 
 
-def tune_lqr_scale(ev: Evaluator, lin: linearize.Linearization, weights, q_scales,
-                   as_params: Callable[[LQRParams], Any], w1: float, w2: float, progress: ProgressFn = no_progress):
+def tune_lqr_scale(
+    ev: Evaluator,
+    lin: linearize.Linearization,
+    weights,
+    q_scales,
+    as_params: Callable[[LQRParams], Any],
+    w1: float,
+    w2: float,
+    progress: ProgressFn = no_progress,
+):
     """Pick the common Q multiplier with the lowest J (LQR alone). Returns (scale, gains, J).
 
     ``as_params`` turns LQR gains into the evaluator's controller parameters (the main job: the Hybrid at
@@ -410,8 +449,9 @@ def gradient_mode(theta_example: Any, mode: str = "auto") -> str:
     return "forward" if n <= FORWARD_MODE_MAX_PARAMS else "reverse"
 
 
-def value_and_grad_fn(f: Callable[[Any], Any], theta_example: Any, mode: str = "auto",
-                      has_aux: bool = False) -> Callable[[Any], tuple[Any, Any]]:
+def value_and_grad_fn(
+    f: Callable[[Any], Any], theta_example: Any, mode: str = "auto", has_aux: bool = False
+) -> Callable[[Any], tuple[Any, Any]]:
     """``theta -> (f(theta), df/dtheta)`` for a scalar ``f`` of a parameter pytree, by the cheaper mode.
 
     * ``"forward"``: one ``jax.jvp`` per scalar parameter (``jax.jacfwd``), carried along the rollout with no
@@ -446,9 +486,19 @@ def value_and_grad_fn(f: Callable[[Any], Any], theta_example: Any, mode: str = "
     return fwd
 
 
-def gradient_descent(ev: Evaluator, to_params: Callable[..., Any], theta0: Any, w1: float, w2: float,
-                     learning_rate: float, steps: int, optimizer: str = "rprop",
-                     progress: ProgressFn = no_progress, mode: str = "auto", extra: Any = None) -> list[GDPath]:
+def gradient_descent(
+    ev: Evaluator,
+    to_params: Callable[..., Any],
+    theta0: Any,
+    w1: float,
+    w2: float,
+    learning_rate: float,
+    steps: int,
+    optimizer: str = "rprop",
+    progress: ProgressFn = no_progress,
+    mode: str = "auto",
+    extra: Any = None,
+) -> list[GDPath]:
     """Minimise J(to_params(theta)) by optax from a batch of starts at once (vmapped over the leading axis).
 
     The gradient of J through the whole closed-loop rollout is exact, by forward or reverse mode
@@ -462,8 +512,19 @@ def gradient_descent(ev: Evaluator, to_params: Callable[..., Any], theta0: Any, 
     mode = gradient_mode(one_start, mode)
 
     def value_and_grad(theta):
-        return _batch_value_and_grad(theta, extra, w1, w2, sc.loop_params, sc.plant_params, sc.trajectory, sc.key,
-                                     static=ev.static, to_params=to_params, mode=mode)
+        return _batch_value_and_grad(
+            theta,
+            extra,
+            w1,
+            w2,
+            sc.loop_params,
+            sc.plant_params,
+            sc.trajectory,
+            sc.key,
+            static=ev.static,
+            to_params=to_params,
+            mode=mode,
+        )
 
     opt = make_optimizer(optimizer, learning_rate, steps)
     theta = theta0
@@ -488,8 +549,9 @@ def gradient_descent(ev: Evaluator, to_params: Callable[..., Any], theta0: Any, 
         theta = optax.apply_updates(accepted, updates)
         last = updates
     V = np.stack(Js, 1)
-    return [GDPath(jax.tree.map(lambda *xs, i=i: np.stack([x[i] for x in xs]), *thetas), V[i])
-            for i in range(V.shape[0])]
+    return [
+        GDPath(jax.tree.map(lambda *xs, i=i: np.stack([x[i] for x in xs]), *thetas), V[i]) for i in range(V.shape[0])
+    ]
 
 
 def _where_lanes(mask: np.ndarray, a: Any, b: Any) -> Any:
@@ -498,9 +560,20 @@ def _where_lanes(mask: np.ndarray, a: Any, b: Any) -> Any:
 
 
 @functools.partial(jax.jit, static_argnames=("static", "to_params", "mode"))
-def _batch_value_and_grad(theta: Any, extra: Any, w1: Any, w2: Any, loop_params: Any, plant_params: Any,
-                          trajectory: Any, key: Any, *, static: Static, to_params: Callable[..., Any],
-                          mode: str) -> tuple[Array, Any]:
+def _batch_value_and_grad(
+    theta: Any,
+    extra: Any,
+    w1: Any,
+    w2: Any,
+    loop_params: Any,
+    plant_params: Any,
+    trajectory: Any,
+    key: Any,
+    *,
+    static: Static,
+    to_params: Callable[..., Any],
+    mode: str,
+) -> tuple[Array, Any]:
     def J_of_theta(th):
         params = to_params(th) if extra is None else to_params(th, extra)
         return composite_cost(_rollout(static, params, loop_params, plant_params, trajectory, key), w1, w2)
@@ -513,17 +586,27 @@ def _alpha_params(theta: Array, base: HybridParams) -> HybridParams:
     return base._replace(alpha=jax.nn.sigmoid(theta))
 
 
-def alpha_gradient_descent(ev: Evaluator, base: HybridParams, starts, w1: float, w2: float,
-                           learning_rate: float, steps: int, optimizer: str = "rprop",
-                           progress: ProgressFn = no_progress, mode: str = "auto") -> list[GDPath]:
+def alpha_gradient_descent(
+    ev: Evaluator,
+    base: HybridParams,
+    starts,
+    w1: float,
+    w2: float,
+    learning_rate: float,
+    steps: int,
+    optimizer: str = "rprop",
+    progress: ProgressFn = no_progress,
+    mode: str = "auto",
+) -> list[GDPath]:
     """Minimise J over alpha = sigmoid(theta) from several starts at once (see :func:`gradient_descent`).
 
     The logit parameterisation keeps alpha in (0, 1) without clipping; an optimum on a bound is approached
     asymptotically. ``optimizer``: see :func:`make_optimizer`.
     """
     theta0 = jnp.log(jnp.asarray(starts)) - jnp.log1p(-jnp.asarray(starts))
-    paths = gradient_descent(ev, _alpha_params, theta0, w1, w2, learning_rate, steps, optimizer, progress, mode,
-                             extra=base)
+    paths = gradient_descent(
+        ev, _alpha_params, theta0, w1, w2, learning_rate, steps, optimizer, progress, mode, extra=base
+    )
     return [p._replace(alpha=np.asarray(jax.nn.sigmoid(jnp.asarray(p.theta)))) for p in paths]
 
 
@@ -536,8 +619,9 @@ def alpha_star_vs_weight_ratio(alphas, costs: Costs, ratios) -> np.ndarray:
     return np.array(out)
 
 
-def alpha_band(ratios, alpha_star, lo: float = 0.60, hi: float = 0.70, target: float = 0.65,
-               tol: float = 0.005) -> dict[str, Any]:
+def alpha_band(
+    ratios, alpha_star, lo: float = 0.60, hi: float = 0.70, target: float = 0.65, tol: float = 0.005
+) -> dict[str, Any]:
     """Where alpha*(w2/w1) falls in [lo, hi], where it reaches ``target`` (within ``tol``, the grid's half
     step) and between which sampled ratios it steps across ``target``: for the summary and README."""
     r, a = np.asarray(ratios, float), np.asarray(alpha_star, float)
@@ -549,9 +633,13 @@ def alpha_band(ratios, alpha_star, lo: float = 0.60, hi: float = 0.70, target: f
 
     order = np.argsort(r)
     rs, as_ = r[order], a[order]
-    crossing = [[float(rs[i]), float(rs[i + 1])] for i in range(len(rs) - 1)
-                if (as_[i] - target) * (as_[i + 1] - target) < 0]
-    return {f"band_{lo:.2f}_{hi:.2f}": span(inside), "ratios_in_band": r[inside].tolist(),
-            f"reaches_{target:.2f}": bool(hit.any()), f"ratios_at_{target:.2f}": r[hit].tolist(),
-            f"crosses_{target:.2f}_between": crossing}
-
+    crossing = [
+        [float(rs[i]), float(rs[i + 1])] for i in range(len(rs) - 1) if (as_[i] - target) * (as_[i + 1] - target) < 0
+    ]
+    return {
+        f"band_{lo:.2f}_{hi:.2f}": span(inside),
+        "ratios_in_band": r[inside].tolist(),
+        f"reaches_{target:.2f}": bool(hit.any()),
+        f"ratios_at_{target:.2f}": r[hit].tolist(),
+        f"crosses_{target:.2f}_between": crossing,
+    }

@@ -62,15 +62,23 @@ class GainBase(NamedTuple):
     log_bound: Array
 
 
-def make_base(pid: PIDParams, weights: Sequence[Array], alpha: float, lin: Linearization,
-              log_bound: float = 3.0) -> GainBase:
+def make_base(
+    pid: PIDParams, weights: Sequence[Array], alpha: float, lin: Linearization, log_bound: float = 3.0
+) -> GainBase:
     """A :class:`GainBase` from PID gains, (Q11, Q22, R), alpha and a linearisation."""
     if not log_bound > 0:
         raise ValueError(f"log_bound must be > 0, got {log_bound}")
     dtype = lin.A.dtype
     q11, q22, r = (jnp.asarray(w, dtype) for w in weights)
-    return GainBase(PIDParams(*(jnp.asarray(x, dtype) for x in pid)), q11, q22, r, jnp.asarray(alpha, dtype), lin,
-                    jnp.asarray(log_bound, dtype))
+    return GainBase(
+        PIDParams(*(jnp.asarray(x, dtype) for x in pid)),
+        q11,
+        q22,
+        r,
+        jnp.asarray(alpha, dtype),
+        lin,
+        jnp.asarray(log_bound, dtype),
+    )
 
 
 def initial_theta(groups: Sequence[str], base: GainBase, tie_sides: bool = True) -> dict[str, Array]:

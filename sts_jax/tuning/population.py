@@ -67,12 +67,16 @@ def _uniform(key: Array, lo_hi: tuple[float, ...], n: int) -> Array:
 def members(base: PlantParams, body_mass_kg: Any, height_m: Any, asymmetry: Any, effort_fraction: Any) -> Population:
     """A population with the given wearers (kg, m, asymmetry a, effort fraction; each (N,)) on ``base``'s
     damping, motor limits, armature and segment scales."""
-    m, h, a, f = (jnp.atleast_1d(jnp.asarray(x, dtype=float)) for x in (body_mass_kg, height_m, asymmetry,
-                                                                       effort_fraction))
+    m, h, a, f = (
+        jnp.atleast_1d(jnp.asarray(x, dtype=float)) for x in (body_mass_kg, height_m, asymmetry, effort_fraction)
+    )
     n = m.shape[0]
     stacked = tuning.broadcast(base, n)
-    params = stacked._replace(body_mass=m, height_scale=h / anthropometry.SUBJECT_HEIGHT,
-                              side_mass_scale=jnp.stack([1.0 + a / 2, 1.0 - a / 2], axis=-1))
+    params = stacked._replace(
+        body_mass=m,
+        height_scale=h / anthropometry.SUBJECT_HEIGHT,
+        side_mass_scale=jnp.stack([1.0 + a / 2, 1.0 - a / 2], axis=-1),
+    )
     return Population(params, f, m, h, a)
 
 
@@ -120,7 +124,15 @@ def cases(ctrl: Any, m: Members) -> tuning.Case:
 
 def table(pop: Population) -> list[dict[str, float]]:
     """One row per member in report units (kg, m, %, fraction), for CSV tables."""
-    return [{"member": i, "body_mass_kg": float(m), "height_m": float(h), "asymmetry_pct": 100 * float(a),
-             "effort_fraction": float(f)}
-            for i, (m, h, a, f) in enumerate(zip(*(np.asarray(x) for x in (pop.body_mass_kg, pop.height_m,
-                                                                          pop.asymmetry, pop.effort_fraction))))]
+    return [
+        {
+            "member": i,
+            "body_mass_kg": float(m),
+            "height_m": float(h),
+            "asymmetry_pct": 100 * float(a),
+            "effort_fraction": float(f),
+        }
+        for i, (m, h, a, f) in enumerate(
+            zip(*(np.asarray(x) for x in (pop.body_mass_kg, pop.height_m, pop.asymmetry, pop.effort_fraction)))
+        )
+    ]

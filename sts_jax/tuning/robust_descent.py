@@ -64,8 +64,13 @@ class PopulationCosts(NamedTuple):
         return float(1.0 - np.mean(self.diverged))
 
 
-def population_costs(ev: tuning.Evaluator, ctrl: Any, members: Members, progress: tuning.ProgressFn =
-                     tuning.no_progress, stage: str = "population") -> PopulationCosts:
+def population_costs(
+    ev: tuning.Evaluator,
+    ctrl: Any,
+    members: Members,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    stage: str = "population",
+) -> PopulationCosts:
     """Costs of one controller (parameters ``ctrl``) on every member (a batch of ``ev``'s chunk size)."""
     c = ev.costs(cases(ctrl, members), progress, stage)
     return PopulationCosts(c.rmse_total, c.effort, c.diverged)
@@ -92,13 +97,28 @@ def member_cases(members: Members) -> tuning.Case:
 
 
 @functools.partial(jax.jit, static_argnames=("static", "to_params", "mode"))
-def _risk_value_and_grad(theta: Any, extra: Any, members: tuning.Case, w1: Any, w2: Any, risk_weights: Any,
-                         level: Any, penalty: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any,
-                         *, static: tuning.Static, to_params: Callable[..., Any],
-                         mode: str) -> tuple[tuple[Array, tuple[Array, Array, Array]], Any]:
+def _risk_value_and_grad(
+    theta: Any,
+    extra: Any,
+    members: tuning.Case,
+    w1: Any,
+    w2: Any,
+    risk_weights: Any,
+    level: Any,
+    penalty: Any,
+    loop_params: Any,
+    plant_params: Any,
+    trajectory: Any,
+    key: Any,
+    *,
+    static: tuning.Static,
+    to_params: Callable[..., Any],
+    mode: str,
+) -> tuple[tuple[Array, tuple[Array, Array, Array]], Any]:
     """``((risk, (rmse, effort, fell)), d risk / d theta)`` of one parameter point over the members (a batch
     of cases without a controller): the risk of the penalised J (units of J), each member's RMSE (rad),
     effort (N^2 m^2 s) and fall flag, (N,)."""
+
     def value(th):
         ctrl = to_params(th, extra)
 
@@ -139,10 +159,24 @@ class RobustPath(NamedTuple):
         return jax.tree.map(lambda x: x[self.best_index], self.theta)
 
 
-def tune(ev: tuning.Evaluator, to_params: Callable[..., Any], theta0: Any, extra: Any,
-         members: Members | tuning.Case, objective: Objective, w1: float, w2: float, learning_rate: float,
-         steps: int, optimizer: str = "rprop", progress: tuning.ProgressFn = tuning.no_progress, mode: str = "auto",
-         reject_new_falls: bool = True, stage: str = "robust descent", loop: Any = None) -> RobustPath:
+def tune(
+    ev: tuning.Evaluator,
+    to_params: Callable[..., Any],
+    theta0: Any,
+    extra: Any,
+    members: Members | tuning.Case,
+    objective: Objective,
+    w1: float,
+    w2: float,
+    learning_rate: float,
+    steps: int,
+    optimizer: str = "rprop",
+    progress: tuning.ProgressFn = tuning.no_progress,
+    mode: str = "auto",
+    reject_new_falls: bool = True,
+    stage: str = "robust descent",
+    loop: Any = None,
+) -> RobustPath:
     """Minimise ``objective`` over the population ``members`` by optax from one start ``theta0``.
 
     The controller parameters are ``to_params(theta, extra)`` (a module-level function, e.g.
@@ -169,9 +203,23 @@ def tune(ev: tuning.Evaluator, to_params: Callable[..., Any], theta0: Any, extra
     static = ev.static if loop is None else ev.static._replace(loop=loop)
 
     def value_and_grad(theta):
-        return _risk_value_and_grad(theta, extra, batch, w1, w2, risk_weights, objective.level, objective.penalty,
-                                    sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=static,
-                                    to_params=to_params, mode=mode)
+        return _risk_value_and_grad(
+            theta,
+            extra,
+            batch,
+            w1,
+            w2,
+            risk_weights,
+            objective.level,
+            objective.penalty,
+            sc.loop_params,
+            sc.plant_params,
+            sc.trajectory,
+            sc.key,
+            static=static,
+            to_params=to_params,
+            mode=mode,
+        )
 
     opt = tuning.make_optimizer(optimizer, learning_rate, steps)
     theta = theta0

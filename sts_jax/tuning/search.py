@@ -65,8 +65,11 @@ class Search(NamedTuple):
 
     def trace(self) -> dict[str, list]:
         """The trace as lists for ``summary.json`` (best J ``None`` while nothing finite was found)."""
-        return {"rollouts": self.rollouts.tolist(), "wall_s": np.round(self.wall_s, 4).tolist(),
-                "best_J": [float(j) if np.isfinite(j) else None for j in self.best_J]}
+        return {
+            "rollouts": self.rollouts.tolist(),
+            "wall_s": np.round(self.wall_s, 4).tolist(),
+            "best_J": [float(j) if np.isfinite(j) else None for j in self.best_J],
+        }
 
 
 def _point(theta: Any, index: Any = ()) -> Theta:
@@ -114,8 +117,16 @@ def _flat(population: Theta) -> np.ndarray:
     return np.asarray(jax.vmap(lambda m: jax.flatten_util.ravel_pytree(m)[0])(population))
 
 
-def cmaes_minimize(fitness: BatchFitness, theta0: Theta, budget: int, population_size: int, sigma_init: float,
-                   seed: int, progress: tuning.ProgressFn = tuning.no_progress, method: str = "cmaes") -> Search:
+def cmaes_minimize(
+    fitness: BatchFitness,
+    theta0: Theta,
+    budget: int,
+    population_size: int,
+    sigma_init: float,
+    seed: int,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    method: str = "cmaes",
+) -> Search:
     """Minimise ``fitness`` by CMA-ES (evosax ``CMA_ES``) from the mean ``theta0`` with initial std
     ``sigma_init``; ``budget // population_size`` generations (at least one).
 
@@ -166,12 +177,18 @@ def start_points(theta0: Theta, starts: int, sigma: float, seed: int) -> Theta:
     out = {}
     for k, (name, v) in zip(keys, sorted(theta0.items())):
         noise = sigma * jax.random.normal(k, (starts,) + jnp.shape(v), jnp.result_type(v))
-        out[name] = (jnp.asarray(v)[None] + noise.at[0].set(0.0))
+        out[name] = jnp.asarray(v)[None] + noise.at[0].set(0.0)
     return out
 
 
-def _timed_descent(method: str, stage: str, descend: Callable[[int, tuning.ProgressFn], list[tuning.GDPath]],
-                   steps: int, as_theta: Callable[[Any], Theta], progress: tuning.ProgressFn) -> Search:
+def _timed_descent(
+    method: str,
+    stage: str,
+    descend: Callable[[int, tuning.ProgressFn], list[tuning.GDPath]],
+    steps: int,
+    as_theta: Callable[[Any], Theta],
+    progress: tuning.ProgressFn,
+) -> Search:
     """The timed skeleton of a gradient search: compile, then run and trace it.
 
     ``descend(steps, progress)`` runs the descent from every start (one vmapped batch) and returns one
@@ -192,16 +209,34 @@ def _timed_descent(method: str, stage: str, descend: Callable[[int, tuning.Progr
 
     t0 = time.perf_counter()
     paths = descend(steps, record)
-    J = np.stack([p.J for p in paths])                     # (starts, steps + 1)
+    J = np.stack([p.J for p in paths])  # (starts, steps + 1)
     s, k = np.unravel_index(int(np.argmin(J)), J.shape)
     theta = _point(as_theta(paths[s].theta), k)
-    return Search(method, theta, float(J[s, k]), len(paths) * np.arange(1, steps + 2), np.asarray(marks),
-                  np.minimum.accumulate(J.min(axis=0)), compile_s)
+    return Search(
+        method,
+        theta,
+        float(J[s, k]),
+        len(paths) * np.arange(1, steps + 2),
+        np.asarray(marks),
+        np.minimum.accumulate(J.min(axis=0)),
+        compile_s,
+    )
 
 
-def tune_gradient(ev: tuning.Evaluator, base: GainBase, theta0: Theta, w1: float, w2: float, budget: int,
-                  learning_rate: float, optimizer: str = "adam", starts: int = 1, sigma_init: float = 0.5,
-                  seed: int = 0, progress: tuning.ProgressFn = tuning.no_progress) -> Search:
+def tune_gradient(
+    ev: tuning.Evaluator,
+    base: GainBase,
+    theta0: Theta,
+    w1: float,
+    w2: float,
+    budget: int,
+    learning_rate: float,
+    optimizer: str = "adam",
+    starts: int = 1,
+    sigma_init: float = 0.5,
+    seed: int = 0,
+    progress: tuning.ProgressFn = tuning.no_progress,
+) -> Search:
     """Minimise J over the gain space by optax on ``jax.grad`` of J through the rollouts
     (:func:`sts_jax.tuning.evaluator.gradient_descent`, ``to_params = gain_space.to_params``, ``extra = base``).
 
@@ -213,23 +248,42 @@ def tune_gradient(ev: tuning.Evaluator, base: GainBase, theta0: Theta, w1: float
     theta = start_points(theta0, starts, sigma_init, seed)
 
     def descend(n: int, record: tuning.ProgressFn) -> list[tuning.GDPath]:
-        return tuning.gradient_descent(ev, gain_space.to_params, theta, w1, w2, learning_rate, n, optimizer,
-                                       progress=record, extra=base)
+        return tuning.gradient_descent(
+            ev, gain_space.to_params, theta, w1, w2, learning_rate, n, optimizer, progress=record, extra=base
+        )
 
     return _timed_descent("gradient", "full-gain gradient", descend, evals - 1, lambda th: th, progress)
 
 
-def tune_cmaes(ev: tuning.Evaluator, base: GainBase, theta0: Theta, w1: float, w2: float, budget: int,
-               population_size: int, sigma_init: float, seed: int,
-               progress: tuning.ProgressFn = tuning.no_progress) -> Search:
+def tune_cmaes(
+    ev: tuning.Evaluator,
+    base: GainBase,
+    theta0: Theta,
+    w1: float,
+    w2: float,
+    budget: int,
+    population_size: int,
+    sigma_init: float,
+    seed: int,
+    progress: tuning.ProgressFn = tuning.no_progress,
+) -> Search:
     """Minimise J over the gain space by CMA-ES (:func:`cmaes_minimize` on :func:`batch_objective`)."""
-    return cmaes_minimize(batch_objective(ev, base, w1, w2), theta0, budget, population_size, sigma_init, seed,
-                          progress)
+    return cmaes_minimize(
+        batch_objective(ev, base, w1, w2), theta0, budget, population_size, sigma_init, seed, progress
+    )
 
 
-def tune_alpha(ev: tuning.Evaluator, base: GainBase, starts: tuple[float, ...], w1: float, w2: float,
-               learning_rate: float, steps: int, optimizer: str = "rprop",
-               progress: tuning.ProgressFn = tuning.no_progress) -> Search:
+def tune_alpha(
+    ev: tuning.Evaluator,
+    base: GainBase,
+    starts: tuple[float, ...],
+    w1: float,
+    w2: float,
+    learning_rate: float,
+    steps: int,
+    optimizer: str = "rprop",
+    progress: tuning.ProgressFn = tuning.no_progress,
+) -> Search:
     """alpha alone by gradient descent (:func:`sts_jax.tuning.evaluator.alpha_gradient_descent`, forward mode) with
     every other gain at the base design; ``len(starts) x (steps + 1)`` rollouts. Its ``theta`` is
     ``{"logit_alpha": ...}``, a point of the gain space."""
@@ -241,8 +295,13 @@ def tune_alpha(ev: tuning.Evaluator, base: GainBase, starts: tuple[float, ...], 
     return _timed_descent("alpha", "alpha-only gradient", descend, steps, lambda th: {"logit_alpha": th}, progress)
 
 
-def adam_minimize(value_and_grad: Callable[[Theta], tuple[Array, Theta]], theta0: Theta, learning_rate: float,
-                  steps: int, optimizer: str = "adam") -> Theta:
+def adam_minimize(
+    value_and_grad: Callable[[Theta], tuple[Array, Theta]],
+    theta0: Theta,
+    learning_rate: float,
+    steps: int,
+    optimizer: str = "adam",
+) -> Theta:
     """Plain optax descent of a differentiable function of a gain-space point (no rollouts; the optimiser of
     :func:`tune_gradient`, from :func:`sts_jax.tuning.evaluator.make_optimizer`). Returns the last iterate."""
     opt = tuning.make_optimizer(optimizer, learning_rate, steps)
