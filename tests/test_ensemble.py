@@ -65,6 +65,12 @@ def test_members_are_seeded_held_out_and_keep_their_body_mass(scn):
     for i in range(test.size):
         p = jax.tree.map(lambda x, i=i: x[i], test.wearers.params)
         assert not np.allclose(np.asarray(p.segment_mass_scale), 1.0)
+        for factors, spread in (
+            (p.segment_length_scale, spec.segment_length_spread),
+            (p.segment_com_scale, spec.com_offset_spread),
+        ):
+            x = np.asarray(factors)
+            assert x.shape == (8,) and np.all(np.abs(x - 1.0) <= spread) and not np.allclose(x, 1.0)
         assert float(model.plant_mass(scn.plant, p)) == pytest.approx(m[i] + exo, rel=1e-12)
     f = np.asarray(test.wearers.effort_fraction)
     assert np.all((f >= 0) & (f <= spec.effort_error + 1e-12))  # around the assumed 0, clipped at 0
@@ -108,6 +114,7 @@ def test_ensemble_config_errors_name_the_key():
         ({"train_seed": 3, "test_seed": 3}, "ensemble.train_seed and ensemble.test_seed must differ"),
         ({"body_mass_kg": [90.0, 50.0]}, r"ensemble.body_mass_kg must be \[lo, hi\] with lo <= hi"),
         ({"delay_samples": [0.5, 2.0]}, "ensemble.delay_samples must be whole numbers"),
+        ({"segment_length_spread": 1.0}, r"ensemble.segment_length_spread must lie in \[0, 1\)"),
     ]:
         with pytest.raises(config.ConfigError, match=match):
             config.from_dict({"ensemble": bad})

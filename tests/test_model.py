@@ -1,5 +1,6 @@
 """Foundation checks: the MJCF models against the link table and de Leva, and MJX against native MuJoCo."""
 
+import copy
 from pathlib import Path
 
 import jax
@@ -209,6 +210,61 @@ def test_height_and_segment_scaling(human):
     mx2 = apply_params(human, params._replace(segment_mass_scale=scale))
     trunk = 75.0 * anth.DE_LEVA_MALE["trunk"].mass_fraction
     assert float(mx2.body_mass.sum()) == pytest.approx(moving + trunk, abs=1e-6)
+
+
+def _native_scaled(plant, length: dict, com: dict):
+    """The detailed native model with segment lengths and CoM offsets scaled by hand: a segment's CoM offset,
+    its inertia (x length^2) and every body it carries at its far joint (the next segment, the exo parts)."""
+    m = copy.deepcopy(plant.mj_model)
+    for side in ("r", "l"):
+        for seg, f in length.items():
+            carrier = m.body(f"{seg}_{side}").id
+            for b in range(m.nbody):
+                if m.body_parentid[b] == carrier and b != carrier:
+                    m.body_pos[b] *= f
+            part = m.body(f"human_{seg}_{side}").id
+            m.body_ipos[part] *= f
+            m.body_inertia[part] *= f**2
+        for seg, c in com.items():
+            m.body_ipos[m.body(f"human_{seg}_{side}").id] *= c
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    return m
+
+
+def test_segment_length_and_com_scales_match_native_mujoco(human):
+    """Inverse dynamics (gravity and inertia) with per-segment length and CoM factors against native MuJoCo on
+    the detailed (unfused) model scaled by hand; unit factors are the nominal model exactly."""
+    length, com = {"shank": 1.08, "thigh": 0.93}, {"thigh": 1.06, "trunk": 0.95}
+    native = _native_scaled(human, length, com)
+    d = mujoco.MjData(native)
+    j = human.joints
+    qacc = np.linspace(-2.0, 3.0, 6)
+    d.qpos[j.qpos] = _seated(human)
+    mujoco.mj_forward(native, d)
+    d.qacc[j.qvel] = qacc
+    mujoco.mj_inverse(native, d)
+    ls = np.ones(len(SEGMENTS))
+    ls[SEGMENTS.index("shank")], ls[SEGMENTS.index("thigh")] = length["shank"], length["thigh"]
+    cs = np.ones(len(SEGMENTS))
+    cs[SEGMENTS.index("thigh")], cs[SEGMENTS.index("trunk")] = com["thigh"], com["trunk"]
+    base = default_params(human)
+
+    def inverse(params):
+        mx = apply_params(human, params)
+        dx = mjx.make_data(mx)
+        dx = mjx.forward(mx, dx.replace(qpos=dx.qpos.at[j.qpos].set(_seated(human))))
+        return mjx.inverse(mx, dx.replace(qacc=dx.qacc.at[j.qvel].set(qacc))).qfrc_inverse[j.qvel]
+
+    f = jax.jit(inverse)
+    scaled = base._replace(segment_length_scale=jnp.asarray(ls), segment_com_scale=jnp.asarray(cs))
+    np.testing.assert_allclose(np.asarray(f(scaled)), d.qfrc_inverse[j.qvel], rtol=1e-9, atol=1e-9)
+    # the knee sits 8 % further from the ankle
+    mx = apply_params(human, scaled)
+    dx = mjx.kinematics(mx, mjx.make_data(mx))
+    m = human.mj_model
+    k, a = m.joint("knee_r").id, m.joint("ankle_r").id
+    assert float(dx.xanchor[k, 2] - dx.xanchor[a, 2]) == pytest.approx(1.08 * 0.4340 * 1.75 / 1.741, rel=1e-9)
+    assert np.array_equal(np.asarray(f(base)), np.asarray(f(base._replace(segment_com_scale=jnp.ones(8)))))
 
 
 def test_fused_simulation_model_equals_detailed(plant):

@@ -336,13 +336,16 @@ def _check_range(key: str, r: tuple[float, ...], lo_min: float, hi_max: float, s
 class Ensemble(Section):
     """``[ensemble]``: the held-out wearers and loops every controller is scored on beside the nominal rollout.
 
-    Each of ``size`` members is a wearer (body mass, stature, a mass factor per de Leva segment, left/right
+    Each of ``size`` members is a wearer (body mass, stature, a mass, length and CoM-offset factor per de Leva
+    segment, left/right
     asymmetry, the effort it actually supplies) and a loop (command delay, encoder noise with its own seed,
     motor lag), drawn uniformly and independently. The training ensemble (``train_seed``) is what tuners see;
     every reported ensemble number is on the test ensemble (``test_seed``), which no tuner sees. Ranges and
     why (README, "Robust evaluation"): 50-110 kg and 1.50-1.95 m span about the 5th-percentile woman to the
     95th-percentile man of adult anthropometric surveys; +-10 % per segment is the spread of segment mass
-    fractions between de Leva's and Dempster's tables; 10 % side asymmetry covers hemiparetic wearers'
+    fractions between de Leva's and Dempster's tables; +-5 % per segment length (beyond stature) and per CoM
+    location (about 3 % sd) is the scatter of segment-length-to-stature ratios and of CoM locations about de
+    Leva's means in cadaver and imaging samples; 10 % side asymmetry covers hemiparetic wearers'
     lean-mass differences; the wearer's effort is off by up to +-0.1 of what the controller assumes
     (``wearer.effort_fraction``); 0-2 samples of delay, up to 0.05 deg rms of angle noise and a 0-4 ms motor
     lag are the realism study's mid-range values.
@@ -354,6 +357,8 @@ class Ensemble(Section):
     body_mass_kg: tuple[float, ...] = (50.0, 110.0)  # [lo, hi], uniform
     height_m: tuple[float, ...] = (1.50, 1.95)  # [lo, hi], uniform, independent of mass
     segment_mass_spread: float = 0.10  # s: each segment's mass x U(1 - s, 1 + s), total kept
+    segment_length_spread: float = 0.05  # each segment's length x U(1 - s, 1 + s), on top of the stature
+    com_offset_spread: float = 0.05  # each segment's CoM offset from its joint x U(1 - s, 1 + s)
     asymmetry: float = 0.10  # A: side mass scales (1 + a/2, 1 - a/2), a ~ U(-A, A)
     effort_error: float = 0.10  # actual effort = assumed + U(-e, e), clipped to [0, 1]
     delay_samples: tuple[float, ...] = (0.0, 2.0)  # [lo, hi] whole control samples added to the loop's
@@ -381,7 +386,7 @@ class Ensemble(Section):
         _check_range("ensemble.delay_samples", tuple(float(d) for d in self.delay_samples), 0.0, 1000.0)
         if not all(float(d).is_integer() for d in self.delay_samples):
             raise ConfigError(f"ensemble.delay_samples must be whole numbers, got {list(self.delay_samples)}")
-        for key in ("segment_mass_spread", "asymmetry"):
+        for key in ("segment_mass_spread", "segment_length_spread", "com_offset_spread", "asymmetry"):
             if not 0.0 <= getattr(self, key) < 1.0:
                 raise ConfigError(f"ensemble.{key} must lie in [0, 1), got {getattr(self, key)}")
         if not 0.0 <= self.effort_error <= 1.0:

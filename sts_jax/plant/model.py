@@ -120,6 +120,12 @@ class PlantParams(NamedTuple):
         joint_damping: Viscous damping per joint in N m s/rad, canonical order, shape (6,).
         torque_limit: Motor torque limit per joint in N m, canonical order, shape (6,).
         armature: Extra joint inertia (reflected rotor inertia, MuJoCo's armature) in kg m^2, shape (6,).
+        segment_length_scale: Extra length factor per de Leva segment (:data:`SEGMENTS`), shape (8,), on top of
+            ``height_scale``: a moving segment's parts (their CoM offsets, and the exo parts on it), the joint
+            at its far end (the next body's origin) and its inertia (x length^2) follow it. The feet are welded
+            to the floor and keep their geometry (their factor has no effect).
+        segment_com_scale: Factor on each de Leva segment's CoM offset from its body's origin joint, shape (8,)
+            (1: de Leva's CoM location; 1.05 puts the CoM 5 % further along the segment).
     """
 
     body_mass: jnp.ndarray
@@ -129,6 +135,8 @@ class PlantParams(NamedTuple):
     torque_limit: jnp.ndarray
     armature: jnp.ndarray
     side_mass_scale: jnp.ndarray
+    segment_length_scale: jnp.ndarray
+    segment_com_scale: jnp.ndarray
 
 
 class RigidParts(NamedTuple):
@@ -148,6 +156,8 @@ class RigidParts(NamedTuple):
         segment: Index into :data:`SEGMENTS` for wearer parts (0 for exo parts), (P,).
         side: Index into :data:`~sts_jax.conventions.SIDES` for wearer parts (0 for exo parts), (P,).
         moving: Fused ids of the bodies to rewrite (those carrying a joint).
+        body_segment: The de Leva segment whose length each fused body's geometry follows (its heaviest
+            wearer part's; -1 for a body without wearer parts), (nbody,).
         on_joint: Fused ids of moving bodies whose origin sits on a wearer joint above another moving
             body (their offset in the parent scales with stature; the ankle's place on the floor does not).
     """
@@ -162,6 +172,7 @@ class RigidParts(NamedTuple):
     side: np.ndarray
     moving: np.ndarray
     on_joint: np.ndarray
+    body_segment: np.ndarray
 
 
 def _rigid_parts(detailed: mujoco.MjModel, fused: mujoco.MjModel) -> RigidParts:
@@ -188,7 +199,24 @@ def _rigid_parts(detailed: mujoco.MjModel, fused: mujoco.MjModel) -> RigidParts:
     moving = np.unique(np.array(cols[0]))
     on_joint = np.array([b for b in moving if fused.body_parentid[b] != 0], dtype=int)
     fused_body, mass, pos, ipos, inertia, wearer, segment, side = (np.array(c) for c in cols)
-    return RigidParts(fused_body, mass, pos, ipos, inertia, wearer, segment, side, moving=moving, on_joint=on_joint)
+    body_segment = np.full(fused.nbody, -1, dtype=int)
+    for b in moving:
+        own = (fused_body == b) & (wearer > 0)
+        if own.any():
+            body_segment[b] = segment[own][np.argmax(mass[own])]
+    return RigidParts(
+        fused_body,
+        mass,
+        pos,
+        ipos,
+        inertia,
+        wearer,
+        segment,
+        side,
+        moving=moving,
+        on_joint=on_joint,
+        body_segment=body_segment,
+    )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -331,6 +359,8 @@ PARAM_RULES: dict[str, str] = {
     "torque_limit": "> 0 N m",
     "armature": ">= 0 kg m^2",
     "side_mass_scale": "> 0",
+    "segment_length_scale": "> 0",
+    "segment_com_scale": "> 0",
 }
 """What each :class:`PlantParams` field must be (besides finite)."""
 
@@ -375,6 +405,8 @@ def default_params(plant: Plant) -> PlantParams:
         torque_limit=jnp.asarray(m.actuator_ctrlrange[j.actuator, 1]),
         armature=jnp.asarray(m.dof_armature[j.qvel]),
         side_mass_scale=jnp.ones(len(SIDES)),
+        segment_length_scale=jnp.ones(len(SEGMENTS)),
+        segment_com_scale=jnp.ones(len(SEGMENTS)),
     )
 
 
@@ -408,16 +440,23 @@ def body_properties(plant: Plant, params: PlantParams) -> BodyProperties:
     """
     p = plant.parts
     nb = plant.sim_model.nbody
-    h = jnp.where(p.wearer > 0, params.height_scale, 1.0) if plant.has_wearer else jnp.ones(len(p.mass))
+    if plant.has_wearer:
+        has = p.body_segment >= 0
+        body_length = jnp.where(has, params.segment_length_scale[np.maximum(p.body_segment, 0)], 1.0)  # (nb,)
+        length = body_length[p.fused_body]  # each part follows its carrier segment's length
+        h = jnp.where(p.wearer > 0, params.height_scale * length * params.segment_com_scale[p.segment], 1.0)
+        hp = params.height_scale * length
+        inertia_length = jnp.where(p.wearer > 0, params.height_scale * length, 1.0)
+    else:
+        h = hp = inertia_length = jnp.ones(len(p.mass))
     mass_scale = jnp.where(
         p.wearer > 0,
         params.body_mass / plant.nominal_mass * params.segment_mass_scale[p.segment] * params.side_mass_scale[p.side],
         1.0,
     )
-    hp = params.height_scale if plant.has_wearer else 1.0
     m = p.mass * mass_scale
-    com = p.pos * hp + p.ipos * h[:, None]
-    inertia = p.inertia * (mass_scale * h**2)[:, None, None]
+    com = p.pos * hp[:, None] + p.ipos * h[:, None]
+    inertia = p.inertia * (mass_scale * inertia_length**2)[:, None, None]
     M = jnp.zeros(nb).at[p.fused_body].add(m)
     C = jnp.zeros((nb, 3)).at[p.fused_body].add(m[:, None] * com) / jnp.maximum(M, 1e-12)[:, None]
     d = com - C[p.fused_body]
@@ -425,8 +464,9 @@ def body_properties(plant: Plant, params: PlantParams) -> BodyProperties:
     inertia_fused = jnp.zeros((nb, 3, 3)).at[p.fused_body].add(inertia + parallel)
     pos_scale = jnp.ones(nb)
     if plant.has_wearer:
-        # Joint positions (each moving body's origin in its parent) follow the wearer's segment lengths.
-        pos_scale = pos_scale.at[p.on_joint].set(params.height_scale)
+        # Joint positions (each moving body's origin in its parent) follow the parent segment's length.
+        parent = np.asarray(plant.sim_model.body_parentid)[p.on_joint]
+        pos_scale = pos_scale.at[p.on_joint].set(params.height_scale * body_length[parent])
     return BodyProperties(M, C, jnp.diagonal(inertia_fused, axis1=-2, axis2=-1), pos_scale)
 
 

@@ -6,7 +6,8 @@ An ensemble member is a wearer and a loop (``[ensemble]``, :class:`~sts_jax.conf
   both): body mass, stature, left/right asymmetry and the effort the wearer actually supplies, drawn around
   the fraction the controller assumes (``wearer.effort_fraction``; the controller keeps its design), plus a
   mass factor per de Leva segment (``PlantParams.segment_mass_scale``) renormalised so the member's body
-  mass is the drawn one;
+  mass is the drawn one, and a length and a CoM-offset factor per segment (``segment_length_scale``,
+  ``segment_com_scale``) on top of the stature;
 * the loop: extra command delay (whole control samples), encoder angle noise with the member's own noise
   seed, and a first-order motor lag, each added to the scenario's own loop. Every member runs the encoder
   and motor stages; at zero noise, lag and delay they are bit for bit the ideal stages, so an ensemble of
@@ -166,13 +167,22 @@ def sample(scn: Scenario, spec: EnsembleSpec, seed: int) -> Ensemble:
     )
     wearers = population.sample(scn.plant, pop_spec, key, scn.plant_params)
     n = spec.size
-    k_seg, k_d, k_noise, k_lag, k_seeds = (jax.random.fold_in(key, i) for i in range(100, 105))
+    k_seg, k_d, k_noise, k_lag, k_seeds, k_len, k_com = (jax.random.fold_in(key, i) for i in range(100, 107))
     wearers = wearers._replace(effort_fraction=jnp.clip(wearers.effort_fraction, 0.0, 1.0))
     if scn.plant.has_wearer and spec.segment_mass_spread > 0:
         seg = _segment_scales(scn.plant, k_seg, spec.segment_mass_spread, n)
         wearers = wearers._replace(
             params=wearers.params._replace(segment_mass_scale=wearers.params.segment_mass_scale * jnp.asarray(seg))
         )
+    n_seg = len(model.SEGMENTS)
+    if scn.plant.has_wearer and spec.segment_length_spread > 0:
+        s = spec.segment_length_spread
+        length = jax.random.uniform(k_len, (n, n_seg), minval=1.0 - s, maxval=1.0 + s)
+        wearers = wearers._replace(params=wearers.params._replace(segment_length_scale=length))
+    if scn.plant.has_wearer and spec.com_offset_spread > 0:
+        s = spec.com_offset_spread
+        com = jax.random.uniform(k_com, (n, n_seg), minval=1.0 - s, maxval=1.0 + s)
+        wearers = wearers._replace(params=wearers.params._replace(segment_com_scale=com))
     lo, hi = (int(x) for x in spec.delay_samples)
     d = np.asarray(jax.random.randint(k_d, (n,), lo, hi + 1))
     return build(
