@@ -173,7 +173,7 @@ def test_the_registry_knows_every_law_and_each_one_steps():
     torque on a zero observation (zero gains: zero torque, the right shape; no rollout)."""
     from sts_jax.report import figures
 
-    assert registry.names() == ("PID", "LQR", "Hybrid", "TVLQR", "TVLQR-Hybrid", "Phase-Hybrid")
+    assert registry.names() == ("PID", "LQR", "Hybrid", "TVLQR", "TVLQR-Hybrid", "LQI", "Phase-Hybrid")
     assert registry.CONTROLLER_NAMES == tuple(n for n in registry.names() if registry.entry(n).paper)
     assert set(figures.LAW_COLORS) == set(registry.names())
     z6, z = jnp.zeros(6), jnp.zeros(())

@@ -5,7 +5,7 @@ Every law the package knows is registered here, by name, with its factory (retur
 
     >>> from sts_jax.controllers import registry
     >>> registry.names()
-    ('PID', 'LQR', 'Hybrid', 'TVLQR', 'TVLQR-Hybrid', 'Phase-Hybrid')
+    ('PID', 'LQR', 'Hybrid', 'TVLQR', 'TVLQR-Hybrid', 'LQI', 'Phase-Hybrid')
     >>> ctrl = registry.get("Hybrid")                  # the Controller (cached: one instance per law)
     >>> registry.entry("TVLQR").params                 # its parameter type, TVLQRParams
 
@@ -149,6 +149,12 @@ for _entry in (
         "alpha tau_TVLQR + (1 - alpha) tau_PID, saturated, PID anti-windup",
         "sts_jax.controllers.tvlqr:tvlqr_hybrid",
         "sts_jax.controllers.tvlqr:TVLQRHybridParams",
+    ),
+    Entry(
+        "LQI",
+        "u_ff(t) - K(t) (x - x_ref) - Kz(t) int (q - q_ref) dt: LQR / TVLQR with integral action, saturated",
+        "sts_jax.controllers.integral:lqi",
+        "sts_jax.controllers.integral:LQIParams",
     ),
     Entry(
         "Phase-Hybrid",

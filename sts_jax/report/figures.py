@@ -30,7 +30,12 @@ DPI = 120
 CONTROLLER_COLORS = {"PID": "tab:red", "LQR": "tab:blue", "Hybrid": "tab:green"}
 """Colours of the paper's three laws, keyed by their registry names
 (:data:`sts_jax.controllers.registry.CONTROLLER_NAMES`)."""
-OTHER_CONTROLLER_COLORS = {"TVLQR": "tab:purple", "TVLQR-Hybrid": "tab:orange", "Phase-Hybrid": "tab:brown"}
+OTHER_CONTROLLER_COLORS = {
+    "TVLQR": "tab:purple",
+    "TVLQR-Hybrid": "tab:orange",
+    "LQI": "tab:pink",
+    "Phase-Hybrid": "tab:brown",
+}
 """Colours of the registry's other laws (:func:`sts_jax.controllers.registry.names`)."""
 LAW_COLORS = {**CONTROLLER_COLORS, **OTHER_CONTROLLER_COLORS}
 """A colour for every registered law; a name the registry does not know gets C3, C4, ... by position."""
