@@ -114,9 +114,9 @@ def test_tvlqr_experiment_scores_every_law_on_the_test_ensemble(tmp_path):
     s = _run(tmp_path, "tvlqr")
     names = {
         f"{n} ({rule} Q,R)"
-        for n in ("LQR", "LQR+u_ff", "TVLQR", "Hybrid", "TVLQR-Hybrid")
+        for n in ("LQR", "LQR+u_ff", "TVLQR", "LQR+u_ff+I", "TVLQR+I", "Hybrid", "TVLQR-Hybrid")
         for rule in ("paper", "inertia_scaled")
     }
     ens = _check_ensemble(s, names)
     _check_part(ens["realistic_loop"], names)
-    _check_margins(s, names - {"LQR+u_ff (paper Q,R)", "LQR+u_ff (inertia_scaled Q,R)"})
+    _check_margins(s, {n for n in names if "u_ff" not in n and "+I" not in n})

@@ -168,12 +168,13 @@ class TVLQR(Section):
     inertia_q_scale: float = 10.0  # common Q multiplier of the "inertia_scaled" rule
     alpha_step: float = 0.02  # alpha grid of both Hybrids, [0, 1]
     mismatch_body_mass_kg: tuple[float, ...] = (60.0, 90.0)  # wearers the nominal designs are also run on, kg
+    integral_weight: float = 4.0  # LQI variants: Q on int (q - q_ref) dt = this x Q's angle block, 1/s^2
 
     CHOICES = {"final_cost": ("care",)}
     QUICK = {"alpha_step": 0.25}
 
     def check(self) -> None:
-        for key in ("rtol", "atol", "inertia_q_scale"):
+        for key in ("rtol", "atol", "inertia_q_scale", "integral_weight"):
             check_positive(f"tvlqr.{key}", getattr(self, key))
         check_at_least_one("tvlqr.max_steps", self.max_steps)
         check_members("tvlqr.lqr_rules", self.lqr_rules, LQR_RULES, "rule")

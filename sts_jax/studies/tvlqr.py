@@ -12,7 +12,8 @@ retuned study's rule, times ``tvlqr.inertia_q_scale``), on the config's scenario
 
 Reported: RMSE per joint type (deg, mean of both sides), RMSE_total, effort, J, peak torque, whether the wearer
 fell; the design's wall time (linearisation + Riccati ODE, cold and warm) and its accuracy against a solve at a
-hundredth of the tolerances; an ablation, the fixed K with TVLQR's feed-forward (``LQR+u_ff``); the
+hundredth of the tolerances; an ablation, the fixed K with TVLQR's feed-forward (``LQR+u_ff``), and the two
+feed-forward laws with integral action (``LQR+u_ff+I``, ``TVLQR+I``: LQI, :mod:`sts_jax.controllers.integral`); the
 controllers designed for the nominal wearer run on wearers of ``tvlqr.mismatch_body_mass_kg`` (the
 feed-forward is then model-mismatched: an honest bound on what the exact-model feed-forward buys); and, when
 ``experiment.realistic_loop`` names a preset, the whole comparison again on that loop (designs redone, alpha
@@ -39,7 +40,7 @@ from matplotlib.figure import Figure
 
 from sts_jax import scenario
 from sts_jax.config.loader import Config
-from sts_jax.controllers import linearize, tvlqr
+from sts_jax.controllers import integral, linearize, tvlqr
 from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.conventions import JOINT_TYPES, joint_index
 from sts_jax.loop.rollout import Rollout
@@ -55,6 +56,9 @@ NAMES = ("LQR", "TVLQR", "Hybrid", "TVLQR-Hybrid")
 ABLATION = "LQR+u_ff"
 """The fixed LQR gain K with TVLQR's feed-forward u_ff(t): separates what the feed-forward buys from what the
 time-varying gain buys."""
+INTEGRAL = ("LQR+u_ff+I", "TVLQR+I")
+"""The feed-forward laws with integral action (:mod:`sts_jax.controllers.integral`): the LQI at the standing pose
+with u_ff(t), and the time-varying LQI along the reference; the same Q, R, plus ``tvlqr.integral_weight``."""
 COLORS = {n: figures.LAW_COLORS[n] for n in NAMES}
 STYLES = {"LQR": "-", "TVLQR": "-", "Hybrid": "--", "TVLQR-Hybrid": "--"}  # a Hybrid at alpha* = 1 overlays its LQR
 
@@ -249,6 +253,9 @@ def study_rule(
     params[ABLATION] = tvlqr.TVLQRHybridParams(
         jnp.asarray(1.0, dtype), pid, tvlqr.TVLQRParams(tvlqr.constant(lqr, n_ctrl).K, design.params.u_ff)
     )
+    iw = tv.integral_weight
+    params["LQR+u_ff+I"] = integral.design_fixed(scn.linearization(), *weights, design.params.u_ff, iw)
+    params["TVLQR+I"] = integral.design_tv(design, *weights, iw, rtol=tv.rtol, atol=tv.atol, max_steps=tv.max_steps)
     t_end = scn.t_motion_end
     sums = {n: summary.controller_summary(r, t_end, w1, w2) for n, r in rollouts.items()}
     alpha_of = {"LQR": 1.0, "TVLQR": 1.0, "Hybrid": best["Hybrid"], "TVLQR-Hybrid": best["TVLQR-Hybrid"]}
@@ -268,8 +275,13 @@ def study_rule(
     }
 
 
-ON_EVALUATOR = {"Hybrid": ("LQR", "Hybrid"), "TVLQR-Hybrid": ("TVLQR", "TVLQR-Hybrid", ABLATION)}
-"""Which controllers run through which compiled law (the fixed-gain ablation is a TVLQR with K(t) = K)."""
+ON_EVALUATOR = {
+    "Hybrid": ("LQR", "Hybrid"),
+    "TVLQR-Hybrid": ("TVLQR", "TVLQR-Hybrid", ABLATION),
+    "LQI": INTEGRAL,
+}
+"""Which controllers run through which compiled law (the fixed-gain ablation is a TVLQR with K(t) = K; both
+integral-action laws are one LQI law)."""
 
 
 def wearer_cases(
@@ -294,9 +306,9 @@ def wearer_cases(
     return rows
 
 
-ENSEMBLE_ORDER = ("LQR", ABLATION, "TVLQR", "Hybrid", "TVLQR-Hybrid")
+ENSEMBLE_ORDER = ("LQR", ABLATION, "TVLQR", *INTEGRAL, "Hybrid", "TVLQR-Hybrid")
 """The order of each rule's controllers in the ensemble tables (fixed gain, its feed-forward ablation, TVLQR,
-then the two Hybrids)."""
+the two with integral action, then the two Hybrids)."""
 
 
 def ensemble_part(
@@ -371,7 +383,9 @@ MARGINS_NOTE = (
     "from the fixed LQR's CARE solution, so K there is close to the fixed LQR's K); no seated margins "
     "(K(t) there belongs to the seated pose of the reference, not to one fixed law); "
     f"{ABLATION} is left out: its feedback is the fixed LQR's K (the feed-forward does not enter the "
-    "margins), so its margins are the LQR's"
+    "margins), so its margins are the LQR's; the integral-action laws (LQI) are left out: the margins "
+    "module knows the PID's integrator, not the LQI's matrix one (their augmented closed loop is Hurwitz by "
+    "design, a test checks it)"
 )
 
 
@@ -379,7 +393,11 @@ def ablation_row(label: str, nominal: dict[str, Any]) -> dict[str, Any]:
     """LQR, the fixed K with u_ff(t) and TVLQR side by side, from a :func:`wearer_cases` row."""
     return {
         "rule": label,
-        **{f"{n} {k}": nominal[f"{n} {k}"] for n in ("LQR", ABLATION, "TVLQR") for k in ("RMSE_total (deg)", "falls")},
+        **{
+            f"{n} {k}": nominal[f"{n} {k}"]
+            for n in ("LQR", ABLATION, "TVLQR", *INTEGRAL)
+            for k in ("RMSE_total (deg)", "falls")
+        },
     }
 
 
@@ -398,6 +416,7 @@ def run(
     evs = {
         "Hybrid": tuning.Evaluator(scn, controllers.hybrid(), chunk=chunk),
         "TVLQR-Hybrid": tuning.Evaluator(scn, tvlqr.tvlqr_hybrid(), chunk=chunk),
+        "LQI": tuning.Evaluator(scn, integral.lqi(), chunk=chunk),
     }
     masses = (cfg.wearer.body_mass_kg, *cfg.tvlqr.mismatch_body_mass_kg)  # the nominal wearer first
     n_cases = max(len(v) for v in ON_EVALUATOR.values()) * len(masses)  # (controller, wearer) pairs per batch
@@ -543,7 +562,8 @@ def run(
 
         headline.append(
             f"[{row['rule']} Q,R] fixed K with u_ff(t): RMSE_total {cell(ABLATION)} (LQR {cell('LQR')}, "
-            f"TVLQR {cell('TVLQR')})"
+            f"TVLQR {cell('TVLQR')}); with integral action: {INTEGRAL[0]} {cell(INTEGRAL[0])}, "
+            f"{INTEGRAL[1]} {cell(INTEGRAL[1])}"
         )
     for rule, res in realistic.items():
         s = res["summaries"]
@@ -572,7 +592,9 @@ def run(
         "",
         report.markdown_table([{"rule": r, **res["timing"]} for r, res in results.items()], float_fmt=".4g"),
         "",
-        f"## Feed-forward or time-varying gain? ({ABLATION}: the fixed K with TVLQR's u_ff(t), nominal wearer)",
+        f"## Feed-forward or time-varying gain? ({ABLATION}: the fixed K with TVLQR's u_ff(t); {INTEGRAL[0]} and "
+        f"{INTEGRAL[1]}: with integral action, Q on int (q - q_ref) dt = {cfg.tvlqr.integral_weight:g} 1/s^2 x Q's "
+        "angle block; nominal wearer)",
         "",
         report.markdown_table(ablation, float_fmt=".4g"),
         "",
