@@ -96,9 +96,12 @@ def test_wearer_effort_experiment_sweeps_the_fraction(tmp_path):
 def test_full_gain_experiment_scores_its_gains_on_the_test_ensemble(tmp_path):
     s = _run(tmp_path, "full_gain")
     names = {"paper presets (alpha 0.65)", "alpha-only (gradient)", "full-gain gradient"}
-    ens = _check_ensemble(s, names)
+    tuned = "full-gain gradient (ensemble-tuned)"
+    ens = _check_ensemble(s, names | {tuned})
     _check_part(ens["realistic_loop"], names)
     _check_margins(s, names)
+    et = s["ensemble_tuning"]  # the robust descent keeps its best iterate: never worse on the training risk
+    assert et["training_risk_best"] <= et["training_risk_start"] and et["steps"] == 2
 
 
 def test_robust_experiment_keeps_its_population_and_adds_the_test_ensemble(tmp_path):

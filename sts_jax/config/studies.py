@@ -58,9 +58,16 @@ class FullGain(Section):
     gradient_starts: int = 1  # start 0 the base design, others base + sigma_init N(0, I)
     population_size: int = 16
     sigma_init: float = 0.5  # CMA-ES initial std (log-multiplier units)
+    ensemble_steps: int = 12  # descent steps of the ensemble-tuned gradient (training ensemble; 0: none)
 
     CHOICES = {"optimizer": ("adam", "rprop")}
-    QUICK = {"budget_rollouts": 16, "budget_rollouts_realistic": 4, "population_size": 4, "gradient_starts": 1}
+    QUICK = {
+        "budget_rollouts": 16,
+        "budget_rollouts_realistic": 4,
+        "population_size": 4,
+        "gradient_starts": 1,
+        "ensemble_steps": 2,
+    }
 
     def check(self) -> None:
         check_members("full_gain.methods", self.methods, FULL_GAIN_METHODS, "method", twice="value")
@@ -68,6 +75,7 @@ class FullGain(Section):
         for key in ("log_bound", "learning_rate", "sigma_init"):
             check_positive(f"full_gain.{key}", getattr(self, key))
         check_at_least_one("full_gain.gradient_starts", self.gradient_starts)
+        check_positive("full_gain.ensemble_steps", self.ensemble_steps, strict=False)
         if self.population_size < 4:
             raise ConfigError(
                 f"full_gain.population_size must be >= 4 (CMA-ES recombines the better half), got "

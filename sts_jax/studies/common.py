@@ -78,6 +78,13 @@ def held_out(scn: Scenario) -> ensemble.Ensemble:
     return ensemble.sample(scn, spec, spec.test_seed)
 
 
+def training(scn: Scenario) -> ensemble.Ensemble:
+    """The training ensemble of ``scn``'s ``[ensemble]`` (what tuners see; the first of
+    :func:`sts_jax.tuning.ensemble.pair`)."""
+    spec = scn.config.ensemble
+    return ensemble.sample(scn, spec, spec.train_seed)
+
+
 def ensemble_costs(
     ev: tuning.Evaluator,
     ens: ensemble.Ensemble,

@@ -13,10 +13,13 @@ With ``experiment.realistic_loop`` set, all of it is repeated on that loop (tune
 Writes ``summary.json`` (every number and trace), ``tables.md``, ``full_gain.csv`` and ``convergence.png``
 (best J against rollouts and against wall time).
 
-Beside the nominal numbers, each loop's gain sets (the presets and each search's answer) are scored on the
-held-out test ensemble of that loop's scenario (``[ensemble]``; ``"ensemble"``, the realistic loop's under
-``"realistic_loop"``) and their sampled-loop margins are reported at the standing and seated poses
-(``"margins"``).
+The full-gain gradient's answer is then tuned further on the training ensemble's risk (``[ensemble]``, CVaR of J
+plus a fall penalty; ``[full_gain] ensemble_steps``): nominal-tuned against ensemble-tuned.
+
+Beside the nominal numbers, each loop's gain sets (the presets, each search's answer and the ensemble-tuned
+one) are scored on the held-out test ensemble of that loop's scenario (``[ensemble]``; ``"ensemble"``, the
+realistic loop's under ``"realistic_loop"``) and their sampled-loop margins are reported at the standing and
+seated poses (``"margins"``).
 """
 
 from __future__ import annotations
@@ -36,8 +39,8 @@ from sts_jax.report import tables as report
 from sts_jax.scenario import Scenario
 from sts_jax.studies import common
 from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.tuning import ensemble, gain_space, search
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import gain_space, search
 from sts_jax.tuning.gain_space import GainBase
 
 LABELS = {
@@ -45,6 +48,7 @@ LABELS = {
     "alpha": "alpha-only (gradient)",
     "gradient": "full-gain gradient",
     "cmaes": "full-gain CMA-ES",
+    "ensemble": "full-gain gradient (ensemble-tuned)",
 }
 COLORS = {"gradient": "tab:blue", "cmaes": "tab:orange", "alpha": "0.45"}
 
@@ -59,6 +63,7 @@ class LoopResult:
     budget: int
     searches: dict[str, search.Search]
     rows: list[dict[str, Any]]
+    ensemble_tuned: dict[str, Any] | None = None
 
 
 def base_design(scn: Scenario, log_bound: float) -> GainBase:
@@ -141,10 +146,55 @@ def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn
     return LoopResult(scn, base, ev, budget, searches, rows)
 
 
+def ensemble_tune(cfg: Config, lr: LoopResult, progress: tuning.ProgressFn) -> dict[str, Any] | None:
+    """The full-gain gradient's answer tuned further on the training ensemble's risk (CVaR of J + P x fell over
+    its members, :func:`sts_jax.tuning.ensemble.descend`; a step that fells more training members is rolled
+    back), ``[full_gain] ensemble_steps`` steps of the same optimizer and rate; the held-out test members are
+    never seen. None without a gradient search or with no steps."""
+    fc = cfg.full_gain
+    if "gradient" not in lr.searches or fc.ensemble_steps < 1:
+        return None
+    train = common.training(lr.scn)
+    spec = lr.scn.config.ensemble
+    ev = dataclasses.replace(lr.ev, checkpoint=True)
+    path = ensemble.descend(
+        ev,
+        gain_space.to_params,
+        lr.searches["gradient"].theta,
+        lr.base,
+        train,
+        spec,
+        *lr.scn.weights,
+        fc.learning_rate,
+        fc.ensemble_steps,
+        fc.optimizer,
+        progress,
+        "full-gain gradient on the training ensemble",
+    )
+    return {
+        "theta": path.best_theta,
+        "objective": f"CVaR_{spec.cvar_level:g} of J + {spec.fall_penalty:g} x fell over the {train.size} "
+        f"training members (seed {spec.train_seed}), from the nominal full-gain gradient's answer",
+        "training_risk_start": float(path.objective[0]),
+        "training_risk_best": float(path.objective[path.best_index]),
+        "training_fall_rate_start": float(path.fall_rate[0]),
+        "training_fall_rate_best": float(path.fall_rate[path.best_index]),
+        "steps": int(fc.ensemble_steps),
+        "rejected_steps": int(np.sum(~np.asarray(path.accepted))),
+    }
+
+
+def _points(lr: LoopResult) -> dict[str, Any]:
+    points: dict[str, Any] = {"preset": {}, **{m: s.theta for m, s in lr.searches.items()}}
+    if lr.ensemble_tuned is not None:
+        points["ensemble"] = lr.ensemble_tuned["theta"]
+    return points
+
+
 def controllers(lr: LoopResult) -> dict[str, Any]:
-    """Every row's Hybrid parameters of one loop by label: the paper presets and each search's answer."""
-    points = {"preset": {}, **{m: s.theta for m, s in lr.searches.items()}}
-    return {LABELS[m]: gain_space.to_params(theta, lr.base) for m, theta in points.items()}
+    """Every row's Hybrid parameters of one loop by label: the paper presets, each search's answer and the
+    ensemble-tuned gradient's."""
+    return {LABELS[m]: gain_space.to_params(theta, lr.base) for m, theta in _points(lr).items()}
 
 
 def ensemble_and_margins(
@@ -231,8 +281,8 @@ def _gain_rows(loops: dict[str, LoopResult]) -> list[dict[str, Any]]:
     """Tuned gains per loop and method in physical units (per joint type when sides are tied)."""
     rows = []
     for label, lr in loops.items():
-        for m, s in {"preset": None, **lr.searches}.items():
-            d = gain_space.describe({} if s is None else s.theta, lr.base)
+        for m, theta in _points(lr).items():
+            d = gain_space.describe(theta, lr.base)
             tied = lr.scn.config.full_gain.tie_sides
             names = JOINT_TYPES if tied else JOINTS
             for key in ("kp", "ki", "kd", "q11", "q22", "r"):
@@ -248,6 +298,9 @@ def _headline(loops: dict[str, LoopResult], transfer: list[dict[str, Any]], ens:
     for label, lr in loops.items():
         parts = []
         for r in lr.rows:
+            if r["tuned_on"] == "training ensemble":
+                parts.append(f"gradient, ensemble-tuned {r['J']:.4f}")
+                continue
             extra = "" if r["method"] == "preset" else f" ({r['rollouts']} rollouts, {r['wall_s']:.1f} s)"
             parts.append(f"{r['method']} {r['J']:.4f}{extra}")
         out.append(f"{label} loop, J: " + "; ".join(parts))
@@ -287,6 +340,27 @@ def run(
     fc = cfg.full_gain
     loops = {"ideal": _tune_loop(cfg, "ideal", fc.budget_rollouts, progress)}
     clock.mark("ideal_s")
+    ideal = loops["ideal"]
+    ideal.ensemble_tuned = ensemble_tune(cfg, ideal, progress)
+    if ideal.ensemble_tuned is not None:
+        ev = _evaluate(ideal.ev, ideal.base, {"ensemble": ideal.ensemble_tuned["theta"]})["ensemble"]
+        theta = ideal.ensemble_tuned["theta"]
+        ideal.rows.append(
+            {
+                "loop": "ideal",
+                "controller": LABELS["ensemble"],
+                "method": "gradient",
+                "tuned_on": "training ensemble",
+                **ev,
+                "alpha": float(gain_space.to_params(theta, ideal.base).alpha),
+                "rollouts": None,
+                "wall_s": None,
+                "compile_s": None,
+                "bound_use": search.bound_use(theta, ideal.base),
+                "at_log_bound": ", ".join(search.at_log_bound(theta, ideal.base)),
+            }
+        )
+    clock.mark("ensemble_tuning_s")
     transfer: list[dict[str, Any]] = []
     if cfg.experiment.realistic_loop:
         loops["realistic"] = _tune_loop(common.realistic(cfg), "realistic", fc.budget_rollouts_realistic, progress)
@@ -314,6 +388,12 @@ def run(
             for label, lr in loops.items()
         },
         "theta": {label: {m: s.theta for m, s in lr.searches.items()} for label, lr in loops.items()},
+        "ensemble_tuning": None
+        if ideal.ensemble_tuned is None
+        else {
+            **{k: v for k, v in ideal.ensemble_tuned.items() if k != "theta"},
+            "gains": gain_space.describe(ideal.ensemble_tuned["theta"], ideal.base),
+        },
         "traces": {label: {m: s.trace() for m, s in lr.searches.items()} for label, lr in loops.items()},
         "budgets": {label: lr.budget for label, lr in loops.items()},
         "what_bounds_the_gains": note,
