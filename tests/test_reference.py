@@ -19,7 +19,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from sts_jax import reference
-from sts_jax.reference import ReferenceFileError, load, load_file, processing
+from sts_jax.reference import ReferenceFileError, io, load, load_file, processing
 from sts_jax.reference.io import read_reference
 
 DEG = math.pi / 180.0
@@ -307,6 +307,28 @@ def test_error_format_problems(tmp_path):
             _write_csv(tmp_path / "j.csv", ["time", "hip_deg", "knee_deg", "ankle_deg"], _good_rows()),
             signs={"toe": -1},
         )
+
+
+@pytest.mark.parametrize("suffix", [".sto", ".csv"])
+def test_write_table_round_trips_through_read_table(tmp_path, suffix):
+    data = np.column_stack([np.arange(5) * 1e-3, np.linspace(10.0, 90.0, 5), np.full(5, -1.0 / 3.0)])
+    path = io.write_table(
+        tmp_path / f"t{suffix}",
+        ["time", "knee_flexion_r", "x"],
+        data,
+        name="a table",
+        in_degrees=True,
+        metadata={"units": "s; deg; 1"},
+        fmt="%.17g",
+    )
+    table = io.read_table(path)
+    assert table.columns == ("time", "knee_flexion_r", "x") and table.in_degrees is (True if suffix == ".sto" else None)
+    np.testing.assert_array_equal(table.data, data)
+    assert "units" in path.read_text()
+    with pytest.raises(ValueError, match="cannot hold '='"):
+        io.write_table(tmp_path / "u.sto", ["time"], data[:, :1], metadata={"units": "inDegrees=yes"})
+    with pytest.raises(ValueError, match="3 columns"):
+        io.write_table(tmp_path / "u.csv", ["time", "a", "b"], data[:, :2])
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
-"""Reading and checking joint-trajectory files (CSV, OpenSim .sto/.mot); writing the shipped reference.
+"""Reading and checking joint-trajectory files (CSV, OpenSim .sto/.mot); writing the shipped reference and
+numeric tables in either format (:func:`write_table`, the inverse of :func:`read_table`).
 
-No OpenSim needed: the formats are parsed here.
+No OpenSim needed: the formats are parsed and written here.
 
 User files
 ----------
@@ -242,6 +243,80 @@ def read_table(path: str | os.PathLike) -> Table:
     rows = [(n, [c.strip() for c in split(line.strip())]) for n, line in body[1:]]
     data, lines = _parse_rows(path, rows, columns)
     return Table(path, columns, data, lines, in_degrees)
+
+
+def format_rows(data: np.ndarray, fmt: str = "%.10g") -> list[str]:
+    """The rows of a numeric table (shape ``(rows, columns)``) as tab-separated text, each number printed with
+    ``fmt``: what :func:`write_table` writes (format once, write several files)."""
+    data = np.asarray(data, dtype=float)
+    if data.ndim != 2:
+        raise ValueError(f"a table is 2-D, got shape {data.shape}")
+    row = "\t".join([fmt] * data.shape[1])
+    return [row % tuple(r) for r in data.tolist()]
+
+
+def write_table(
+    path: str | os.PathLike,
+    columns: Sequence[str],
+    data: np.ndarray | Sequence[str],
+    *,
+    name: str = "",
+    in_degrees: bool | None = None,
+    metadata: Mapping[str, str] | None = None,
+    comments: Sequence[str] = (),
+    fmt: str = "%.10g",
+) -> Path:
+    """Write a numeric table as CSV (``.csv``/``.txt``) or OpenSim storage (``.sto``/``.mot``), atomically;
+    :func:`read_table` reads it back (and OpenSim's ``TimeSeriesTable`` reads the storage form).
+
+    Storage: the table's ``name`` line, ``version=1``, ``nRows``, ``nColumns``, ``inDegrees`` (when given), one
+    ``key=value`` line per ``metadata`` entry, the ``comments`` as free lines, ``endheader``, then the
+    tab-separated header and rows (OpenSim keeps the free lines as the table's ``header`` metadata). CSV: the
+    ``name``, ``comments`` and ``metadata`` (``key: value``) as ``#`` lines, then comma-separated header and rows.
+
+    Args:
+        path: Target file; the extension chooses the format (any case).
+        columns: Column names (no tab, comma or newline), the first usually ``time``.
+        data: Values, shape ``(rows, len(columns))``, or those rows already formatted by :func:`format_rows`.
+        name: First line of the file (storage) or first comment (CSV).
+        in_degrees: The storage header's ``inDegrees=yes/no`` (``None``: no such line; CSV: not written).
+        metadata: Extra header entries: ``key`` without ``=``, ``value`` without ``=`` (storage), no newlines.
+        comments: Free header lines (no newlines; in storage none may be ``endheader`` or hold ``=``).
+        fmt: printf format of every number (``"%.10g"``: 10 significant digits) when ``data`` is numbers.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: a shape mismatch, or a name, key, value or comment that the format cannot hold.
+    """
+    path = Path(path)
+    storage = file_kind(path) == "storage"
+    if isinstance(data, np.ndarray) and (data.ndim != 2 or data.shape[1] != len(columns)):
+        raise ValueError(f"data has shape {data.shape} but there are {len(columns)} columns")
+    rows = format_rows(data, fmt) if isinstance(data, np.ndarray) else list(data)
+    if any(r.count("\t") != len(columns) - 1 for r in rows):
+        raise ValueError(f"a formatted row does not have the {len(columns)} values of the {len(columns)} columns")
+    bad = [c for c in columns if not c or any(ch in c for ch in "\t,\r\n")]
+    if bad:
+        raise ValueError(f"column names must be non-empty without tabs, commas or newlines: {bad}")
+    meta = dict(metadata or {})
+    texts = [name, *comments, *meta, *meta.values()]
+    if any("\n" in x or "\r" in x for x in texts) or any("=" in k or not k for k in meta):
+        raise ValueError("header lines, metadata keys and values cannot hold newlines; keys not '=' either")
+    if storage and any("=" in x or x.strip().lower() == "endheader" for x in [*comments, *meta.values()]):
+        raise ValueError("a storage file's free header lines and metadata values cannot hold '=' or be 'endheader'")
+    if storage:
+        lines = [name or path.stem, "version=1", f"nRows={len(rows)}", f"nColumns={len(columns)}"]
+        if in_degrees is not None:
+            lines.append(f"inDegrees={'yes' if in_degrees else 'no'}")
+        lines += [f"{k}={v}" for k, v in meta.items()]
+        lines += [*comments, "endheader", "\t".join(columns), *rows]
+    else:
+        lines = [f"# {x}" for x in ([name] if name else []) + list(comments)]
+        lines += [f"# {k}: {v}" for k, v in meta.items()]
+        lines += [",".join(columns), *(r.replace("\t", ",") for r in rows)]
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def _classify(name: str) -> tuple[str, str | None, str | None] | None:
