@@ -50,6 +50,7 @@ _EXPORTS = {
     "tracking_metrics": "metrics",
     "SEAT_OFF_RISE_M": "outcomes",
     "base_of_support": "outcomes",
+    "com_path": "outcomes",
     "from_rollout": "outcomes",
     "OUTCOME_COLUMNS": "outcomes",
     "table_rows": "outcomes",

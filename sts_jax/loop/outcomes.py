@@ -114,6 +114,12 @@ def _com_and_hip(plant: Plant, params: PlantParams, q: jax.Array) -> tuple[jax.A
     return jax.vmap(one)(q)
 
 
+def com_path(plant: Plant, params: PlantParams, q: Any) -> np.ndarray:
+    """The whole-plant centre of mass along joint angles ``q`` (rad, (T, 6)), m, (T, 3): world frame, x forward,
+    y left, z up (the CoM of the module docstring, the one :func:`outcomes` reports)."""
+    return np.asarray(_com_and_hip(plant, params, jnp.asarray(q))[0])
+
+
 def _seat_off(t: np.ndarray, hip_z: np.ndarray) -> float:
     rose = np.nonzero(hip_z - hip_z[0] >= SEAT_OFF_RISE_M)[0]
     return float(t[rose[0]]) if rose.size else float("nan")
