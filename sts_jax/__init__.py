@@ -10,6 +10,8 @@ The stages, in the order data flows through them (one folder each; README, "Layo
 * ``sts_jax.tuning``: the batched evaluator, grids, gradient descent, CMA-ES, populations and risk.
 * ``sts_jax.studies``: every study (the paper / retuned alpha study, realism, the research studies).
 * ``sts_jax.report``: tables, figures, the posture sequence, the staged write of ``results/``.
+* ``sts_jax.export``: tuned controllers for an embedded loop (JSON + NPZ, a NumPy-only implementation) and
+  rollouts as OpenSim ``.sto`` / CSV time series.
 * ``sts_jax.job`` / ``sts_jax.tune``: the main job (``python -m sts_jax.tune``); ``sts_jax.bench``: benchmarks.
 
 The names most scripts need are re-exported here (``sts_jax.build_scenario``, ``sts_jax.rollout_closed_loop``,
@@ -28,6 +30,7 @@ _MODULES = (
     "config",
     "controllers",
     "conventions",
+    "export",
     "fileio",
     "job",
     "loop",

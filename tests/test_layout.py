@@ -23,6 +23,7 @@ RANK = {
     "scenario": 5,
     "tuning": 6,
     "report": 6,
+    "export": 6,
     "studies": 7,
     "job": 8,
     "bench": 8,
@@ -143,6 +144,7 @@ PACKAGES = [
     "sts_jax.bench",
     "sts_jax.studies",
     "sts_jax.reference",
+    "sts_jax.export",
 ]
 
 
