@@ -13,6 +13,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import jax
@@ -314,3 +315,36 @@ def test_time_series_read_by_opensim(series, tmp_path):
     data = table.getMatrix().to_numpy()
     knee = labels.index("knee_flexion_r")
     np.testing.assert_allclose(np.deg2rad(data[:, knee]), series["q"][:, 1], rtol=1e-9, atol=1e-12)
+
+
+def test_the_studies_list_their_exports(scn, params, package, tmp_path):
+    """The alpha study's files table holds the three controllers' exports and time series, the TVLQR study's
+    the TVLQR of each Q, R rule; rendering one of each gives readable files."""
+    from sts_jax.studies import alpha_report
+    from sts_jax.studies import tvlqr as tvlqr_study
+
+    res = types.SimpleNamespace(
+        scenario=scn,
+        controllers={n: params[n] for n in ("PID", "LQR", "Hybrid")},
+        rollouts={n: package[n] for n in ("PID", "LQR", "Hybrid")},
+        lqr_weights=presets.paper_lqr_weights(),
+        lqr_scale=1.0,
+    )
+    files = alpha_report.export_files(res)
+    assert set(files) == {f"controllers/{n}{e}" for n in res.controllers for e in (".json", ".npz")} | {
+        f"rollouts/{n}{e}" for n in res.controllers for e in (".sto", ".csv")
+    }
+    design = types.SimpleNamespace(params=params["TVLQR"].tvlqr)
+    results = {"paper": {"params": {"TVLQR": params["TVLQR"]}, "design": design, "weights": res.lqr_weights}}
+    tv_files = tvlqr_study.export_files(scn, results, config.load(ROOT / "tuning" / "tvlqr.toml"))
+    assert set(tv_files) == {"controllers/TVLQR_paper.json", "controllers/TVLQR_paper.npz"}
+    for rel, render in [*files.items(), *tv_files.items()]:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        render(tmp_path / rel)
+    assert set(alpha_report.FILES) >= set(files)
+    hybrid = runtime.load(tmp_path / "controllers" / "Hybrid.json")
+    assert hybrid.name == "Hybrid" and float(hybrid.alpha) == 0.57
+    tv = runtime.load(tmp_path / "controllers" / "TVLQR_paper.json")
+    assert tv.name == "TVLQR (paper Q,R)" and tv.K.shape == (N, 6, 12)
+    back = timeseries.read(tmp_path / "rollouts" / "LQR.csv")
+    np.testing.assert_allclose(back["tau"], package["LQR"].tau, rtol=1e-9, atol=1e-9)

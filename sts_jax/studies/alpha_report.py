@@ -1,5 +1,8 @@
 """The files of an alpha study, the default job's side-by-side files and the realism study's files.
 
+An alpha study's files include its tuned PID, LQR and Hybrid exported for an embedded loop and their rollouts
+as time series (:func:`export_files`, :mod:`sts_jax.export`).
+
 Each function returns ``{relative path: renderer}`` (:mod:`sts_jax.studies.contract`) from a complete summary
 and the study's result; :func:`sts_jax.report.write.write_run` renders them into one staging folder and
 swaps them in. Nothing here changes a summary.
@@ -14,6 +17,8 @@ import numpy as np
 
 from sts_jax.controllers.registry import CONTROLLER_NAMES
 from sts_jax.conventions import JOINT_TYPES
+from sts_jax.export import controller as export
+from sts_jax.export import timeseries
 from sts_jax.loop import margins, outcomes
 from sts_jax.report import figures, posture
 from sts_jax.report import tables as report
@@ -39,6 +44,16 @@ FILES = {
     "cost_curve.png": "J(alpha) with grid and gradient-descent optima",
     "com_path.png": "centre-of-mass path of each controller over the feet, with seat-off",
     "alpha_vs_weight_ratio.png": "alpha*(w2/w1)",
+    **{
+        f"controllers/{n}{ext}": f"the tuned {n} for an embedded loop (sts_jax.controller/1: {what})"
+        for n in CONTROLLER_NAMES
+        for ext, what in ((".json", "gains, law, limits"), (".npz", "reference at the control rate"))
+    },
+    **{
+        f"rollouts/{n}{ext}": f"the {n} rollout, one row per control sample ({what})"
+        for n in CONTROLLER_NAMES
+        for ext, what in ((".sto", "OpenSim storage, angles in deg"), (".csv", "tidy, units in the column names"))
+    },
 }
 
 
@@ -209,6 +224,24 @@ def posture_images(res: StudyResult) -> np.ndarray | None:
     return posture.render_posture_images(res.scenario.plant.mj_model, qpos_index, frames)
 
 
+EXPORTED: dict[str, str] = {"PID": "pid", "LQR": "lqr", "Hybrid": "hybrid"}
+"""The controllers an alpha study exports, with their kinds (:mod:`sts_jax.export.schema`)."""
+
+
+def export_files(res: StudyResult, source: Mapping[str, Any] | None = None) -> dict[str, Renderer]:
+    """``controllers/<name>.json`` + ``.npz`` and ``rollouts/<name>.sto`` + ``.csv`` of the tuned PID, LQR and
+    Hybrid (:mod:`sts_jax.export`), from the study's own parameters and rollouts (no rollout is added)."""
+    scn = res.scenario
+    q11, q22, r = (np.asarray(w, dtype=float) for w in res.lqr_weights)
+    design = export.design_info(scn.config.lqr.rule, res.lqr_scale * q11, res.lqr_scale * q22, r)
+    out: dict[str, Renderer] = {}
+    for name, kind in EXPORTED.items():
+        ex = export.build(name, kind, res.controllers[name], scn, design=design, source=source)
+        out.update(export.files(ex))
+        out.update(timeseries.files(name, res.rollouts[name], scn))
+    return out
+
+
 def files(summary: Mapping[str, Any], res: StudyResult, images: np.ndarray | None) -> dict[str, Renderer]:
     """Every file of one alpha study but ``summary.json`` (see :data:`FILES`)."""
     rollouts, scn = res.rollouts, res.scenario
@@ -255,6 +288,7 @@ def files(summary: Mapping[str, Any], res: StudyResult, images: np.ndarray | Non
     }
     if images is not None:
         out["posture_render.png"] = lambda p: posture.plot_posture_images(images, labels, path=p)
+    out.update(export_files(res, {"config_file": summary.get("config_file")}))
     return out
 
 

@@ -24,6 +24,9 @@ designed for the nominal wearer) on the held-out test ensemble of each loop's sc
 body masses, statures, segment masses, effort and loops, so TVLQR's inverse-dynamics feed-forward is the
 nominal model's, wrong for every member; ``"ensemble"``), and the sampled-loop margins at the standing pose,
 TVLQR's from its K at the end of the motion (``"margins"``, :data:`MARGINS_NOTE`).
+
+Each rule's TVLQR of the ideal loop is exported for an embedded loop as ``controllers/TVLQR_<rule>.json`` +
+``.npz`` (:func:`export_files`, :mod:`sts_jax.export`).
 """
 
 from __future__ import annotations
@@ -43,9 +46,11 @@ from sts_jax.config.loader import Config
 from sts_jax.controllers import integral, linearize, tvlqr
 from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.conventions import JOINT_TYPES, joint_index
+from sts_jax.export import controller as export
 from sts_jax.loop.rollout import Rollout
 from sts_jax.report import figures
 from sts_jax.report import tables as report
+from sts_jax.report.write import Renderer
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_summary as summary
 from sts_jax.studies import common
@@ -389,6 +394,22 @@ MARGINS_NOTE = (
 )
 
 
+def export_files(scn: Scenario, results: dict[str, dict[str, Any]], cfg: Config) -> dict[str, Renderer]:
+    """``controllers/TVLQR_<rule>.json`` + ``.npz`` (:mod:`sts_jax.export`): each rule's TVLQR of the ideal
+    loop, as designed for the nominal wearer and rolled out here (the TVLQR-Hybrid law at alpha = 1)."""
+    tv = cfg.tvlqr
+    out: dict[str, Renderer] = {}
+    for rule, res in results.items():
+        q11, q22, r = res["weights"]
+        design = export.design_info(
+            rule, q11, q22, r, method=export.TVLQR_METHOD, final_cost=tv.final_cost, rtol=tv.rtol, atol=tv.atol
+        )
+        name = f"TVLQR ({rule} Q,R)"
+        ex = export.build(name, "tvlqr", res["params"]["TVLQR"], scn, stem=f"TVLQR_{rule}", design=design)
+        out.update(export.files(ex))
+    return out
+
+
 def ablation_row(label: str, nominal: dict[str, Any]) -> dict[str, Any]:
     """LQR, the fixed K with u_ff(t) and TVLQR side by side, from a :func:`wearer_cases` row."""
     return {
@@ -632,4 +653,6 @@ def run(
         "controllers.csv": [{"loop": "ideal", **r} for r in rows] + [{"loop": "realistic", **r} for r in rows_r],
         "model_mismatch.csv": mism,
     }
-    return output(out, "\n".join(md) + "\n", figs, csvs)
+    result = output(out, "\n".join(md) + "\n", figs, csvs)
+    result.files.update(export_files(scn, results, cfg))
+    return result
