@@ -186,7 +186,8 @@ def build(
         "t": "npz:t",
         "q_ref": "npz:q_ref",
         "qd_ref": "npz:qd_ref",
-        "start": "the package's rollouts start the plant at q = q_ref[0], qd = qd_ref[0], I = 0",
+        "start": "the package's rollouts start the plant at q = q_ref[0], qd = qd_ref[0] (and the integrator, "
+        "where there is one, at I = 0)",
         "past_the_end": LAW["past_the_end"],
     }
     doc["arrays"] = {"file": f"{stem}.npz", "format": "numpy .npz (numpy.load), float64", "entries": entries}
