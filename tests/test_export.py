@@ -347,4 +347,6 @@ def test_the_studies_list_their_exports(scn, params, package, tmp_path):
     tv = runtime.load(tmp_path / "controllers" / "TVLQR_paper.json")
     assert tv.name == "TVLQR (paper Q,R)" and tv.K.shape == (N, 6, 12)
     back = timeseries.read(tmp_path / "rollouts" / "LQR.csv")
-    np.testing.assert_allclose(back["tau"], package["LQR"].tau, rtol=1e-9, atol=1e-9)
+    k = timeseries.stride(package["LQR"].t)  # the files keep one row per 1 / RATE_HZ s
+    assert k == 10 and back["t"].shape == package["LQR"].t[::k].shape
+    np.testing.assert_allclose(back["tau"], package["LQR"].tau[::k], rtol=1e-9, atol=1e-9)

@@ -1,6 +1,7 @@
 """A rollout's time series as files: ``rollouts/<controller>.sto`` (OpenSim storage) and ``.csv`` (tidy).
 
-One row per control sample, the same numbers in both files, written by :func:`sts_jax.reference.io.write_table`
+One row per 1 / :data:`RATE_HZ` s (every control sample at or below that rate; 100 Hz by default, a tenth of
+the 1 kHz loop: motion analysis' usual rate, and files of ~0.1 MB), the same numbers in both files, written by :func:`sts_jax.reference.io.write_table`
 and read back by :func:`read` (through :func:`sts_jax.reference.io.read_table`, the package's reader; OpenSim's
 ``TimeSeriesTable`` reads the ``.sto``). Columns (``.sto`` name / ``.csv`` name, unit), per joint:
 
@@ -44,6 +45,10 @@ COORDINATES: dict[str, str] = {"hip": "hip_flexion", "knee": "knee_flexion", "an
 
 FORMAT = "%.10g"
 """Number format of both files: 10 significant digits."""
+
+RATE_HZ = 100.0
+"""Rows per second of the files: every ``round(1 / (RATE_HZ dt))``-th control sample (all of them when the
+control rate is at or below it)."""
 
 
 class Column(NamedTuple):
@@ -142,10 +147,25 @@ def series_of(rollout: Any, com: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def files(name: str, rollout: Any, scn: Scenario, folder: str = "rollouts") -> dict[str, Renderer]:
+def stride(t: Any, rate_hz: float = RATE_HZ) -> int:
+    """Every how many samples of times ``t`` (s, uniform) a file keeps one row at ``rate_hz``."""
+    t = np.asarray(t)
+    if t.size < 2:
+        return 1
+    return max(1, int(round(1.0 / (rate_hz * float(t[1] - t[0])))))
+
+
+def files(
+    name: str, rollout: Any, scn: Scenario, folder: str = "rollouts", rate_hz: float = RATE_HZ
+) -> dict[str, Renderer]:
     """``{folder/<name>.sto: renderer, folder/<name>.csv: renderer}`` for one controller's rollout on ``scn``
-    (its centre of mass from :func:`sts_jax.loop.outcomes.com_path`, computed once for both files)."""
-    series = series_of(rollout, outcomes.com_path(scn.plant, scn.plant_params, rollout.q))
+    at ``rate_hz`` rows per second (:func:`stride`; its centre of mass from
+    :func:`sts_jax.loop.outcomes.com_path`, computed once for both files)."""
+    k = stride(rollout.t, rate_hz)
+    kept = type(rollout)(
+        *(np.asarray(x)[::k] if np.ndim(x) and np.shape(x)[0] == np.shape(rollout.t)[0] else x for x in rollout)
+    )
+    series = series_of(kept, outcomes.com_path(scn.plant, scn.plant_params, kept.q))
     about = {"controller": name, "study": scn.config.scenario.name, "plant": scn.name}
     title = f"sts_jax rollout: {name} ({scn.config.scenario.name})"
     rows = functools.cache(lambda: formatted(series))  # formatted once, when the first file is written
