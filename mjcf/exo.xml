@@ -11,6 +11,9 @@ whose volume times rho equals the listed mass, centred on the listed CoM (limb l
 length, square section; backboard: 380 mm across the back; connectors: cubes).
 Total mass 3.582 kg. qpos = hip/knee flexion, ankle dorsiflexion (rad).
 Torque motors, limits in N m: hip 150, knee 200, ankle 150.
+For the eye only (no mass, no force: every body has an explicit inertial, contacts are off): exoskeleton
+right orange, left blue; the floor's checker; camera `side` (fixed, sagittal, from the right); keyframe
+`seated` (hip 88, knee 98, ankle 15 deg, the reference's start).
 -->
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
   <option timestep="0.001" gravity="0 0 -9.81" integrator="Euler">
@@ -20,8 +23,17 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
     <joint type="hinge" damping="0" armature="0" limited="false"/>
     <geom contype="0" conaffinity="0" group="1"/>
   </default>
+  <visual>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.97 0.98 1" rgb2="0.72 0.78 0.86" width="32" height="192"/>
+    <texture name="floor" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.78 0.78 0.8" width="64" height="64"/>
+    <material name="floor" texture="floor" texrepeat="8 8"/>
+  </asset>
   <worldbody>
-    <geom name="floor" type="plane" size="1 1 0.01" rgba="0.9 0.9 0.9 1" group="0"/>
+    <geom name="floor" type="plane" size="1 1 0.25" material="floor" rgba="1 1 1 1" group="0"/>
+    <camera name="side" mode="fixed" pos="-0.08 -2.57469698 1.22185006" xyaxes="1 0 0 0 0.139173101 0.990268069" fovy="45"/>
     <body name="exo_backboard" pos="0 0 0.905" quat="0.5 -0.5 -0.5 0.5">
       <!-- L1 backboard: 0.358 kg, CoM (0.0, 0.01, 0.086) m (CAD frame), solid box 0.38 0.0186796112 0.0186796112 m -->
       <inertial pos="0 0.01 0.086" mass="0.358" diaginertia="2.08193632e-05 0.00431834301 0.00431834301"/>
@@ -29,38 +41,38 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
       <body name="exo_hip_rotation_bracket_r" pos="-0.19 0 0" quat="1 0 0 0">
         <!-- L2 hip rotation bracket: 0.182 kg, CoM (0.0, 0.059, 0.0) m (CAD frame), solid box 0.0406976383 0.0406976383 0.0406976383 m -->
         <inertial pos="0 0.059 0" mass="0.182" diaginertia="5.02410322e-05 5.02410322e-05 5.02410322e-05"/>
-        <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="0.75 0.78 0.82 1"/>
+        <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="1 0.45 0.05 1"/>
         <body name="exo_hip_flexion_connector_r" pos="0 0 0" quat="1 0 0 0">
           <!-- L3 hip flexion connector: 0.054 kg, CoM (0.003, 0.011, 0.003) m (CAD frame), solid box 0.0271441762 0.0271441762 0.0271441762 m -->
           <inertial pos="0.003 0.011 0.003" mass="0.054" diaginertia="6.6312567e-06 6.6312567e-06 6.6312567e-06"/>
-          <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.75 0.78 0.82 1"/>
+          <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="1 0.45 0.05 1"/>
           <body name="exo_hip_joint_connector_r" pos="0 0 0" quat="1 0 0 0">
             <!-- L4 hip joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
             <joint name="hip_r" axis="-1 0 0" range="-0.523598776 2.44346095"/>
             <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="1 0.45 0.05 1"/>
             <body name="exo_thigh_link_r" pos="0 0 0" quat="1 0 0 0">
               <!-- L5 thigh link: 0.459 kg, CoM (0.0, 0.148, 0.0) m (CAD frame), solid box 0.0207455958 0.395 0.0207455958 m -->
               <inertial pos="0 0.148 0" mass="0.459" diaginertia="0.00598441828 3.29240506e-05 0.00598441828"/>
-              <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="1 0.45 0.05 1"/>
               <body name="exo_knee_joint_connector_r" pos="0 0.395 0" quat="1 0 0 0">
                 <!-- L6 knee joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
                 <joint name="knee_r" axis="1 0 0" range="-0.174532925 2.7925268"/>
                 <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-                <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+                <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="1 0.45 0.05 1"/>
                 <body name="exo_shank_link_r" pos="0 0 0" quat="1 0 0 0">
                   <!-- L7 shank link: 0.347 kg, CoM (0.0, 0.113, 0.0) m (CAD frame), solid box 0.019734489 0.33 0.019734489 m -->
                   <inertial pos="0 0.113 0" mass="0.347" diaginertia="0.0031602866 2.25231949e-05 0.0031602866"/>
-                  <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
+                  <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="1 0.45 0.05 1"/>
                   <body name="exo_ankle_joint_connector_r" pos="0 0.33 0" quat="1 0 0 0">
                     <!-- L8 ankle joint connector: 0.068 kg, CoM (0.003, 0.031, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
                     <joint name="ankle_r" axis="-1 0 0" range="-0.872664626 0.785398163"/>
                     <inertial pos="0.003 0.031 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-                    <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+                    <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="1 0.45 0.05 1"/>
                     <body name="exo_foot_r" pos="0 0 0" quat="1 0 0 0">
                       <!-- L9 foot: 0.366 kg, CoM (0.046, 0.064, -0.05) m (CAD frame), solid box 0.0411636301 0.08 0.0411636301 m -->
                       <inertial pos="0.046 0.064 -0.05" mass="0.366" diaginertia="0.000246880556 0.000103361111 0.000246880556"/>
-                      <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.75 0.78 0.82 1"/>
+                      <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="1 0.45 0.05 1"/>
                     </body>
                   </body>
                 </body>
@@ -72,38 +84,38 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
       <body name="exo_hip_rotation_bracket_l" pos="0.19 0 0" quat="1 0 0 0">
         <!-- L2 hip rotation bracket: 0.182 kg, CoM (0.0, 0.059, 0.0) m (CAD frame), solid box 0.0406976383 0.0406976383 0.0406976383 m -->
         <inertial pos="0 0.059 0" mass="0.182" diaginertia="5.02410322e-05 5.02410322e-05 5.02410322e-05"/>
-        <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="0.75 0.78 0.82 1"/>
+        <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="0.1 0.4 1 1"/>
         <body name="exo_hip_flexion_connector_l" pos="0 0 0" quat="1 0 0 0">
           <!-- L3 hip flexion connector: 0.054 kg, CoM (0.003, 0.011, 0.003) m (CAD frame), solid box 0.0271441762 0.0271441762 0.0271441762 m -->
           <inertial pos="0.003 0.011 0.003" mass="0.054" diaginertia="6.6312567e-06 6.6312567e-06 6.6312567e-06"/>
-          <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.75 0.78 0.82 1"/>
+          <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.1 0.4 1 1"/>
           <body name="exo_hip_joint_connector_l" pos="0 0 0" quat="1 0 0 0">
             <!-- L4 hip joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
             <joint name="hip_l" axis="-1 0 0" range="-0.523598776 2.44346095"/>
             <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.1 0.4 1 1"/>
             <body name="exo_thigh_link_l" pos="0 0 0" quat="1 0 0 0">
               <!-- L5 thigh link: 0.459 kg, CoM (0.0, 0.148, 0.0) m (CAD frame), solid box 0.0207455958 0.395 0.0207455958 m -->
               <inertial pos="0 0.148 0" mass="0.459" diaginertia="0.00598441828 3.29240506e-05 0.00598441828"/>
-              <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.1 0.4 1 1"/>
               <body name="exo_knee_joint_connector_l" pos="0 0.395 0" quat="1 0 0 0">
                 <!-- L6 knee joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
                 <joint name="knee_l" axis="1 0 0" range="-0.174532925 2.7925268"/>
                 <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-                <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+                <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.1 0.4 1 1"/>
                 <body name="exo_shank_link_l" pos="0 0 0" quat="1 0 0 0">
                   <!-- L7 shank link: 0.347 kg, CoM (0.0, 0.113, 0.0) m (CAD frame), solid box 0.019734489 0.33 0.019734489 m -->
                   <inertial pos="0 0.113 0" mass="0.347" diaginertia="0.0031602866 2.25231949e-05 0.0031602866"/>
-                  <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
+                  <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.1 0.4 1 1"/>
                   <body name="exo_ankle_joint_connector_l" pos="0 0.33 0" quat="1 0 0 0">
                     <!-- L8 ankle joint connector: 0.068 kg, CoM (0.003, 0.031, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
                     <joint name="ankle_l" axis="-1 0 0" range="-0.872664626 0.785398163"/>
                     <inertial pos="0.003 0.031 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-                    <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+                    <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.1 0.4 1 1"/>
                     <body name="exo_foot_l" pos="0 0 0" quat="1 0 0 0">
                       <!-- L9 foot: 0.366 kg, CoM (0.046, 0.064, -0.05) m (CAD frame), solid box 0.0411636301 0.08 0.0411636301 m -->
                       <inertial pos="0.046 0.064 -0.05" mass="0.366" diaginertia="0.000246880556 0.000103361111 0.000246880556"/>
-                      <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.75 0.78 0.82 1"/>
+                      <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.1 0.4 1 1"/>
                     </body>
                   </body>
                 </body>
@@ -122,4 +134,7 @@ Torque motors, limits in N m: hip 150, knee 200, ankle 150.
     <motor name="knee_l" joint="knee_l" gear="1" ctrlrange="-200 200"/>
     <motor name="ankle_l" joint="ankle_l" gear="1" ctrlrange="-150 150"/>
   </actuator>
+  <keyframe>
+    <key name="seated" qpos="1.53588974 1.71042267 0.261799388 1.53588974 1.71042267 0.261799388"/>
+  </keyframe>
 </mujoco>

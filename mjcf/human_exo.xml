@@ -16,6 +16,9 @@ difference is taken up by the length adjustment; each link's CoM is placed from 
 Each exo link's CAD frame has its origin on its proximal joint axis; at the standing pose x points to the wearer's left (the flexion axis), y points down along the limb from the proximal towards the distal joint (for the foot: from the ankle axis down to the sole plate) and z = x cross y points posterior. Lateral (x) offsets do not enter sagittal dynamics, so the left side uses the same frame (no mirroring).
 The wearer produces no torque (worst-case patient); contacts are off. qpos = hip/knee flexion and
 ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: hip 150, knee 200, ankle 150.
+For the eye only (no mass, no force: every body has an explicit inertial, contacts are off): exoskeleton
+right orange, left blue; the floor's checker; camera `side` (fixed, sagittal, from the right); keyframe
+`seated` (hip 88, knee 98, ankle 15 deg, the reference's start).
 -->
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
   <option timestep="0.001" gravity="0 0 -9.81" integrator="Euler">
@@ -25,100 +28,109 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
     <joint type="hinge" damping="0" armature="0" limited="false"/>
     <geom contype="0" conaffinity="0" group="1"/>
   </default>
+  <visual>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.97 0.98 1" rgb2="0.72 0.78 0.86" width="32" height="192"/>
+    <texture name="floor" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.78 0.78 0.8" width="64" height="64"/>
+    <material name="floor" texture="floor" texrepeat="8 8"/>
+  </asset>
   <worldbody>
-    <geom name="floor" type="plane" size="1 1 0.01" rgba="0.9 0.9 0.9 1" group="0"/>
+    <geom name="floor" type="plane" size="1 1 0.25" material="floor" rgba="1 1 1 1" group="0"/>
     <geom name="seat" type="box" pos="-0.35 0 0.25" size="0.2 0.25 0.25" rgba="0.5 0.4 0.3 0.4" group="0"/>
+    <camera name="side" mode="fixed" pos="-0.08 -2.57469698 1.22185006" xyaxes="1 0 0 0 0.139173101 0.990268069" fovy="45"/>
     <body name="foot_r" pos="0 -0.09 0.08">
       <body name="human_foot_r">
         <!-- de Leva (1996) Table 4 male foot (HEEL-TTIP): mass 0.0137 x 75 kg x share 1 = 1.0275 kg; CoM 0.4415 L from HEEL, L = 0.2594 m; r_sag/r_trans/r_long = 0.257/0.245/0.124 L -->
         <inertial pos="0.064540214 0 -0.08" mass="1.0275" diaginertia="0.00106335864 0.00415115131 0.00456775331"/>
-        <geom type="capsule" fromto="-0.05 0 -0.08 0.209434233 0 -0.08" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+        <geom type="capsule" fromto="-0.05 0 -0.08 0.209434233 0 -0.08" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
       </body>
       <body name="exo_ankle_joint_connector_r" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
         <!-- L8 ankle joint connector: 0.068 kg, CoM (0.003, 0.031, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
         <inertial pos="0.003 0.031 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-        <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+        <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="1 0.45 0.05 1"/>
       </body>
       <body name="exo_foot_r" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
         <!-- L9 foot: 0.366 kg, CoM (0.046, 0.064, -0.05) m (CAD frame), solid box 0.0411636301 0.08 0.0411636301 m -->
         <inertial pos="0.046 0.064 -0.05" mass="0.366" diaginertia="0.000246880556 0.000103361111 0.000246880556"/>
-        <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.75 0.78 0.82 1"/>
+        <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="1 0.45 0.05 1"/>
       </body>
       <body name="shank_r">
         <joint name="ankle_r" axis="0 1 0" range="-0.872664626 0.785398163"/>
         <body name="human_shank_r">
           <!-- de Leva (1996) Table 4 male shank (KJC-LMAL): mass 0.0433 x 75 kg x share 1 = 3.2475 kg; CoM 0.4459 L from KJC, L = 0.4362 m; r_sag/r_trans/r_long = 0.255/0.249/0.103 L -->
           <inertial pos="0 0 0.241722545" mass="3.2475" diaginertia="0.0401871802 0.0383182678 0.00655664429"/>
-          <geom type="capsule" fromto="0 0 0.436243538 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+          <geom type="capsule" fromto="0 0 0.436243538 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
         </body>
         <body name="exo_knee_joint_connector_r" pos="0 0 0.436243538" quat="0.5 -0.5 -0.5 0.5">
           <!-- L6 knee joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
           <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-          <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+          <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="1 0.45 0.05 1"/>
         </body>
         <body name="exo_shank_link_r" pos="0 0 0.436243538" quat="0.5 -0.5 -0.5 0.5">
           <!-- L7 shank link: 0.347 kg, CoM (0.0, 0.113, 0.0) m (CAD frame), solid box 0.019734489 0.33 0.019734489 m -->
           <inertial pos="0 0.113 0" mass="0.347" diaginertia="0.0031602866 2.25231949e-05 0.0031602866"/>
-          <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
+          <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="1 0.45 0.05 1"/>
         </body>
         <body name="thigh_r" pos="0 0 0.436243538">
           <joint name="knee_r" axis="0 -1 0" range="-0.174532925 2.7925268"/>
           <body name="human_thigh_r">
             <!-- de Leva (1996) Table 4 male thigh (HJC-KJC): mass 0.1416 x 75 kg x share 1 = 10.62 kg; CoM 0.4095 L from HJC, L = 0.4244 m; r_sag/r_trans/r_long = 0.329/0.329/0.149 L -->
             <inertial pos="0 0 0.250597889" mass="10.62" diaginertia="0.207029067 0.207029067 0.0424631362"/>
-            <geom type="capsule" fromto="0 0 0.424382539 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+            <geom type="capsule" fromto="0 0 0.424382539 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
           </body>
           <body name="exo_hip_joint_connector_r" pos="0 0 0.424382539" quat="0.5 -0.5 -0.5 0.5">
             <!-- L4 hip joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
             <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="1 0.45 0.05 1"/>
           </body>
           <body name="exo_thigh_link_r" pos="0 0 0.424382539" quat="0.5 -0.5 -0.5 0.5">
             <!-- L5 thigh link: 0.459 kg, CoM (0.0, 0.148, 0.0) m (CAD frame), solid box 0.0207455958 0.395 0.0207455958 m -->
             <inertial pos="0 0.148 0" mass="0.459" diaginertia="0.00598441828 3.29240506e-05 0.00598441828"/>
-            <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
+            <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="1 0.45 0.05 1"/>
           </body>
           <body name="pelvis_r" pos="0 0 0.424382539">
             <joint name="hip_r" axis="0 1 0" range="-0.523598776 2.44346095"/>
             <body name="human_trunk_r">
               <!-- de Leva (1996) Table 4 male trunk (CERV-MIDH): mass 0.4346 x 75 kg x share 0.5 = 16.2975 kg; CoM 0.4486 L from CERV, L = 0.5346 m; r_sag/r_trans/r_long = 0.372/0.347/0.191 L -->
               <inertial pos="0 0 0.294805804" mass="16.2975" diaginertia="0.644681793 0.560942667 0.169951992"/>
-              <geom type="capsule" fromto="0 0 0.534649627 0 0 0" size="0.045" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.534649627 0 0 0" size="0.045" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_head_r">
               <!-- de Leva (1996) Table 4 male head (VERT-CERV): mass 0.0694 x 75 kg x share 0.5 = 2.6025 kg; CoM 0.5976 L from VERT, L = 0.2044 m; r_sag/r_trans/r_long = 0.362/0.376/0.312 L -->
               <inertial pos="0 0 0.616880448" mass="2.6025" diaginertia="0.014241679 0.0153645463 0.01057921"/>
-              <geom type="capsule" fromto="0 0 0.739000574 0 0 0.534649627" size="0.045" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.739000574 0 0 0.534649627" size="0.045" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_upper_arm_r">
               <!-- de Leva (1996) Table 4 male upper_arm (SJC-EJC): mass 0.0271 x 75 kg x share 1 = 2.0325 kg; CoM 0.5772 L from SJC, L = 0.2832 m; r_sag/r_trans/r_long = 0.285/0.269/0.158 L -->
               <inertial pos="0 0 0.28021185" mass="2.0325" diaginertia="0.0132364805 0.0117919971 0.00406815018"/>
-              <geom type="capsule" fromto="0 0 0.443649627 0 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.443649627 0 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_forearm_r">
               <!-- de Leva (1996) Table 4 male forearm (EJC-WJC): mass 0.0162 x 75 kg x share 1 = 1.215 kg; CoM 0.4574 L from EJC, L = 0.2703 m; r_sag/r_trans/r_long = 0.276/0.265/0.121 L -->
               <inertial pos="0.123630675 0 0.160493395" mass="1.215" diaginertia="0.00129959245 0.00623344577 0.00676167981"/>
-              <geom type="capsule" fromto="0 0 0.160493395 0.270290063 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.160493395 0.270290063 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_hand_r">
               <!-- de Leva (1996) Table 4 male hand (WJC-MET3): mass 0.0061 x 75 kg x share 1 = 0.4575 kg; CoM 0.7900 L from WJC, L = 0.0866 m; r_sag/r_trans/r_long = 0.628/0.513/0.401 L -->
               <inertial pos="0.338740092 0 0.160493395" mass="0.4575" diaginertia="0.000552297313 0.000903896938 0.0013545763"/>
-              <geom type="capsule" fromto="0.270290063 0 0.160493395 0.356935669 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0.270290063 0 0.160493395 0.356935669 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="exo_backboard_r" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
               <!-- L1 backboard: 0.179 kg, CoM (0.0, 0.01, 0.086) m (CAD frame), solid box 0.38 0.0186796112 0.0186796112 m -->
               <inertial pos="0 0.01 0.086" mass="0.179" diaginertia="1.04096816e-05 0.00215917151 0.00215917151"/>
-              <geom type="box" pos="0 0.01 0.086" size="0.19 0.00933980561 0.00933980561" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0 0.01 0.086" size="0.19 0.00933980561 0.00933980561" rgba="1 0.45 0.05 1"/>
             </body>
             <body name="exo_hip_rotation_bracket_r" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
               <!-- L2 hip rotation bracket: 0.182 kg, CoM (0.0, 0.059, 0.0) m (CAD frame), solid box 0.0406976383 0.0406976383 0.0406976383 m -->
               <inertial pos="0 0.059 0" mass="0.182" diaginertia="5.02410322e-05 5.02410322e-05 5.02410322e-05"/>
-              <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="1 0.45 0.05 1"/>
             </body>
             <body name="exo_hip_flexion_connector_r" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
               <!-- L3 hip flexion connector: 0.054 kg, CoM (0.003, 0.011, 0.003) m (CAD frame), solid box 0.0271441762 0.0271441762 0.0271441762 m -->
               <inertial pos="0.003 0.011 0.003" mass="0.054" diaginertia="6.6312567e-06 6.6312567e-06 6.6312567e-06"/>
-              <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="1 0.45 0.05 1"/>
             </body>
           </body>
         </body>
@@ -128,93 +140,93 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
       <body name="human_foot_l">
         <!-- de Leva (1996) Table 4 male foot (HEEL-TTIP): mass 0.0137 x 75 kg x share 1 = 1.0275 kg; CoM 0.4415 L from HEEL, L = 0.2594 m; r_sag/r_trans/r_long = 0.257/0.245/0.124 L -->
         <inertial pos="0.064540214 0 -0.08" mass="1.0275" diaginertia="0.00106335864 0.00415115131 0.00456775331"/>
-        <geom type="capsule" fromto="-0.05 0 -0.08 0.209434233 0 -0.08" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+        <geom type="capsule" fromto="-0.05 0 -0.08 0.209434233 0 -0.08" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
       </body>
       <body name="exo_ankle_joint_connector_l" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
         <!-- L8 ankle joint connector: 0.068 kg, CoM (0.003, 0.031, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
         <inertial pos="0.003 0.031 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-        <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+        <geom type="box" pos="0.003 0.031 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.1 0.4 1 1"/>
       </body>
       <body name="exo_foot_l" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
         <!-- L9 foot: 0.366 kg, CoM (0.046, 0.064, -0.05) m (CAD frame), solid box 0.0411636301 0.08 0.0411636301 m -->
         <inertial pos="0.046 0.064 -0.05" mass="0.366" diaginertia="0.000246880556 0.000103361111 0.000246880556"/>
-        <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.75 0.78 0.82 1"/>
+        <geom type="box" pos="0.046 0.064 -0.05" size="0.0205818151 0.04 0.0205818151" rgba="0.1 0.4 1 1"/>
       </body>
       <body name="shank_l">
         <joint name="ankle_l" axis="0 1 0" range="-0.872664626 0.785398163"/>
         <body name="human_shank_l">
           <!-- de Leva (1996) Table 4 male shank (KJC-LMAL): mass 0.0433 x 75 kg x share 1 = 3.2475 kg; CoM 0.4459 L from KJC, L = 0.4362 m; r_sag/r_trans/r_long = 0.255/0.249/0.103 L -->
           <inertial pos="0 0 0.241722545" mass="3.2475" diaginertia="0.0401871802 0.0383182678 0.00655664429"/>
-          <geom type="capsule" fromto="0 0 0.436243538 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+          <geom type="capsule" fromto="0 0 0.436243538 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
         </body>
         <body name="exo_knee_joint_connector_l" pos="0 0 0.436243538" quat="0.5 -0.5 -0.5 0.5">
           <!-- L6 knee joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
           <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-          <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+          <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.1 0.4 1 1"/>
         </body>
         <body name="exo_shank_link_l" pos="0 0 0.436243538" quat="0.5 -0.5 -0.5 0.5">
           <!-- L7 shank link: 0.347 kg, CoM (0.0, 0.113, 0.0) m (CAD frame), solid box 0.019734489 0.33 0.019734489 m -->
           <inertial pos="0 0.113 0" mass="0.347" diaginertia="0.0031602866 2.25231949e-05 0.0031602866"/>
-          <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.75 0.78 0.82 1"/>
+          <geom type="box" pos="0 0.113 0" size="0.0098672445 0.165 0.0098672445" rgba="0.1 0.4 1 1"/>
         </body>
         <body name="thigh_l" pos="0 0 0.436243538">
           <joint name="knee_l" axis="0 -1 0" range="-0.174532925 2.7925268"/>
           <body name="human_thigh_l">
             <!-- de Leva (1996) Table 4 male thigh (HJC-KJC): mass 0.1416 x 75 kg x share 1 = 10.62 kg; CoM 0.4095 L from HJC, L = 0.4244 m; r_sag/r_trans/r_long = 0.329/0.329/0.149 L -->
             <inertial pos="0 0 0.250597889" mass="10.62" diaginertia="0.207029067 0.207029067 0.0424631362"/>
-            <geom type="capsule" fromto="0 0 0.424382539 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+            <geom type="capsule" fromto="0 0 0.424382539 0 0 0" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
           </body>
           <body name="exo_hip_joint_connector_l" pos="0 0 0.424382539" quat="0.5 -0.5 -0.5 0.5">
             <!-- L4 hip joint connector: 0.068 kg, CoM (0.003, 0.03, 0.007) m (CAD frame), solid box 0.0293121978 0.0293121978 0.0293121978 m -->
             <inertial pos="0.003 0.03 0.007" mass="0.068" diaginertia="9.73765599e-06 9.73765599e-06 9.73765599e-06"/>
-            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.75 0.78 0.82 1"/>
+            <geom type="box" pos="0.003 0.03 0.007" size="0.0146560989 0.0146560989 0.0146560989" rgba="0.1 0.4 1 1"/>
           </body>
           <body name="exo_thigh_link_l" pos="0 0 0.424382539" quat="0.5 -0.5 -0.5 0.5">
             <!-- L5 thigh link: 0.459 kg, CoM (0.0, 0.148, 0.0) m (CAD frame), solid box 0.0207455958 0.395 0.0207455958 m -->
             <inertial pos="0 0.148 0" mass="0.459" diaginertia="0.00598441828 3.29240506e-05 0.00598441828"/>
-            <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.75 0.78 0.82 1"/>
+            <geom type="box" pos="0 0.148 0" size="0.0103727979 0.1975 0.0103727979" rgba="0.1 0.4 1 1"/>
           </body>
           <body name="pelvis_l" pos="0 0 0.424382539">
             <joint name="hip_l" axis="0 1 0" range="-0.523598776 2.44346095"/>
             <body name="human_trunk_l">
               <!-- de Leva (1996) Table 4 male trunk (CERV-MIDH): mass 0.4346 x 75 kg x share 0.5 = 16.2975 kg; CoM 0.4486 L from CERV, L = 0.5346 m; r_sag/r_trans/r_long = 0.372/0.347/0.191 L -->
               <inertial pos="0 0 0.294805804" mass="16.2975" diaginertia="0.644681793 0.560942667 0.169951992"/>
-              <geom type="capsule" fromto="0 0 0.534649627 0 0 0" size="0.045" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.534649627 0 0 0" size="0.045" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_head_l">
               <!-- de Leva (1996) Table 4 male head (VERT-CERV): mass 0.0694 x 75 kg x share 0.5 = 2.6025 kg; CoM 0.5976 L from VERT, L = 0.2044 m; r_sag/r_trans/r_long = 0.362/0.376/0.312 L -->
               <inertial pos="0 0 0.616880448" mass="2.6025" diaginertia="0.014241679 0.0153645463 0.01057921"/>
-              <geom type="capsule" fromto="0 0 0.739000574 0 0 0.534649627" size="0.045" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.739000574 0 0 0.534649627" size="0.045" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_upper_arm_l">
               <!-- de Leva (1996) Table 4 male upper_arm (SJC-EJC): mass 0.0271 x 75 kg x share 1 = 2.0325 kg; CoM 0.5772 L from SJC, L = 0.2832 m; r_sag/r_trans/r_long = 0.285/0.269/0.158 L -->
               <inertial pos="0 0 0.28021185" mass="2.0325" diaginertia="0.0132364805 0.0117919971 0.00406815018"/>
-              <geom type="capsule" fromto="0 0 0.443649627 0 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.443649627 0 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_forearm_l">
               <!-- de Leva (1996) Table 4 male forearm (EJC-WJC): mass 0.0162 x 75 kg x share 1 = 1.215 kg; CoM 0.4574 L from EJC, L = 0.2703 m; r_sag/r_trans/r_long = 0.276/0.265/0.121 L -->
               <inertial pos="0.123630675 0 0.160493395" mass="1.215" diaginertia="0.00129959245 0.00623344577 0.00676167981"/>
-              <geom type="capsule" fromto="0 0 0.160493395 0.270290063 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0 0 0.160493395 0.270290063 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="human_hand_l">
               <!-- de Leva (1996) Table 4 male hand (WJC-MET3): mass 0.0061 x 75 kg x share 1 = 0.4575 kg; CoM 0.7900 L from WJC, L = 0.0866 m; r_sag/r_trans/r_long = 0.628/0.513/0.401 L -->
               <inertial pos="0.338740092 0 0.160493395" mass="0.4575" diaginertia="0.000552297313 0.000903896938 0.0013545763"/>
-              <geom type="capsule" fromto="0.270290063 0 0.160493395 0.356935669 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.6"/>
+              <geom type="capsule" fromto="0.270290063 0 0.160493395 0.356935669 0 0.160493395" size="0.03" rgba="0.85 0.65 0.5 0.4"/>
             </body>
             <body name="exo_backboard_l" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
               <!-- L1 backboard: 0.179 kg, CoM (0.0, 0.01, 0.086) m (CAD frame), solid box 0.38 0.0186796112 0.0186796112 m -->
               <inertial pos="0 0.01 0.086" mass="0.179" diaginertia="1.04096816e-05 0.00215917151 0.00215917151"/>
-              <geom type="box" pos="0 0.01 0.086" size="0.19 0.00933980561 0.00933980561" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0 0.01 0.086" size="0.19 0.00933980561 0.00933980561" rgba="0.1 0.4 1 1"/>
             </body>
             <body name="exo_hip_rotation_bracket_l" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
               <!-- L2 hip rotation bracket: 0.182 kg, CoM (0.0, 0.059, 0.0) m (CAD frame), solid box 0.0406976383 0.0406976383 0.0406976383 m -->
               <inertial pos="0 0.059 0" mass="0.182" diaginertia="5.02410322e-05 5.02410322e-05 5.02410322e-05"/>
-              <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0 0.059 0" size="0.0203488192 0.0203488192 0.0203488192" rgba="0.1 0.4 1 1"/>
             </body>
             <body name="exo_hip_flexion_connector_l" pos="0 0 0" quat="0.5 -0.5 -0.5 0.5">
               <!-- L3 hip flexion connector: 0.054 kg, CoM (0.003, 0.011, 0.003) m (CAD frame), solid box 0.0271441762 0.0271441762 0.0271441762 m -->
               <inertial pos="0.003 0.011 0.003" mass="0.054" diaginertia="6.6312567e-06 6.6312567e-06 6.6312567e-06"/>
-              <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.75 0.78 0.82 1"/>
+              <geom type="box" pos="0.003 0.011 0.003" size="0.0135720881 0.0135720881 0.0135720881" rgba="0.1 0.4 1 1"/>
             </body>
           </body>
         </body>
@@ -229,4 +241,7 @@ ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: 
     <motor name="knee_l" joint="knee_l" gear="1" ctrlrange="-200 200"/>
     <motor name="ankle_l" joint="ankle_l" gear="1" ctrlrange="-150 150"/>
   </actuator>
+  <keyframe>
+    <key name="seated" qpos="0.261799388 1.71042267 1.53588974 0.261799388 1.71042267 1.53588974"/>
+  </keyframe>
 </mujoco>

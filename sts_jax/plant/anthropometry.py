@@ -38,6 +38,12 @@ JOINT_RANGES_DEG: dict[str, tuple[float, float]] = {
 as unenforced ranges (``limited="false"``); a rollout leaving them is flagged as failed (the wearer fell)."""
 
 
+SEATED_POSE_DEG: dict[str, float] = {"hip": 88.0, "knee": 98.0, "ankle": 15.0}
+"""The seated start of the sit-to-stand in degrees (flexion/dorsiflexion positive): the paper's initial
+posture (hip ~88, knee ~98 deg flexion), the shipped reference's first sample (the Moco solve starts here,
+``reference.settings``) and the MJCF models' ``seated`` keyframe."""
+
+
 class ExoLink(NamedTuple):
     """One row of the paper's link table.
 

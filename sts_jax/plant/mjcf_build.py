@@ -9,12 +9,19 @@ committed files equal this module's output. Regenerate with::
 Frames: world x anterior, y left, z up. Hinge axes lie along y. Every joint's axis is signed so that
 ``qpos`` is the flexion-positive anatomical angle (hip and knee flexion, ankle dorsiflexion) in radians,
 zero at the standing pose.
+
+What is only for the eye changes no simulated number (a test compares masses, inertias and a native
+rollout): every body has an explicit ``<inertial>`` (``inertiafromgeom="false"``) and contacts are off, so
+geoms, their colours, the floor's checker, the sky, the headlight, the ``side`` camera and the ``seated``
+keyframe carry no mass and no force. The exoskeleton is orange on the right and blue on the left, the wearer
+translucent skin.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
 from pathlib import Path
 
 from sts_jax.fileio import write_text
@@ -31,6 +38,27 @@ HUMAN_HIP_HALF_WIDTH = 0.09  # m: hip joint centres; lateral positions do not en
 CAD_QUAT = "0.5 -0.5 -0.5 0.5"
 IDENTITY = "1 0 0 0"
 
+EXO_RGBA = {"r": "1 0.45 0.05 1", "l": "0.1 0.4 1 1", "": "0.75 0.78 0.82 1"}
+"""Exoskeleton colour per side (right orange, left blue; the exo model's shared backboard grey)."""
+WEARER_RGBA = "0.85 0.65 0.5 0.4"
+"""The wearer's translucent skin, so the exoskeleton links inside it show."""
+
+SIDE_CAMERA_PITCH_DEG = 8.0  # looks down this much, so the floor shows as a strip and not edge-on
+SIDE_CAMERA_LOOKAT = (-0.08, 0.0, 0.86)  # m: centre of the seated-to-standing envelope (x -0.55..0.38, z 0..1.72)
+SIDE_CAMERA_DISTANCE = 2.6  # m from the look-at point; fovy 45 deg frames about 2 m of height
+"""The ``side`` camera: fixed, on the wearer's right (world -y), looking along +y, anterior to the image's right."""
+
+# A plane's third size is only the spacing of its rendering grid (collisions treat a plane as infinite, and
+# contacts are off): 0.01 m made MuJoCo draw 40 000 quads per frame, a third of a CPU-rendered frame's cost.
+FLOOR = '<geom name="floor" type="plane" size="1 1 0.25" material="floor" rgba="1 1 1 1" group="0"/>\n'
+
+_VISUAL_NOTE = (
+    "For the eye only (no mass, no force: every body has an explicit inertial, contacts are off): exoskeleton\n"
+    "right orange, left blue; the floor's checker; camera `side` (fixed, sagittal, from the right); keyframe\n"
+    f"`seated` (hip {anth.SEATED_POSE_DEG['hip']:g}, knee {anth.SEATED_POSE_DEG['knee']:g}, ankle "
+    f"{anth.SEATED_POSE_DEG['ankle']:g} deg, the reference's start)."
+)
+
 
 def _f(*values: float) -> str:
     return " ".join(f"{v:.9g}" for v in values)
@@ -44,11 +72,12 @@ def _exo_body(
     inner: str = "",
     joint: str = "",
     quat: str = CAD_QUAT,
+    rgba: str = EXO_RGBA[""],
 ) -> str:
     """An exo link as a body in its CAD frame, box-approximated inertia at the listed CoM.
 
     ``quat`` rotates the parent frame into the link's CAD frame: ``CAD_QUAT`` under a world-aligned body,
-    identity under another exo link (whose frame already is a CAD frame).
+    identity under another exo link (whose frame already is a CAD frame); ``rgba`` its colour (visual only).
     """
     dims = anth.exo_box_dimensions(link)
     inertia = anth.box_inertia(mass, dims)
@@ -58,7 +87,7 @@ def _exo_body(
         f"  <!-- {link.label}: {mass:g} kg, CoM {link.com} m (CAD frame), solid box {_f(*dims)} m -->\n"
         f"{joint}"
         f'  <inertial pos="{_f(*link.com)}" mass="{mass:.9g}" diaginertia="{_f(*inertia)}"/>\n'
-        f'  <geom type="box" pos="{_f(*link.com)}" size="{_f(*half)}" rgba="0.75 0.78 0.82 1"/>\n'
+        f'  <geom type="box" pos="{_f(*link.com)}" size="{_f(*half)}" rgba="{rgba}"/>\n'
         f"{inner}</body>\n"
     )
 
@@ -80,7 +109,40 @@ def _header(model: str, doc: str) -> str:
         '    <joint type="hinge" damping="0" armature="0" limited="false"/>\n'
         '    <geom contype="0" conaffinity="0" group="1"/>\n'
         "  </default>\n"
+        "  <visual>\n"
+        '    <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>\n'
+        "  </visual>\n"
+        "  <asset>\n"
+        '    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.97 0.98 1" rgb2="0.72 0.78 0.86" '
+        'width="32" height="192"/>\n'
+        '    <texture name="floor" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.78 0.78 0.8" '
+        'width="64" height="64"/>\n'
+        '    <material name="floor" texture="floor" texrepeat="8 8"/>\n'
+        "  </asset>\n"
     )
+
+
+def _side_camera() -> str:
+    """The fixed sagittal camera ``side`` (see :data:`SIDE_CAMERA_LOOKAT`), a worldbody element."""
+    pitch = math.radians(SIDE_CAMERA_PITCH_DEG)
+    x, y, z = SIDE_CAMERA_LOOKAT
+    pos = (x, y - SIDE_CAMERA_DISTANCE * math.cos(pitch), z + SIDE_CAMERA_DISTANCE * math.sin(pitch))
+    # Image x = world +x (anterior); image y = up, tilted by the pitch; the camera looks along -z_cam.
+    return (
+        f'<camera name="side" mode="fixed" pos="{_f(*pos)}" '
+        f'xyaxes="1 0 0 0 {math.sin(pitch):.9g} {math.cos(pitch):.9g}" fovy="45"/>\n'
+    )
+
+
+def _keyframe(xml: str) -> str:
+    """The ``seated`` keyframe: :data:`~sts_jax.plant.anthropometry.SEATED_POSE_DEG` in rad, in qpos order.
+
+    qpos follows the hinges' order in the document (MuJoCo numbers joints depth first, as written), and every
+    hinge's axis is signed so that qpos is the flexion-positive angle, so the key is the posture as it is.
+    """
+    joints = re.findall(r'<joint name="([a-z]+)_[rl]"', xml)
+    qpos = [math.radians(anth.SEATED_POSE_DEG[j]) for j in joints]
+    return f'  <keyframe>\n    <key name="seated" qpos="{_f(*qpos)}"/>\n  </keyframe>\n'
 
 
 def _range(name: str) -> str:
@@ -117,7 +179,10 @@ def exo_xml() -> str:
         "whose volume times rho equals the listed mass, centred on the listed CoM (limb links: the listed\n"
         "length, square section; backboard: 380 mm across the back; connectors: cubes).\n"
         f"Total mass {anth.EXO_TOTAL_MASS:.3f} kg. qpos = hip/knee flexion, ankle dorsiflexion (rad).\n"
-        "Torque motors, limits in N m: " + ", ".join(f"{k} {v:g}" for k, v in anth.TORQUE_LIMITS_NM.items()) + "."
+        "Torque motors, limits in N m: "
+        + ", ".join(f"{k} {v:g}" for k, v in anth.TORQUE_LIMITS_NM.items())
+        + ".\n"
+        + _VISUAL_NOTE
     )
     hip_height = 0.395 + 0.330 + 0.080 + 0.10
     # Each chain, from the foot up to the bracket: (link, position in the parent's CAD frame, joint, sign).
@@ -136,7 +201,9 @@ def exo_xml() -> str:
         inner = ""
         for name, pos, joint, sign in chain_spec:
             jnt = _joint(f"{joint}_{side}", sign, "cad") if joint else ""
-            inner = _exo_body(links[name], f"{name}_{side}", pos, links[name].mass, _indent(inner), jnt, IDENTITY)
+            inner = _exo_body(
+                links[name], f"{name}_{side}", pos, links[name].mass, _indent(inner), jnt, IDENTITY, EXO_RGBA[side]
+            )
         # CAD x is world +y, so each side's bracket is offset laterally along CAD x.
         chains += _exo_body(
             links["exo_hip_rotation_bracket"],
@@ -145,19 +212,13 @@ def exo_xml() -> str:
             links["exo_hip_rotation_bracket"].mass,
             _indent(inner),
             quat=IDENTITY,
+            rgba=EXO_RGBA[side],
         )
     board = _exo_body(
         links["exo_backboard"], "exo_backboard", (0, 0, hip_height), links["exo_backboard"].mass, _indent(chains)
     )
-    return (
-        _header("exo", doc)
-        + "  <worldbody>\n"
-        + '    <geom name="floor" type="plane" size="1 1 0.01" rgba="0.9 0.9 0.9 1" group="0"/>\n'
-        + _indent(board, 4)
-        + "  </worldbody>\n"
-        + _actuators()
-        + "</mujoco>\n"
-    )
+    body = _header("exo", doc) + "  <worldbody>\n" + "    " + FLOOR + "    " + _side_camera() + _indent(board, 4)
+    return body + "  </worldbody>\n" + _actuators() + _keyframe(body) + "</mujoco>\n"
 
 
 def _human_part(part: anth.SagittalPart, side: str, body_mass: float, height: float) -> str:
@@ -177,7 +238,7 @@ def _human_part(part: anth.SagittalPart, side: str, body_mass: float, height: fl
         f"CoM {seg.com_fraction:.4f} L from {seg.endpoints[0]}, L = {L:.4f} m; "
         f"r_sag/r_trans/r_long = {seg.r_sagittal}/{seg.r_transverse}/{seg.r_longitudinal} L -->\n"
         f'  <inertial pos="{_f(cx, 0, cz)}" mass="{m:.9g}" diaginertia="{_f(*inertia)}"/>\n'
-        f'  <geom type="capsule" fromto="{_f(px, 0, pz, ex, 0, ez)}" size="{radius}" rgba="0.85 0.65 0.5 0.6"/>\n'
+        f'  <geom type="capsule" fromto="{_f(px, 0, pz, ex, 0, ez)}" size="{radius}" rgba="{WEARER_RGBA}"/>\n'
         "</body>\n"
     )
 
@@ -208,7 +269,8 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
         "The wearer produces no torque (worst-case patient); contacts are off. qpos = hip/knee flexion and\n"
         "ankle dorsiflexion (rad), zero standing. Torque motors per side, limits in N m: "
         + ", ".join(f"{k} {v:g}" for k, v in anth.TORQUE_LIMITS_NM.items())
-        + "."
+        + ".\n"
+        + _VISUAL_NOTE
     )
     by_carrier: dict[str, list[anth.SagittalPart]] = {}
     for p in parts:
@@ -216,7 +278,7 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
 
     def exo(name: str, side: str, pos: tuple[float, float, float], share: float = 1.0) -> str:
         link = links[name]
-        return _exo_body(link, f"{name}_{side}", pos, link.mass * share)
+        return _exo_body(link, f"{name}_{side}", pos, link.mass * share, rgba=EXO_RGBA[side])
 
     chains = ""
     for side, lat in LATERAL_SIGN.items():
@@ -259,17 +321,18 @@ def human_exo_xml(body_mass: float = anth.SUBJECT_MASS, height: float = anth.SUB
             + _indent(shank)
             + "</body>\n"
         )
-    return (
+    body = (
         _header("human_exo", doc)
         + "  <worldbody>\n"
-        + '    <geom name="floor" type="plane" size="1 1 0.01" rgba="0.9 0.9 0.9 1" group="0"/>\n'
+        + "    "
+        + FLOOR
         + '    <geom name="seat" type="box" pos="-0.35 0 0.25" size="0.2 0.25 0.25" rgba="0.5 0.4 0.3 0.4"'
         + ' group="0"/>\n'
+        + "    "
+        + _side_camera()
         + _indent(chains, 4)
-        + "  </worldbody>\n"
-        + _actuators()
-        + "</mujoco>\n"
     )
+    return body + "  </worldbody>\n" + _actuators() + _keyframe(body) + "</mujoco>\n"
 
 
 MODELS = {"exo": exo_xml, "human_exo": human_exo_xml}
