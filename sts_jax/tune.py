@@ -9,7 +9,8 @@ before the first rollout (configs, model files, references, the output folder: :
 calls the library, shows progress and prints the headline numbers.
 
 JAX's persistent compilation cache is on (``~/.cache/sts_jax/jax``; ``STS_JAX_CACHE=0`` switches it off:
-:mod:`sts_jax.compile_cache`).
+:mod:`sts_jax.compile_cache`). Every alpha study writes ``rollouts.gif`` where MuJoCo can render offscreen
+(:mod:`sts_jax.report.video`); ``--no-video`` (or ``STS_JAX_VIDEO=0``) skips it, and the summary says so.
 
 Exit status: 0 done; 1 the run finished but a tuned controller diverged, or an experiment reports a failure
 (results are written and say so);
@@ -72,6 +73,11 @@ def _parser() -> argparse.ArgumentParser:
         help="override run.seed: it seeds the sensing noise (ideal sensing draws none)",
     )
     parser.add_argument(
+        "--no-video",
+        action="store_true",
+        help="skip the rollout videos (rollouts.gif) of the alpha studies; the same as STS_JAX_VIDEO=0",
+    )
+    parser.add_argument(
         "--list-controllers",
         action="store_true",
         help="print the registered control laws (sts_jax.controllers.registry) and exit",
@@ -102,6 +108,9 @@ def main(argv: list[str] | None = None) -> int:
         _list_controllers()
         return 0
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    video_switch = os.environ.get(_VIDEO_ENV)
+    if args.no_video:
+        os.environ[_VIDEO_ENV] = "0"  # read where each study renders its video (sts_jax.report.video)
     try:
         return _run(args)
     except (KeyboardInterrupt, _Terminated) as e:
@@ -117,6 +126,11 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
         _OUT_DIR.clear()
+        if args.no_video:  # this run's switch only: the caller's environment as it was
+            if video_switch is None:
+                os.environ.pop(_VIDEO_ENV, None)
+            else:
+                os.environ[_VIDEO_ENV] = video_switch
 
 
 def _sets_nothing(path: Path) -> bool:
@@ -127,6 +141,10 @@ def _sets_nothing(path: Path) -> bool:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return False  # the loader says what is wrong with it
 
+
+_VIDEO_ENV = "STS_JAX_VIDEO"
+"""Switches the studies' videos off when 0 (``sts_jax.report.video.ENV_SWITCH``; not imported here, so the CLI
+parses its arguments before anything imports MuJoCo)."""
 
 _OUT_DIR: list[Path] = []
 """The output folder of the run in progress (for the interrupt message)."""
@@ -161,7 +179,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     # MuJoCo picks its GL backend when first imported: on a headless machine with EGL, ask for it so the
-    # posture figure can also be rendered by MuJoCo itself (a stick figure is drawn either way).
+    # posture figure and the rollout videos are rendered by MuJoCo itself (a stick figure is drawn either way).
     if "MUJOCO_GL" not in os.environ and "mujoco" not in sys.modules and ctypes.util.find_library("EGL"):
         os.environ["MUJOCO_GL"] = "egl"
     import jax

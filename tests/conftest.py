@@ -3,15 +3,21 @@
 The CLI tests call ``tune.main``, which switches JAX's persistent compilation cache on for the rest of the
 process. The suite runs with it off (``STS_JAX_CACHE=0``): tests then never depend on, or write into, a cache
 left by another run, and JAX's cache writer (which aborted the whole process here while serialising a
-gradient executable) is never called.
+gradient executable) is never called. Where libEGL is found, ``MUJOCO_GL=egl`` is set before anything imports
+MuJoCo, so the rendering tests (posture render, rollout videos) render offscreen.
 """
 
+import ctypes.util
 import os
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 os.environ["STS_JAX_CACHE"] = "0"
+# MuJoCo picks its GL backend when first imported: EGL renders headless (as `python -m sts_jax.tune` asks for
+# it), so the rendering tests run wherever libEGL is, and skip with the reason where it is not.
+if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 
 import pytest  # noqa: E402

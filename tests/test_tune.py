@@ -142,6 +142,10 @@ def test_quick_job_end_to_end(tmp_path):
         J = np.array([np.inf if x is None else x for x in a["grid"]["J"]])
         assert a["alpha_star_grid"] == pytest.approx(a["grid"]["alphas"][int(np.argmin(J))])
         assert top["studies"][study]["alpha_star_grid"] == a["alpha_star_grid"]
+        # rollouts.gif where MuJoCo could render it here, else the summary says why not (one line)
+        v = s["video"]
+        assert (out / study / "rollouts.gif").is_file() == (v["file"] == "rollouts.gif")
+        assert (v["file"] is None) == bool(v["skipped"]) and "\n" not in (v["skipped"] or "")
         # The reported PID J equals an independent numpy + native mj_step loop with the reported gains.
         w = s["weights"]
         J_native, ok = _native_pid_J(scn.plant, s["gains"]["PID"], scn.trajectory, w["w1_per_rad"], w["w2_per_N2m2s"])

@@ -1,11 +1,14 @@
-"""Renderers and writers: tables, figures, the posture sequence and the staged atomic write of a study."""
+"""Renderers and writers: tables, figures, the posture sequence, rollout videos and their replay, and the staged
+atomic write of a study."""
 
 from sts_jax._exports import lazy
 
 _EXPORTS = {
     "figures": "",
     "posture": "",
+    "replay": "",
     "tables": "",
+    "video": "",
     "write": "",
     "DPI": "figures",
     "CONTROLLER_COLORS": "figures",
@@ -30,6 +33,17 @@ _EXPORTS = {
     "render_posture_images": "posture",
     "plot_posture_images": "posture",
     "render_posture_sequence": "posture",
+    "Clip": "video",
+    "Video": "video",
+    "TileRenderer": "video",
+    "add_ghost": "video",
+    "render_frames": "video",
+    "encode_gif": "video",
+    "write_video": "video",
+    "rollout_video": "video",
+    "RolloutFileError": "replay",
+    "find_rollouts": "replay",
+    "read_rollout": "replay",
     "JOINT_METRICS": "tables",
     "SUMMARY_METRICS": "tables",
     "METRIC_LABELS": "tables",

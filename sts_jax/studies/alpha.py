@@ -306,11 +306,14 @@ def run(
     clock = Clock()
     res = compute(scenario.build(cfg), progress)
     images = alpha_report.posture_images(res)
+    vid = alpha_report.rollout_video(res)
     s = alpha_summary.build(
         res,
         config_path=None if config_path is None else str(config_path),
         quick=quick,
         posture_rendered=images is not None,
+        video=alpha_report.video_summary(vid),
     )
+    s["wall_time_s"]["video_s"] = vid.render_s
     s["wall_time_s"]["total_s"] = clock.total()
-    return Output(s, alpha_report.files(s, res, images))
+    return Output(s, alpha_report.files(s, res, images, vid))

@@ -19,8 +19,9 @@ from sts_jax.controllers.registry import CONTROLLER_NAMES
 from sts_jax.conventions import JOINT_TYPES
 from sts_jax.export import controller as export
 from sts_jax.export import timeseries
+from sts_jax.fileio import write_bytes
 from sts_jax.loop import margins, outcomes
-from sts_jax.report import figures, posture
+from sts_jax.report import figures, posture, video
 from sts_jax.report import tables as report
 from sts_jax.report.write import Renderer
 
@@ -41,6 +42,8 @@ FILES = {
     "fig7_transient.png": "overshoot, rise and settling time bars",
     "posture_sequence.png": "stick figure of the model at 0, 25, 50, 75, 100 % of the motion",
     # posture_render.png: the same postures rendered by MuJoCo, where a GL backend (EGL) is available
+    # rollouts.gif: PID, LQR and Hybrid side by side with the reference ghost, rendered by MuJoCo, where a GL
+    # backend is available and STS_JAX_VIDEO is not 0 (summary.json's "video" says which, and why not)
     "cost_curve.png": "J(alpha) with grid and gradient-descent optima",
     "com_path.png": "centre-of-mass path of each controller over the feet, with seat-off",
     "alpha_vs_weight_ratio.png": "alpha*(w2/w1)",
@@ -242,8 +245,52 @@ def export_files(res: StudyResult, source: Mapping[str, Any] | None = None) -> d
     return out
 
 
-def files(summary: Mapping[str, Any], res: StudyResult, images: np.ndarray | None) -> dict[str, Renderer]:
-    """Every file of one alpha study but ``summary.json`` (see :data:`FILES`)."""
+def rollout_clips(res: StudyResult) -> tuple[list[video.Clip], video.Clip]:
+    """The study's evaluated rollouts (PID, LQR, Hybrid at alpha*) as clips, and their reference (rad)."""
+    clips = []
+    for name, r in res.rollouts.items():
+        t, q = np.asarray(r.t), np.asarray(r.q)
+        fell = video.fell_at(t, q) if bool(np.asarray(r.diverged)) else None
+        clips.append(video.Clip(name, t, q, "" if fell is None else f"fell at {fell:.2f} s"))
+    first = next(iter(res.rollouts.values()))
+    return clips, video.Clip("reference", np.asarray(first.t), np.asarray(first.q_ref))
+
+
+def rollout_video(res: StudyResult) -> video.Video:
+    """``rollouts.gif`` from the rollouts the study already computed (no extra rollout), or why it was skipped.
+
+    The model is drawn as its MJCF is (the nominal wearer): a study whose wearer differs in stature or mass
+    from the file's is shown with the file's segment lengths.
+    """
+    clips, ref = rollout_clips(res)
+    plant = res.scenario.plant
+    return video.rollout_video(plant.mj_model, plant.joints, clips, ref)
+
+
+def video_summary(v: video.Video) -> dict[str, Any]:
+    """What ``summary.json`` records about ``rollouts.gif``: the file or why there is none, and its frames."""
+    return {
+        "file": None if v.data is None else VIDEO_FILE,
+        "skipped": v.skipped,
+        "tiles": list(v.tiles),
+        "ghost": "the reference posture (q_ref), translucent green, in every tile",
+        "camera": video.CAMERA,
+        "frames": v.frames,
+        "fps": v.fps,
+        "tile_px": [video.TILE_WIDTH, video.TILE_HEIGHT],
+        "bytes": 0 if v.data is None else len(v.data),
+    }
+
+
+VIDEO_FILE = "rollouts.gif"
+"""The alpha study's video (:func:`rollout_video`)."""
+
+
+def files(
+    summary: Mapping[str, Any], res: StudyResult, images: np.ndarray | None, vid: video.Video | None = None
+) -> dict[str, Renderer]:
+    """Every file of one alpha study but ``summary.json`` (see :data:`FILES`); ``rollouts.gif`` where ``vid``
+    holds one."""
     rollouts, scn = res.rollouts, res.scenario
     ref = scn.reference
     names = list(rollouts)
@@ -289,6 +336,9 @@ def files(summary: Mapping[str, Any], res: StudyResult, images: np.ndarray | Non
     if images is not None:
         out["posture_render.png"] = lambda p: posture.plot_posture_images(images, labels, path=p)
     out.update(export_files(res, {"config_file": summary.get("config_file")}))
+    if vid is not None and vid.data is not None:
+        data = vid.data
+        out[VIDEO_FILE] = lambda p: write_bytes(p, data)
     return out
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import platform
 import sys
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import jax
@@ -109,11 +110,17 @@ def _discrete_summary(d: Any, w1: float, w2: float, level: float) -> dict[str, A
 
 
 def build(
-    res: StudyResult, config_path: str | None = None, quick: bool = False, posture_rendered: bool = False
+    res: StudyResult,
+    config_path: str | None = None,
+    quick: bool = False,
+    posture_rendered: bool = False,
+    video: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The complete summary of an alpha study (what ``summary.json`` holds; the caller adds ``total_s``).
 
-    ``posture_rendered``: whether MuJoCo rendered the posture sequence (``posture_render.png`` is written).
+    ``posture_rendered``: whether MuJoCo rendered the posture sequence (``posture_render.png`` is written);
+    ``video``: what became of ``rollouts.gif`` (:func:`sts_jax.studies.alpha_report.video_summary`: the file,
+    or the one-line reason it was skipped), None where the caller made none.
     """
     scn, cfg = res.scenario, res.scenario.config
     w1, w2 = scn.weights
@@ -230,6 +237,7 @@ def build(
         "rmse_reduction_pct": {b: report.rmse_reduction(ctrl, b) for b in ("PID", "LQR")},
         "paper_rmse_reduction_pct": dict(report.PAPER_RMSE_REDUCTION_PCT),
         "posture_render": posture_rendered,
+        "video": None if video is None else dict(video),
         "ensemble": None
         if res.ensemble is None
         else ensemble.alpha_summary(res.ensemble, w1, w2, cfg.ensemble.cvar_level),

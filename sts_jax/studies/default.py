@@ -44,12 +44,18 @@ def run(
         name = study_cfg.scenario.name
         res = results[name] = alpha.compute(scenario.build(study_cfg), progress)
         images = alpha_report.posture_images(res)
+        vid = alpha_report.rollout_video(res)
         s = alpha_summary.build(
-            res, config_path=f"tuning/{Path(path).name}", quick=quick, posture_rendered=images is not None
+            res,
+            config_path=f"tuning/{Path(path).name}",
+            quick=quick,
+            posture_rendered=images is not None,
+            video=alpha_report.video_summary(vid),
         )
+        s["wall_time_s"]["video_s"] = vid.render_s
         s["wall_time_s"]["total_s"] = study_clock.total()
         summaries[name] = s
-        files.update({f"{name}/{rel}": r for rel, r in alpha_report.files(s, res, images).items()})
+        files.update({f"{name}/{rel}": r for rel, r in alpha_report.files(s, res, images, vid).items()})
         files[f"{name}/summary.json"] = _json_file(s)
     files.update(alpha_report.combined_files(summaries, results))
     top = {
