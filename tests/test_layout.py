@@ -28,6 +28,7 @@ RANK = {
     "job": 8,
     "bench": 8,
     "tune": 9,
+    "view": 9,
 }
 """The floors of the package, bottom up: a room imports only rooms on its own floor or below."""
 
