@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import re
+import threading
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -237,6 +238,7 @@ def replay(
     mujoco.mj_forward(m, d)
     t, q = np.asarray(clip.t), np.asarray(clip.q)
     frames = 0
+    before = set(threading.enumerate())
     with launch(m, d, show_left_ui=False, show_right_ui=False) as viewer:
         free_camera_like_side(viewer.cam)
         viewer.sync()
@@ -263,6 +265,10 @@ def replay(
             if not loop:
                 break
             sleep(1.0)
+    # The viewer renders in a daemon thread: let it finish closing, or the interpreter's exit kills it mid-frame
+    # (a segfault in glXSwapBuffers, seen about once in three runs under Xvfb).
+    for thread in set(threading.enumerate()) - before:
+        thread.join(timeout=5.0)
     return frames
 
 
