@@ -13,6 +13,9 @@ may look like) and its plant is taken from ``summary.json`` (``--model`` overrid
   the current folder, and prints the path. Where no rollout tables are there but the study's own
   ``rollouts.gif`` is, it prints that path.
 
+The reference ghost: the tables' reference columns (``q_ref_*``), else a ``rollouts/reference.csv`` table, else
+the shipped reference where ``summary.json`` says the study ran on it with the same motion duration.
+
 Exit status: 0 shown or written; 1 nothing could be shown or rendered here (one line says why); 2 bad input
 (a folder without rollouts, an unknown controller, an unreadable table).
 """
@@ -28,6 +31,8 @@ from pathlib import Path
 from typing import Any
 
 DEFAULT_CONTROLLER = "Hybrid"
+REFERENCE_TABLES = ("reference", "ref", "q_ref")
+"""Names (any case) of a rollout table that holds the reference rather than a controller."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -72,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     headless = not video.has_display()
     to_file = args.gif is not None or headless
     tables = replay.find_rollouts(results)
+    # A table of the reference itself (rollouts/reference.csv) is the ghost, not a controller.
+    ref_tables = [tables.pop(n) for n in list(tables) if n.lower() in REFERENCE_TABLES]
     if not tables:
         studies = sorted(p for p in results.iterdir() if p.is_dir() and replay.find_rollouts(p))
         if studies:
@@ -99,6 +106,11 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(f"error: {e}", 2)
     clips = [c for c, _ in read]
     reference = next((r for _, r in read if r is not None), None)
+    if reference is None and ref_tables:
+        try:
+            reference = replay.read_rollout(ref_tables[0], "reference")[0]
+        except replay.RolloutFileError as e:
+            return _fail(f"error: {e}", 2)
 
     # MuJoCo picks its GL backend when first imported: headless, ask for EGL so it can render offscreen.
     if to_file and "MUJOCO_GL" not in os.environ and "mujoco" not in sys.modules and ctypes.util.find_library("EGL"):

@@ -150,13 +150,19 @@ def test_without_rollout_tables_it_points_at_the_studys_gif(tmp_path, headless, 
     assert f"this study's video is {old / 'rollouts.gif'}" in capsys.readouterr().out
 
 
-def test_with_a_display_it_replays_in_the_passive_viewer(study, monkeypatch):
+def test_with_a_display_it_replays_in_the_passive_viewer(study, motion, monkeypatch):
     calls = {}
     monkeypatch.setattr(video, "has_display", lambda: True)
     monkeypatch.setattr(replay, "replay", lambda m, j, clip, ref, speed, loop: calls.update(clip=clip, ref=ref))
     assert view.main([str(study), "--once"]) == 0
     assert calls["clip"].name == "Hybrid"  # the default controller
     assert calls["ref"] is not None and calls["ref"].name == "reference"  # the shipped reference as the ghost
+    assert calls["ref"].t[-1] == pytest.approx(3.999)
+    t, q = motion
+    _write_csv(study / "rollouts" / "reference.csv", t, q + 0.2, [f"q_{j}" for j in JOINTS])
+    assert view.main([str(study), "--controller", "PID"]) == 0
+    assert calls["clip"].name == "PID"  # reference.csv is the ghost, not a controller
+    np.testing.assert_allclose(calls["ref"].q, q + 0.2, rtol=1e-11)
 
 
 class _FakeViewer:
