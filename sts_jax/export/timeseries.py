@@ -1,7 +1,8 @@
 """A rollout's time series as files: ``rollouts/<controller>.sto`` (OpenSim storage) and ``.csv`` (tidy).
 
 One row per 1 / :data:`RATE_HZ` s (every control sample at or below that rate; 100 Hz by default, a tenth of
-the 1 kHz loop: motion analysis' usual rate, and files of ~0.1 MB), the same numbers in both files, written by :func:`sts_jax.reference.io.write_table`
+the 1 kHz loop: motion analysis' usual rate, and files of ~0.1 MB), the same numbers in both files, written by
+:func:`sts_jax.reference.io.write_table`
 and read back by :func:`read` (through :func:`sts_jax.reference.io.read_table`, the package's reader; OpenSim's
 ``TimeSeriesTable`` reads the ``.sto``). Columns (``.sto`` name / ``.csv`` name, unit), per joint:
 
