@@ -187,6 +187,7 @@ def test_the_registry_knows_every_law_and_each_one_steps():
         "Hybrid": controllers.HybridParams(jnp.asarray(0.5), pid, lqr),
         "TVLQR": tv,
         "TVLQR-Hybrid": controllers.TVLQRHybridParams(jnp.asarray(0.5), pid, tv),
+        "LQI": controllers.LQIParams(jnp.zeros((2, 6, 12)), jnp.zeros((2, 6, 6)), jnp.zeros((2, 6))),
         "Phase-Hybrid": controllers.PhaseHybridParams(
             jnp.full(3, 0.5), jnp.array([1.0, 2.0]), jnp.asarray(0.1), pid, lqr
         ),
