@@ -424,6 +424,50 @@ def test_check_ranges_names_joint_value_time_and_range(ref):
         reference.check_ranges(ref, wide[:3])
 
 
+def _gait2392_like(ref, tmp_path, knee_sign: float, offset_deg: float) -> Path:
+    """The shipped motion as a user's CSV (degrees), its knee times ``knee_sign`` plus ``offset_deg``: with an
+    offset the knee crosses zero, so the reader's own "negative throughout" check cannot catch a wrong sign."""
+    m = ref.motion
+    q = np.degrees(ref.q[m][:, :3])
+    q[:, 1] = knee_sign * q[:, 1] + offset_deg
+    rows = np.column_stack([ref.t[m], q])[::10]
+    return _write_csv(tmp_path / "gait2392.csv", ["time", "hip_flexion_deg", "knee_angle_deg", "ankle_angle_deg"], rows)
+
+
+PLANT_RANGE = np.radians([[-30.0, 140.0], [-10.0, 160.0], [-50.0, 45.0]] * 2)  # human_exo's, canonical order
+
+
+def test_a_sign_flipped_knee_gets_the_reference_flip_hint(ref, tmp_path):
+    """A gait2392-style knee (flexion negative) whose standing end is slightly positive passes the reader and
+    leaves the plant's range: the range error says it looks sign-flipped and names the config key."""
+    path = _gait2392_like(ref, tmp_path, knee_sign=-1.0, offset_deg=5.0)
+    user = load_file(path)
+    with pytest.raises(ReferenceFileError) as info:
+        reference.check_ranges(user, PLANT_RANGE)
+    msg = str(info.value)
+    assert "knee_r" in msg and "outside the joint range [-10.00, 160.00] deg" in msg, msg
+    assert "looks sign-flipped" in msg and 'set scenario.reference_flip = ["knee"]' in msg, msg
+    assert "\n" not in msg
+    flipped = load_file(path, signs={"knee": -1})
+    assert reference.check_ranges(flipped, PLANT_RANGE) is None  # the hint's fix works
+    # A correct file flipped by mistake: the hint says to take the flip out again.
+    wrong = load_file(_gait2392_like(ref, tmp_path, knee_sign=1.0, offset_deg=-5.0), signs={"knee": -1})
+    with pytest.raises(ReferenceFileError, match='looks sign-flipped.*remove "knee" from scenario.reference_flip'):
+        reference.check_ranges(wrong, PLANT_RANGE)
+    # A reference merely too large for the range is not called sign-flipped.
+    narrow = PLANT_RANGE.copy()
+    narrow[[1, 4], 1] = np.radians(60.0)
+    with pytest.raises(ReferenceFileError) as info:
+        reference.check_ranges(ref, narrow)
+    assert "sign-flipped" not in str(info.value)
+
+
+def test_a_knee_flipped_by_mistake_is_told_to_remove_the_flip(ref, tmp_path):
+    path = _gait2392_like(ref, tmp_path, knee_sign=1.0, offset_deg=0.0)  # flexion positive already
+    with pytest.raises(ReferenceFileError, match="negative throughout.*remove 'knee' from scenario.reference_flip"):
+        load_file(path, signs={"knee": -1})
+
+
 def test_units_consistent_across_the_file(tmp_path):
     """Fix 4: an ankle in degrees labelled _rad (peak under 2 pi) passed next to degree hip/knee columns."""
     rows = _good_rows()

@@ -557,11 +557,18 @@ def angles_from_table(
         q[:, k] = float(signs.get(c.joint, 1.0)) * (np.radians(values) if c.deg else values)
     for k, c in enumerate(columns):
         if c.joint in ("hip", "knee") and q[:, k].max() < 0.0 and q[:, k].min() < -math.radians(10.0):
+            if float(signs.get(c.joint, 1.0)) < 0:
+                fix = (
+                    f"the sign was flipped (signs={{{c.joint!r}: -1}}): remove {c.joint!r} from scenario.reference_flip"
+                )
+            else:
+                fix = (
+                    f"if the file uses the opposite sign, set scenario.reference_flip = [{c.joint!r}] in the config "
+                    f"(signs={{{c.joint!r}: -1}} in the library)"
+                )
             raise ReferenceFileError(
                 f"{name}: column {c.name!r} is negative throughout (min "
-                f"{math.degrees(q[:, k].min()):.1f} deg) but {c.joint} angles must be flexion-positive; "
-                f"if the file uses the opposite sign, set scenario.reference_flip = [{c.joint!r}] in the config "
-                f"(signs={{{c.joint!r}: -1}} in the library)"
+                f"{math.degrees(q[:, k].min()):.1f} deg) but {c.joint} angles must be flexion-positive; {fix}"
             )
     return t, q
 

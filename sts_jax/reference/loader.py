@@ -399,7 +399,9 @@ def check_ranges(ref: Reference, joint_range_rad: Any) -> None:
 
     Raises:
         ReferenceFileError: an angle outside its range; the message names the joint, the first value outside
-            (deg), its time, the allowed range (deg) and the farthest excursion.
+            (deg), its time, the allowed range (deg) and the farthest excursion, and, where the joint is mostly
+            negative and its negated motion fits the range, says it looks sign-flipped and names the
+            ``scenario.reference_flip`` setting that fixes it.
         ValueError: a malformed ``joint_range_rad``.
     """
     rng = np.asarray(joint_range_rad, dtype=float)
@@ -424,4 +426,22 @@ def check_ranges(ref: Reference, joint_range_rad: Any) -> None:
         f"reference {ref.name!r}: {ref.joint_names[j]} = {math.degrees(q[k, j]):.2f} deg at t = {ref.t[k]:.4g} s "
         f"is outside the joint range [{math.degrees(lo[j]):.2f}, {math.degrees(hi[j]):.2f}] deg "
         f"(farthest: {math.degrees(q[k_far, j]):.2f} deg at t = {ref.t[k_far]:.4g} s)"
+        + _sign_flip_hint(ref, j, lo[j], hi[j])
     )
+
+
+def _sign_flip_hint(ref: Reference, j: int, lo: float, hi: float) -> str:
+    """``"; it looks sign-flipped ..."`` where joint ``j`` is mostly negative and its negation stays inside
+    ``[lo, hi]`` (rad): the file is then most likely extension-positive (gait2392's knee), else ``""``."""
+    qj = np.asarray(ref.q)[:, j]
+    if not (np.median(qj) < 0.0 and np.all((-qj >= lo) & (-qj <= hi))):
+        return ""
+    joint = ref.joint_names[j].rsplit("_", 1)[0]  # "knee_r" -> "knee": reference_flip names joint types
+    negative = float(np.mean(qj < 0.0))
+    share = "all values negative" if negative == 1.0 else f"{negative:.0%} of its values negative"
+    signs = dict(ref.meta.get("processing", {}).get("signs", {}))
+    if signs.get(joint, 1.0) < 0:
+        fix = f'remove "{joint}" from scenario.reference_flip (signs={{{joint!r}: -1}} was applied)'
+    else:
+        fix = f'set scenario.reference_flip = ["{joint}"] in the config (signs={{{joint!r}: -1}} in the library)'
+    return f"; it looks sign-flipped ({share}, and the negated motion fits the range): {fix}"
