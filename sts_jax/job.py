@@ -56,8 +56,8 @@ def preflight(
     """Check everything a run needs before its first rollout; return the configs it will run.
 
     Checks: the output folder can be written (its staging folder is made and removed); every plant (``scenario.model``,
-    ``run.paper_preset_plants``) loads; every reference loads and stays inside the plant's range of motion;
-    a realism config's studies exist and load. Raises :class:`InputError` naming the file and key.
+    ``run.paper_preset_plants``) loads and has feet; every reference loads and stays inside the plant's range of
+    motion; a realism config's studies exist and load. Raises :class:`InputError` naming the file and key.
     """
     try:
         write.check_writable(Path(out_dir))
@@ -91,6 +91,7 @@ def _check_inputs(path: Path, cfg: Config) -> None:
     import mujoco
 
     from sts_jax import reference
+    from sts_jax.loop import outcomes
     from sts_jax.plant import model
 
     plants = {}
@@ -99,6 +100,7 @@ def _check_inputs(path: Path, cfg: Config) -> None:
     ]:
         try:
             plants[name] = model.load(name)
+            outcomes.base_of_support(plants[name])  # every study reports outcomes over the feet
         except (ValueError, FileNotFoundError, mujoco.FatalError) as e:
             raise InputError(f"{path}: {key}: {_one_line(e)}") from None
         except Exception as e:  # MuJoCo's XML parser raises plain exceptions for broken files

@@ -13,7 +13,7 @@ from mujoco import mjx
 from sts_jax.plant import anthropometry as anth
 from sts_jax.plant import mjcf_build
 from sts_jax.plant.mjx import apply_params
-from sts_jax.plant.model import JOINTS, SEGMENTS, default_params, load
+from sts_jax.plant.model import JOINTS, MJCF_REQUIREMENTS, SEGMENTS, MJCFError, default_params, load, mjcf_path
 
 SEATED_DEG = {"hip": 88.0, "knee": 98.0, "ankle": 15.0}
 
@@ -292,3 +292,26 @@ def test_unknown_names_are_clear_errors(human):
         load("humanexo")
     with pytest.raises(ValueError, match="unknown joint 'elbow_r'"):
         human.joints.index("elbow_r")
+
+
+@pytest.mark.parametrize(
+    "edit, problem",
+    [
+        # the joint renamed, its motor not: MuJoCo itself would stop with "unknown transmission target"
+        (('name="knee_r" axis', 'name="knee_right" axis'), "has no joint 'knee_r' (its joints: ankle_r, knee_right"),
+        (('joint="knee_r"', 'joint="knee_right"'), "actuator 'knee_r' drives joint 'knee_right', which it does not"),
+        (('name="human_shank_r"', 'name="human_shin_r"'), "wearer body 'human_shin_r' is not named"),
+    ],
+)
+def test_a_custom_model_with_a_renamed_name_lists_what_it_must_name(tmp_path, edit, problem):
+    """A renamed joint, motor target or wearer body: one line naming the problem and every name the package
+    needs (joints, motors, feet, wearer bodies), not a raw MuJoCo message."""
+    path = tmp_path / "mine.xml"
+    path.write_text(mjcf_path("human_exo").read_text().replace(*edit, 1))
+    with pytest.raises(MJCFError) as info:
+        load(str(path))
+    msg = str(info.value)
+    assert msg.startswith("mine.xml") and problem in msg, msg
+    assert msg.endswith(MJCF_REQUIREMENTS) and "\n" not in msg
+    for name in (*JOINTS, '<motor joint="knee_r"/>', '"foot"', "human_<segment>_<side>", *SEGMENTS):
+        assert name in MJCF_REQUIREMENTS, name

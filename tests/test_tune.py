@@ -304,3 +304,21 @@ def test_a_run_in_which_the_tuned_controller_diverged_fails(tmp_path, capsys):
     assert s["alpha"]["alpha_star_grid"] is None and s["alpha"]["grid"]["alpha_star"] is None  # not 0.0
     assert fails and "every rollout of the alpha grid diverged" in fails[0]
     assert all(x == float("inf") for x in s["alpha"]["grid"]["J"])
+
+
+def test_cli_lists_the_required_names_for_a_custom_model(tmp_path, capsys):
+    """A renamed joint, or feet renamed away (every study reports outcomes over the feet): one line naming the
+    config, the key and what a model must name, before any rollout."""
+    from sts_jax.plant import model
+
+    renamed = tmp_path / "renamed.xml"
+    renamed.write_text(model.mjcf_path("human_exo").read_text().replace('name="knee_r" axis', 'name="knee" axis'))
+    footless = tmp_path / "footless.xml"
+    footless.write_text(model.mjcf_path("exo").read_text().replace("exo_foot_", "exo_sole_"))
+    for xml, problem in ((renamed, "renamed.xml has no joint 'knee_r'"), (footless, "has no foot geometry")):
+        cfg = tmp_path / "c.toml"
+        cfg.write_text(f'[scenario]\nmodel = "{xml.name}"\n')
+        assert tune.main(["--config", str(cfg), "--out", str(tmp_path / "r")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"error: {cfg}: scenario.model: ") and problem in err[0], err
+        assert err[0].endswith(model.MJCF_REQUIREMENTS) and not (tmp_path / "r").exists()

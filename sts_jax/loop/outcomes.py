@@ -32,7 +32,7 @@ import numpy as np
 
 from sts_jax import conventions
 from sts_jax.plant.mjx import apply_params, mjx  # mjx as sim_mjx imports it (quietly)
-from sts_jax.plant.model import SEGMENTS, Plant, PlantParams
+from sts_jax.plant.model import SEGMENTS, MJCFError, Plant, PlantParams
 
 SEAT_OFF_RISE_M = 0.01
 """Rise of the hip-joint centre above its seated height that marks seat-off, m."""
@@ -86,7 +86,9 @@ def base_of_support(plant: Plant) -> tuple[float, float]:
             ends = [d.geom_xpos[g, 0] - extent, d.geom_xpos[g, 0] + extent]
         heel, toe = min(heel, ends[0]), max(toe, ends[1])
     if not np.isfinite(heel):
-        raise ValueError(f"plant {plant.name!r} has no foot geometry: no base of support")
+        raise MJCFError(
+            f"plant {plant.name!r} has no foot geometry (no geom on a body named *foot*): no base of support"
+        )
     return float(heel), float(toe)
 
 

@@ -84,23 +84,45 @@ class JointMap(NamedTuple):
         return self.names.index(joint)
 
 
+MJCF_REQUIREMENTS = (
+    f"a model needs hinge joints named {', '.join(JOINTS)} (no other degree of freedom), a motor driving each "
+    '(<motor joint="knee_r"/>; the shipped models name each motor after its joint), for the studies a body per '
+    'foot whose name contains "foot" (the base of support), and wearer bodies, if any, named '
+    f"human_<segment>_<side> (segment: {', '.join(SEGMENTS)}; side: {', '.join(SIDES)}), as mjcf/human_exo.xml does"
+)
+"""The names a custom MJCF must use, in one line: every :class:`MJCFError` ends with it."""
+
+
+class MJCFError(ValueError):
+    """A model that does not name its joints, motors or bodies as the package needs; the one-line message says
+    what is missing and ends with :data:`MJCF_REQUIREMENTS`."""
+
+    def __init__(self, problem: str) -> None:
+        super().__init__(f"{problem}; {MJCF_REQUIREMENTS}")
+
+
 def joint_map(m: mujoco.MjModel) -> JointMap:
-    """Build the :class:`JointMap` of a model whose hinge joints and motors are named as in :data:`JOINTS`."""
+    """Build the :class:`JointMap` of a model whose hinge joints and motors are named as in :data:`JOINTS`.
+
+    Raises:
+        MJCFError: a joint missing or not a hinge, a joint no actuator drives, or other degrees of freedom.
+    """
     qpos, qvel, act = [], [], []
     for name in JOINTS:
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
         if jid < 0:
-            raise ValueError(f"model has no joint {name!r}; it needs hinge joints named {', '.join(JOINTS)}")
+            found = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in range(m.njnt)]
+            raise MJCFError(f"model has no joint {name!r} (its joints: {', '.join(found) or 'none'})")
         if m.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE:
-            raise ValueError(f"joint {name!r} must be a hinge")
+            raise MJCFError(f"joint {name!r} must be a hinge")
         aid = next((a for a in range(m.nu) if m.actuator_trnid[a, 0] == jid), -1)
         if aid < 0:
-            raise ValueError(f"no actuator drives joint {name!r}")
+            raise MJCFError(f"no actuator drives joint {name!r}")
         qpos.append(m.jnt_qposadr[jid])
         qvel.append(m.jnt_dofadr[jid])
         act.append(aid)
     if m.nv != len(JOINTS):
-        raise ValueError(f"expected {len(JOINTS)} degrees of freedom, model has {m.nv}")
+        raise MJCFError(f"expected {len(JOINTS)} degrees of freedom, model has {m.nv}")
     # The shipped MJCF axes make qpos flexion-positive; a user model states its own signs by building a
     # JointMap by hand.
     return JointMap(JOINTS, np.array(qpos), np.array(qvel), np.array(act), np.ones(len(JOINTS)))
@@ -288,8 +310,9 @@ def _load(name: str, path: str, mtime_ns: int) -> Plant:
     # Cached on the file and its modification time: studies of one plant share it, and with it every
     # compiled function that takes its simulator as a static argument.
     del mtime_ns
-    detailed = mujoco.MjModel.from_xml_path(path)
     spec = mujoco.MjSpec.from_file(path)
+    check_names(spec, Path(path).name)  # before MuJoCo compiles it: a renamed joint would stop there with a raw message
+    detailed = mujoco.MjModel.from_xml_path(path)
     spec.compiler.fusestatic = True
     fused = spec.compile()
     joints = joint_map(detailed)
@@ -310,6 +333,37 @@ def _load(name: str, path: str, mtime_ns: int) -> Plant:
         nominal_mass=round(float(np.sum(mass[wearer])), 9),
         nominal_height=round(anth.SUBJECT_HEIGHT * _leg_length(path) / ref, 9),
     )
+
+
+_JOINT_TRANSMISSIONS = (mujoco.mjtTrn.mjTRN_JOINT, mujoco.mjtTrn.mjTRN_JOINTINPARENT)
+
+
+def check_names(spec: mujoco.MjSpec, source: str = "model") -> None:
+    """Check a parsed (not yet compiled) MJCF against :data:`MJCF_REQUIREMENTS`: the joints of :data:`JOINTS`
+    exist and are hinges, every joint motor drives a joint that exists, and every wearer body (``human_*``) is
+    named ``human_<segment>_<side>``. ``source`` names the model in the message (its file name).
+
+    Raises:
+        MJCFError: the first name that does not fit, in one line that lists what the package needs.
+    """
+    joints = {j.name: j for j in spec.joints}
+    for name in JOINTS:
+        if name not in joints:
+            raise MJCFError(f"{source} has no joint {name!r} (its joints: {', '.join(joints) or 'none'})")
+        if joints[name].type != mujoco.mjtJoint.mjJNT_HINGE:
+            raise MJCFError(f"{source}: joint {name!r} must be a hinge")
+    for a in spec.actuators:
+        if a.trntype in _JOINT_TRANSMISSIONS and a.target not in joints:
+            raise MJCFError(
+                f"{source}: actuator {a.name or '(unnamed)'!r} drives joint {a.target!r}, which it does not have "
+                f"(its joints: {', '.join(joints)})"
+            )
+    for b in spec.bodies:
+        if not b.name.startswith("human_"):
+            continue
+        segment, _, side = b.name[len("human_") :].rpartition("_")
+        if segment not in SEGMENTS or side not in SIDES:
+            raise MJCFError(f"{source}: wearer body {b.name!r} is not named human_<segment>_<side>")
 
 
 @functools.lru_cache(maxsize=16)
