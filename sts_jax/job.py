@@ -12,6 +12,7 @@ checkout.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from sts_jax import scenario, studies
@@ -36,13 +37,35 @@ config_dir = config_mod.config_dir
 
 
 def default_configs(
-    quick: bool = False, seed: int | None = None, backend: str | None = None
+    quick: bool = False,
+    seed: int | None = None,
+    backend: str | None = None,
+    overrides: Sequence[config_mod.Override] = (),
 ) -> list[tuple[Path, Config]]:
-    """The default job's configs (``--quick``, ``--seed`` and ``--backend`` applied)."""
-    return [
-        (config_dir() / name, config_mod.with_seed(config_mod.load(config_dir() / name, quick=quick), seed, backend))
-        for name in DEFAULT_STUDIES
-    ]
+    """The default job's configs (``--quick``, ``--set``, ``--seed`` and ``--backend`` applied).
+
+    Raises:
+        ConfigError: an override that either config refuses (``--set <text>: ...``).
+    """
+    plan = []
+    for name in DEFAULT_STUDIES:
+        cfg = _overridden(config_mod.load(config_dir() / name, quick=quick), overrides, quick)
+        plan.append((config_dir() / name, config_mod.with_seed(cfg, seed, backend)))
+    return plan
+
+
+def _overridden(cfg: Config, overrides: Sequence[config_mod.Override], quick: bool) -> Config:
+    return config_mod.with_overrides(cfg, overrides, quick) if overrides else cfg
+
+
+def _check_names_differ(plan: list[tuple[Path, Config]], overrides: Sequence[config_mod.Override]) -> None:
+    """Studies of one run write into folders named after them: a ``--set scenario.name`` must not merge them."""
+    names = [c.scenario.name for _, c in plan]
+    if len(set(names)) < len(names) and any((o.section, o.key) == ("scenario", "name") for o in overrides):
+        raise InputError(
+            f"--set scenario.name: this run's studies ({', '.join(p.name for p, _ in plan)}) would share the name "
+            f"{names[0]!r} and one folder; rename one study in a config of its own and run it with --config"
+        )
 
 
 def preflight(
@@ -52,12 +75,14 @@ def preflight(
     quick: bool = False,
     seed: int | None = None,
     backend: str | None = None,
+    overrides: Sequence[config_mod.Override] = (),
 ) -> list[tuple[Path, Config]]:
     """Check everything a run needs before its first rollout; return the configs it will run.
 
     Checks: the output folder can be written (its staging folder is made and removed); every plant (``scenario.model``,
     ``run.paper_preset_plants``) loads and has feet; every reference loads and stays inside the plant's range of
-    motion; a realism config's studies exist and load. Raises :class:`InputError` naming the file and key.
+    motion; a realism config's studies exist and load; ``overrides`` (``--set``, already applied to ``cfg``)
+    apply to the default job's and a realism config's studies. Raises :class:`InputError` naming the file and key.
     """
     try:
         write.check_writable(Path(out_dir))
@@ -65,14 +90,16 @@ def preflight(
         raise InputError(str(e)) from None
     if cfg is None:
         try:
-            plan = default_configs(quick, seed, backend)
+            plan = default_configs(quick, seed, backend, overrides)
         except config_mod.ConfigError as e:
             raise InputError(str(e)) from None
     elif cfg.realism.studies:
         try:
-            plan = [
-                (p, config_mod.with_seed(c, seed, backend)) for p, c in realism.study_configs(cfg, config_path or ".")
-            ]
+            studies_ = realism.study_configs(cfg, config_path or ".")
+        except config_mod.ConfigError as e:
+            raise InputError(f"{config_path}: realism.studies: {e}") from None
+        try:
+            plan = [(p, config_mod.with_seed(_overridden(c, overrides, False), seed, backend)) for p, c in studies_]
         except config_mod.ConfigError as e:
             raise InputError(f"{config_path}: realism.studies: {e}") from None
     else:
@@ -82,6 +109,7 @@ def preflight(
                 config_mod.load(cfg.experiment.realistic_loop)
             except config_mod.ConfigError as e:
                 raise InputError(f"{config_path}: experiment.realistic_loop: {e}") from None
+    _check_names_differ(plan, overrides)
     for path, c in plan:
         _check_inputs(path, c)
     return plan

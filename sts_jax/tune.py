@@ -1,10 +1,12 @@
-"""The main job: ``python -m sts_jax.tune [--config FILE] [--out DIR] [--quick] [--seed N] [--list-controllers]``.
+"""The main job: ``python -m sts_jax.tune [--config FILE] [--set KEY=VALUE] [--out DIR] [--quick] [--seed N]``.
 
 Without ``--config`` it runs the default job: the ``paper`` protocol and the ``retuned`` study side by side
 (:func:`sts_jax.job.run_default`); with ``--config`` one study, the realism study for a config with a
 ``[realism]`` section, or a research experiment for a config with ``[experiment] kind``
 (:mod:`sts_jax.studies`: ``tuning/full_gain.toml``, ``cmaes.toml``, ``robust.toml``, ``tvlqr.toml``,
-``phase_alpha.toml``, ``wearer_effort.toml``). The CLI only parses arguments, checks everything it can
+``phase_alpha.toml``, ``wearer_effort.toml``). ``--set section.key=value`` (repeatable) overrides one key
+of every config the run reads, validated exactly as the file's own value
+(:func:`sts_jax.config.loader.with_overrides`). The CLI only parses arguments, checks everything it can
 before the first rollout (configs, model files, references, the output folder: :func:`sts_jax.job.preflight`),
 calls the library, shows progress and prints the headline numbers.
 
@@ -48,6 +50,17 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="a TOML config to run alone, a path or a shipped config's name (e.g. robust); "
         "default: the paper and retuned studies side by side",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config key (repeatable), validated like the file's own; VALUE is a TOML value and a "
+        "bare word a string: --set alpha_grid.step=0.05 --set 'gradient.starts=[0.3, 0.7]' --set scenario.model=exo. "
+        "It applies to every config the run reads (both default studies, a realism config's studies); "
+        "--seed and --backend are applied after it",
     )
     parser.add_argument(
         "--out",
@@ -165,16 +178,18 @@ def _resolve_config(path: Path) -> Path:
 def _run(args: argparse.Namespace) -> int:
     try:
         cfg = None
+        overrides = [config_mod.parse_override(text) for text in args.overrides]  # keys checked before any work
         if args.seed is not None:
             config_mod.with_seed(config_mod.Config(), args.seed)  # checks it before any work
         if args.config is not None:
             args.config = _resolve_config(args.config)
-            if args.config.is_file() and _sets_nothing(args.config):
+            if args.config.is_file() and not overrides and _sets_nothing(args.config):
                 print(
                     f"note: {args.config} sets no key: running the built-in defaults (those of tuning/retuned.toml)",
                     file=sys.stderr,
                 )
-            cfg = config_mod.with_seed(config_mod.load(args.config, quick=args.quick), args.seed, args.backend)
+            cfg = config_mod.load(args.config, quick=args.quick)
+            cfg = config_mod.with_seed(config_mod.with_overrides(cfg, overrides, args.quick), args.seed, args.backend)
     except config_mod.ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -197,7 +212,9 @@ def _run(args: argparse.Namespace) -> int:
         out_dir = args.out or Path("results") / cfg.scenario.name
     _OUT_DIR[:] = [out_dir]
     try:
-        plan = job.preflight(cfg, args.config, out_dir, quick=args.quick, seed=args.seed, backend=args.backend)
+        plan = job.preflight(
+            cfg, args.config, out_dir, quick=args.quick, seed=args.seed, backend=args.backend, overrides=overrides
+        )
     except job.InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -92,3 +92,69 @@ def test_quick_never_adds_a_search_to_a_fixed_protocol():
     paper = config.load(ROOT / "tuning" / "paper.toml", quick=True)
     assert paper.lqr.q_scale == (1.0,) and paper.lqr.rule == "paper" and not paper.pid_tuning.enabled
     assert paper.alpha_grid.step == 0.1
+
+
+def test_set_overrides_parse_toml_values_and_keep_the_rest():
+    paper = config.load(ROOT / "tuning" / "paper.toml")
+    sets = [
+        "alpha_grid.step=0.05",
+        "gradient.starts=[0.3, 0.7]",
+        "wearer.allow_implausible=true",
+        "sensing.velocity_cutoff_hz=inf",
+        "scenario.backend=planar",  # a bare word is a string
+        'scenario.reference_flip=["knee"]',
+        "scenario.model=mine/exo.xml",  # relative to the working directory, like any path typed there
+    ]
+    cfg = config.with_overrides(paper, [config.parse_override(t) for t in sets], base=Path("/somewhere"))
+    assert cfg.alpha_grid.step == 0.05 and cfg.gradient.starts == (0.3, 0.7) and cfg.wearer.allow_implausible
+    assert cfg.sensing.velocity_cutoff_hz == float("inf") and cfg.scenario.backend == "planar"
+    assert cfg.scenario.reference_flip == ("knee",) and cfg.scenario.model == str(Path("/somewhere/mine/exo.xml"))
+    changed = {"alpha_grid", "gradient", "wearer", "sensing", "scenario"}
+    assert all(getattr(cfg, name) == getattr(paper, name) for name in config.SECTIONS if name not in changed)
+    assert cfg.scenario.name == "paper" and cfg.gradient.steps == paper.gradient.steps
+    quick = config.with_overrides(
+        config.load(ROOT / "tuning" / "paper.toml", quick=True),
+        [config.parse_override("gradient.steps=100")],
+        quick=True,
+    )
+    assert quick.gradient.steps == config.QUICK["gradient"]["steps"]  # --quick still coarsens a --set value
+    for path in sorted((ROOT / "tuning").glob("*.toml")):  # the round trip the overrides ride on
+        for q in (False, True):
+            c = config.load(path, quick=q)
+            assert config.with_overrides(c, [config.parse_override(f"scenario.name={c.scenario.name}")], q) == c
+
+
+@pytest.mark.parametrize(
+    "text, toml",
+    [
+        ("weights.w3=1", "[weights]\nw3 = 1\n"),
+        ("weight.w1_per_rad=1", "[weight]\nw1_per_rad = 1\n"),
+        ("alpha_grid.step=2", "[alpha_grid]\nstep = 2\n"),
+        ("weights.w1_per_rad=one", '[weights]\nw1_per_rad = "one"\n'),
+        ("gradient.steps=1.5", "[gradient]\nsteps = 1.5\n"),
+        ("scenario.operating_point=middle", '[scenario]\noperating_point = "middle"\n'),
+        ("wearer.height_m=0.3", "[wearer]\nheight_m = 0.3\n"),
+        ("weights.w1_per_rad=nan", "[weights]\nw1_per_rad = nan\n"),
+    ],
+)
+def test_a_bad_set_gets_the_files_own_message_naming_the_key(tmp_path, text, toml):
+    with pytest.raises(config.ConfigError) as in_file:
+        config.load(_write(tmp_path, toml))
+    file_message = str(in_file.value).removeprefix(f"{tmp_path / 'c.toml'}: ")
+    with pytest.raises(config.ConfigError) as by_set:
+        config.with_overrides(config.Config(), [config.parse_override(text)])
+    assert str(by_set.value) == f"--set {text}: {file_message}"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("alpha_grid.step", r"--set alpha_grid\.step: expected section\.key=value"),
+        ("step=0.1", r"--set step=0\.1: expected section\.key=value"),
+        ("a.b.c=1", r"expected section\.key=value"),
+        ("scenario.reference_flip=[knee]", r"not a TOML value .*'\[\"knee\"\]'"),
+    ],
+)
+def test_a_malformed_set_is_refused_as_it_is_parsed(text, message):
+    with pytest.raises(config.ConfigError, match=message):
+        config.parse_override(text)

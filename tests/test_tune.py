@@ -2,6 +2,9 @@
 
 import dataclasses
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import jax
@@ -18,6 +21,8 @@ from sts_jax.conventions import JOINTS
 from sts_jax.loop.rollout import Trajectory
 from sts_jax.studies import alpha_report as outputs
 from sts_jax.tuning import evaluator as tuning
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -322,3 +327,71 @@ def test_cli_lists_the_required_names_for_a_custom_model(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f"error: {cfg}: scenario.model: ") and problem in err[0], err
         assert err[0].endswith(model.MJCF_REQUIREMENTS) and not (tmp_path / "r").exists()
+
+
+class _Stop(Exception):
+    """Raised by the stand-in for ``job.run``: the run stops after the preflight, with what it would run."""
+
+
+def _capture_run(monkeypatch) -> dict:
+    from sts_jax import job
+
+    seen: dict = {}
+
+    def run(cfg, label, out_dir, progress, quick=False, plan=None):
+        seen.update(cfg=cfg, plan=plan)
+        raise _Stop
+
+    monkeypatch.setattr(job, "run", run)
+    return seen
+
+
+def test_cli_set_overrides_reach_the_run(tmp_path, monkeypatch):
+    """``--set`` (repeatable) sets keys of the --config file, or of both default studies, validated like the
+    file; ``--seed`` still applies after it. No study runs here: ``job.run`` is replaced."""
+    seen = _capture_run(monkeypatch)
+    sets = ["--set", "alpha_grid.step=0.05", "--set", "gradient.starts=[0.3, 0.7]", "--set", "run.seed=4"]
+    with pytest.raises(_Stop):
+        tune.main(["--config", "paper", *sets, "--seed", "9", "--out", str(tmp_path / "r")])
+    cfg = seen["cfg"]
+    assert cfg.scenario.name == "paper" and cfg.alpha_grid.step == 0.05 and cfg.gradient.starts == (0.3, 0.7)
+    assert cfg.run.seed == 9 and seen["plan"] == [(config.config_dir() / "paper.toml", cfg)]
+    with pytest.raises(_Stop):
+        tune.main(["--set", "weights.w2_per_N2m2s=2e-6", "--quick", "--out", str(tmp_path / "r")])
+    assert seen["cfg"] is None and [c.scenario.name for _, c in seen["plan"]] == ["paper", "retuned"]
+    assert all(c.weights.w2_per_N2m2s == 2e-6 and c.alpha_grid.step == 0.1 for _, c in seen["plan"])  # quick too
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--set", "weights.w3=1"], "error: --set weights.w3=1: unknown key weights.w3; [weights] accepts"),
+        (["--config", "paper", "--set", "alpha_grid.step=2"], "error: --set alpha_grid.step=2: alpha_grid.step must"),
+        (["--set", "gradient.steps"], "error: --set gradient.steps: expected section.key=value"),
+    ],
+)
+def test_cli_a_bad_set_is_one_line_before_any_work(tmp_path, args, message):
+    """Refused while the arguments are parsed: one line, exit 2, nothing written, JAX never imported."""
+    code = (
+        "import sys; from sts_jax import tune; rc = tune.main(sys.argv[1:]); "
+        "assert 'jax' not in sys.modules, 'jax imported'; sys.exit(rc)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, *args, "--out", str(tmp_path / "r")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    err = out.stderr.strip().splitlines()
+    assert out.returncode == 2 and len(err) == 1 and err[0].startswith(message), out.stderr[-1500:]
+    assert not (tmp_path / "r").exists()
+
+
+def test_cli_a_set_the_default_studies_refuse_stops_before_any_rollout(tmp_path, capsys, monkeypatch):
+    _capture_run(monkeypatch)  # never reached
+    assert tune.main(["--set", "weights.w1_per_rad=-1", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: --set weights.w1_per_rad=-1: weights.w1_per_rad must be >= 0, got -1.0"]
+    assert tune.main(["--set", "scenario.name=mine", "--out", str(tmp_path / "r")]) == 2
+    assert "would share the name 'mine'" in capsys.readouterr().err and not (tmp_path / "r").exists()

@@ -63,6 +63,9 @@ _EXPORTS = {
     "resolve_paths": "loader",
     "to_dict": "loader",
     "with_seed": "loader",
+    "Override": "loader",
+    "parse_override": "loader",
+    "with_overrides": "loader",
 }
 __getattr__, __dir__ = lazy(__name__, _EXPORTS)
 __all__ = sorted(_EXPORTS)

@@ -16,9 +16,9 @@ import dataclasses
 import importlib.resources
 import math
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, NamedTuple, get_type_hints
 
 from sts_jax.config.base import Section, check_choices, check_seed
 from sts_jax.config.errors import ConfigError
@@ -97,6 +97,9 @@ __all__ = [
     "resolve_paths",
     "to_dict",
     "with_seed",
+    "Override",
+    "parse_override",
+    "with_overrides",
 ]
 
 
@@ -185,13 +188,24 @@ def _coerce(key: str, value: Any, typ: Any) -> Any:
     raise TypeError(typ)  # pragma: no cover
 
 
+def _check_sections(names: Iterable[str]) -> None:
+    unknown = sorted(set(names) - set(SECTIONS), key=str)
+    if unknown:
+        raise ConfigError(f"unknown section [{unknown[0]}]; sections are {', '.join(SECTIONS)}")
+
+
+def _check_keys(name: str, cls: type[Section], keys: Iterable[str]) -> dict[str, Any]:
+    hints = get_type_hints(cls)
+    unknown = sorted(set(keys) - set(hints), key=str)
+    if unknown:
+        raise ConfigError(f"unknown key {name}.{unknown[0]}; [{name}] accepts {', '.join(hints)}")
+    return hints
+
+
 def _section(name: str, cls: type[Section], data: dict[str, Any]) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(f"[{name}] must be a table")
-    hints = get_type_hints(cls)
-    unknown = sorted(set(data) - set(hints), key=str)
-    if unknown:
-        raise ConfigError(f"unknown key {name}.{unknown[0]}; [{name}] accepts {', '.join(hints)}")
+    hints = _check_keys(name, cls, data)
     values = {k: _coerce(f"{name}.{k}", v, hints[k]) for k, v in data.items()}
     return dataclasses.replace(cls(), **values)
 
@@ -215,9 +229,7 @@ def from_dict(data: dict[str, Any], quick: bool = False) -> Config:
     """
     if not isinstance(data, dict):
         raise ConfigError("a config must be a table of sections")
-    unknown = sorted(set(data) - set(SECTIONS), key=str)
-    if unknown:
-        raise ConfigError(f"unknown section [{unknown[0]}]; sections are {', '.join(SECTIONS)}")
+    _check_sections(data)
     cfg = Config(**{name: _section(name, cls, data.get(name, {})) for name, cls in SECTIONS.items()})
     _validate(cfg)
     return apply_quick(cfg) if quick else cfg
@@ -317,3 +329,86 @@ def with_seed(cfg: Config, seed: int | None, backend: str | None = None) -> Conf
             raise ConfigError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
         cfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, backend=backend))
     return cfg
+
+
+class Override(NamedTuple):
+    """One ``--set section.key=value`` of the CLI, parsed (:func:`parse_override`).
+
+    Attributes:
+        text: The argument as given (every message about it quotes it).
+        section: The ``[section]`` it sets.
+        key: The key in that section.
+        value: The value, parsed as a TOML value (a string where the text is not one).
+    """
+
+    text: str
+    section: str
+    key: str
+    value: Any
+
+
+def parse_override(text: str) -> Override:
+    """Parse one ``--set section.key=value``: the value is read as a TOML value (``0.05``, ``true``, ``inf``,
+    ``"exo"``, ``[0.3, 0.7]``); text that is not a TOML value is taken as a string, so a bare word or path
+    needs no quotes (``scenario.backend=planar``). The section and key are checked here (with the messages a
+    file gets); the value is checked where it is applied, by :func:`with_overrides`, exactly as a file's.
+
+    Raises:
+        ConfigError: no ``=``, a key that is not ``section.key``, an unknown section or key, a value over
+            several lines; the message starts ``--set <text>:``.
+    """
+    name, eq, raw = text.partition("=")
+    section, dot, key = name.strip().partition(".")
+    try:
+        if not eq or not dot or not section or not key or "." in key:
+            raise ConfigError("expected section.key=value, e.g. weights.w2_per_N2m2s=1e-6")
+        _check_sections([section])
+        _check_keys(section, SECTIONS[section], [key])
+        if "\n" in raw or "\r" in raw:
+            raise ConfigError(f"the value of {section}.{key} must be on one line")
+    except ConfigError as e:
+        raise ConfigError(f"--set {text}: {e}") from None
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"value = {raw}")["value"]
+    except tomllib.TOMLDecodeError:
+        if raw.startswith(("[", "{", '"', "'")):  # meant as a list, table or quoted string, but not one
+            raise ConfigError(
+                f"--set {text}: the value of {section}.{key} is not a TOML value (a list is [0.3, 0.7]; strings "
+                """need quotes inside it: '["knee"]', and a quoted string needs its closing quote)"""
+            ) from None
+        value = raw
+    return Override(text, section, key, value)
+
+
+def with_overrides(cfg: Config, overrides: Sequence[Override], quick: bool = False, base: Path | None = None) -> Config:
+    """``cfg`` (validated) with each override set, one at a time, each validated exactly as a file's value
+    (types, choices, ranges, the sections' own checks, then ``quick``'s overlay, which only coarsens).
+
+    Relative file paths among the values are taken from ``base`` (the working directory by default, where the
+    command was typed); the config's own paths are absolute already (:func:`resolve_paths`).
+
+    Raises:
+        ConfigError: the first override that the config refuses, as ``--set <text>: <the file's message>``.
+    """
+    for o in overrides:
+        data = _changed_keys(cfg)
+        data.setdefault(o.section, {})[o.key] = o.value
+        try:
+            cfg = resolve_paths(from_dict(data, quick=quick), Path.cwd() if base is None else base)
+        except ConfigError as e:
+            raise ConfigError(f"--set {o.text}: {e}") from None
+    return cfg
+
+
+def _changed_keys(cfg: Config) -> dict[str, dict[str, Any]]:
+    """The keys of ``cfg`` that differ from the defaults, as a file would set them (lists for tuples): what
+    :func:`from_dict` turns back into ``cfg`` (a default such as an empty list is not a value a file may write)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, cls in SECTIONS.items():
+        section, default = getattr(cfg, name), cls()
+        for field in dataclasses.fields(section):
+            v = getattr(section, field.name)
+            if v != getattr(default, field.name):
+                out.setdefault(name, {})[field.name] = list(v) if isinstance(v, tuple) else v
+    return out
