@@ -31,10 +31,13 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sts_jax.config import loader as config_mod
 from sts_jax.conventions import BACKENDS
+
+if TYPE_CHECKING:
+    from sts_jax.tuning.evaluator import ProgressFn
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -257,24 +260,32 @@ def _run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _tqdm_progress():
+def _tqdm_progress() -> ProgressFn:
+    """A progress bar per stage on stderr (tqdm); a search's best J so far is shown beside its bar."""
     from tqdm.auto import tqdm
 
     bars: dict[str, Any] = {}
 
-    def progress(stage: str, done: int, total: int) -> None:
+    def progress(stage: str, done: int, total: int, best_J: float | None = None) -> None:
         bar = bars.get(stage)
         if bar is None:
             unit = "step" if stage.startswith("gradient") else "rollout"
             bar = bars[stage] = tqdm(
                 total=total, desc=stage, unit=unit, leave=True, file=sys.stderr, dynamic_ncols=True
             )
+        if best_J is not None:
+            bar.set_postfix_str(_best_J_text(best_J), refresh=False)  # drawn by the update below
         bar.update(done - bar.n)
         if done >= total:
             bar.close()
             del bars[stage]  # the next study's stage of the same name gets a bar of its own
 
     return progress
+
+
+def _best_J_text(best_J: float) -> str:
+    """What a bar shows of a search's best objective so far: ``best J 0.2398``, or that every candidate fell."""
+    return f"best J {best_J:.4g}" if math.isfinite(best_J) else "best J inf (every candidate so far fell)"
 
 
 def _label(path: Path) -> str:

@@ -207,7 +207,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
     pid_part = controllers.check_pid(tuning.hybrid_pid_part(pid_search.gains, cfg.hybrid.pid_part))
     base = tuning.as_hybrid(0.5, pid_part, lqr_gains)
     alphas = np.linspace(0.0, 1.0, int(round(1.0 / cfg.alpha_grid.step)) + 1)
-    grid = tuning.alpha_grid_search(ev, base, alphas, progress)
+    grid = tuning.alpha_grid_search(ev, base, alphas, progress, weights=(w1, w2))
     alpha_grid = float(alphas[int(np.argmin(grid.J(w1, w2)))])
     mark("alpha_grid_s")
 

@@ -98,8 +98,8 @@ def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn
     theta0 = gain_space.initial_theta(fc.groups, base, fc.tie_sides)
     ev = tuning.Evaluator(scn, hybrid(), chunk=fc.population_size)
 
-    def prog(stage: str, done: int, total: int) -> None:
-        progress(f"{label}: {stage}", done, total)
+    def prog(stage: str, done: int, total: int, best_J: float | None = None) -> None:
+        progress(f"{label}: {stage}", done, total, best_J=best_J)
 
     searches = {"alpha": search.tune_alpha(ev, base, gc.starts, w1, w2, gc.learning_rate, gc.steps, gc.optimizer, prog)}
     for method in fc.methods:

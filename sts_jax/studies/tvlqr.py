@@ -134,17 +134,30 @@ def timed_design(scn: Scenario, weights, tv) -> tuple[tvlqr.TVLQRDesign, dict[st
 
 
 def grid_rollouts(
-    ev: tuning.Evaluator, base: Any, alphas: np.ndarray, progress: tuning.ProgressFn, stage: str
+    ev: tuning.Evaluator,
+    base: Any,
+    alphas: np.ndarray,
+    progress: tuning.ProgressFn,
+    stage: str,
+    weights: tuple[float, float] | None = None,
 ) -> Rollout:
     """Full rollouts (numpy records) of ``base`` at every alpha, in chunks of the evaluator's size: the grid's
-    costs and the chosen controllers' records come from the same rollouts."""
+    costs and the chosen controllers' records come from the same rollouts. With ``weights`` ``(w1, w2)``,
+    ``progress`` reports the lowest J so far."""
     a = jnp.asarray(alphas, jnp.asarray(base.alpha).dtype)
     parts, n, c = [], alphas.size, ev.chunk
+    best = np.inf
     progress(stage, 0, n)
     for start in range(0, n, c):
         sub = a[start : start + c]
         parts.append(ev.trajectories(tuning.broadcast(base, sub.size)._replace(alpha=sub)))
-        progress(stage, min(start + c, n), n)
+        if weights is None:
+            progress(stage, min(start + c, n), n)
+        else:
+            part = parts[-1]
+            costs = tuning.Costs(*(np.asarray(x) for x in (part.rmse_total, part.effort, part.diverged)))
+            best = tuning.lowest(costs.J(*weights), best)
+            progress(stage, min(start + c, n), n, best_J=best)
     return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
 
 
@@ -244,7 +257,7 @@ def study_rule(
     }
     grids, best, rollouts, params = {}, {}, {}, {}
     for name, fixed in (("Hybrid", "LQR"), ("TVLQR-Hybrid", "TVLQR")):
-        batch = grid_rollouts(evs[name], bases[name], alphas, progress, f"{rule} Q,R: {name} alpha grid")
+        batch = grid_rollouts(evs[name], bases[name], alphas, progress, f"{rule} Q,R: {name} alpha grid", (w1, w2))
         J = tuning.Costs(*(np.asarray(x) for x in (batch.rmse_total, batch.effort, batch.diverged))).J(w1, w2)
         grids[name] = J
         i = int(np.argmin(J)) if np.isfinite(J).any() else alphas.size - 1
@@ -457,8 +470,12 @@ def run(
     if cfg.experiment.realistic_loop:
         scn_r = scenario.build(common.realistic(cfg))
         evs_r = {k: dataclasses.replace(ev, scenario=scn_r) for k, ev in evs.items()}
+
+        def realistic_progress(stage: str, done: int, total: int, best_J: float | None = None) -> None:
+            progress(f"realistic {stage}", done, total, best_J=best_J)
+
         for rule in cfg.tvlqr.lqr_rules:
-            realistic[rule] = study_rule(scn_r, rule, cfg, evs_r, lambda st, d, n: progress(f"realistic {st}", d, n))
+            realistic[rule] = study_rule(scn_r, rule, cfg, evs_r, realistic_progress)
             clock.mark(f"{rule}_realistic_s")
         n_ff = max(len(v) for v in ON_EVALUATOR.values())
         case_evs_r = {k: dataclasses.replace(ev, chunk=n_ff) for k, ev in evs_r.items()}

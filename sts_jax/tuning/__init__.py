@@ -13,6 +13,7 @@ _EXPORTS = {
     "search": "",
     "ProgressFn": "evaluator",
     "no_progress": "evaluator",
+    "lowest": "evaluator",
     "Costs": "evaluator",
     "batch_sharding": "evaluator",
     "Static": "evaluator",

@@ -23,6 +23,7 @@ function, so a large ensemble costs no more memory than its scalars.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -279,14 +280,23 @@ def grid(
     batch: Any,
     progress: tuning.ProgressFn = tuning.no_progress,
     stage: str = "ensemble grid",
+    score: Callable[[MemberCosts], float] | None = None,
 ) -> list[MemberCosts]:
-    """:func:`evaluate` for each row of a stacked batch of controller parameters (one compile for all)."""
+    """:func:`evaluate` for each row of a stacked batch of controller parameters (one compile for all).
+
+    ``score``: the objective of a row's costs (e.g. :func:`training_risk`); ``progress`` then reports the
+    lowest so far."""
     n = jax.tree.leaves(batch)[0].shape[0]
     out = []
+    best = np.inf
     progress(stage, 0, n)
     for i in range(n):
         out.append(evaluate(ev, ens, jax.tree.map(lambda x, i=i: x[i], batch)))
-        progress(stage, i + 1, n)
+        if score is None:
+            progress(stage, i + 1, n)
+        else:
+            best = tuning.lowest([score(out[-1])], best)
+            progress(stage, i + 1, n, best_J=best)
     return out
 
 
@@ -466,8 +476,12 @@ def alpha_study(
     ``"Hybrid (ensemble alpha*)"``."""
     alphas = np.linspace(0.0, 1.0, int(round(1.0 / spec.alpha_step)) + 1)
     batch = tuning.stack([base._replace(alpha=jnp.asarray(a, dtype=base.lqr.K.dtype)) for a in alphas])
-    grid_costs = grid(ev, train, batch, progress, "ensemble alpha grid (training members)")
-    train_risk = np.array([training_risk(c, w1, w2, spec.cvar_level, spec.fall_penalty) for c in grid_costs])
+
+    def risk_of(c: MemberCosts) -> float:
+        return training_risk(c, w1, w2, spec.cvar_level, spec.fall_penalty)
+
+    grid_costs = grid(ev, train, batch, progress, "ensemble alpha grid (training members)", risk_of)
+    train_risk = np.array([risk_of(c) for c in grid_costs])
     stand = np.array([float(np.mean(~c.diverged)) for c in grid_costs])
     best = int(np.lexsort((-stand, train_risk))[0])
     alpha_star = float(alphas[best])

@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -39,13 +40,30 @@ from sts_jax.loop import metrics
 from sts_jax.loop.rollout import Rollout, composite_cost, rollout_closed_loop
 from sts_jax.scenario import Scenario
 
-ProgressFn = Callable[[str, int, int], None]
-"""``progress(stage, done, total)``: called as long steps advance."""
+
+class ProgressFn(Protocol):
+    """``progress(stage, done, total, best_J=None)``: called as long steps advance (``done`` of ``total``).
+
+    ``best_J`` is the lowest objective found so far in a search stage: J (dimensionless) for the grids,
+    gradient descents and CMA-ES, the training risk for the robust and ensemble tuners; ``inf`` while every
+    candidate so far fell. It is ``None`` where a stage scores nothing (an evaluation, a sweep of another
+    parameter, or a batch whose weights the evaluator was not given). The CLI shows it beside each bar.
+    """
+
+    def __call__(self, stage: str, done: int, total: int, /, best_J: float | None = None) -> None: ...
 
 
-def no_progress(stage: str, done: int, total: int) -> None:
-    """A :data:`ProgressFn` that reports nothing."""
-    del stage, done, total
+def no_progress(stage: str, done: int, total: int, best_J: float | None = None) -> None:
+    """A :class:`ProgressFn` that reports nothing."""
+    del stage, done, total, best_J
+
+
+def lowest(values: Any, best: float = math.inf) -> float:
+    """The lowest finite value among ``values`` and ``best`` (``inf`` when none is finite): a search's best
+    objective so far, as :class:`ProgressFn` reports it."""
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v)]
+    return float(min(best, float(v.min()))) if v.size else float(best)
 
 
 class Costs(NamedTuple):
@@ -191,10 +209,13 @@ class Evaluator:
         n_dev = batch_sharding().mesh.size
         return -(-self.chunk // n_dev) * n_dev
 
-    def _chunks(self, batch: Any, progress: ProgressFn, stage: str) -> Iterator[tuple[Rollout, int]]:
+    def _chunks(
+        self, batch: Any, progress: ProgressFn, stage: str, weights: tuple[float, float] | None = None
+    ) -> Iterator[tuple[Rollout, int]]:
         n = jax.tree.leaves(batch)[0].shape[0]
         chunk, sharding = self.padded_chunk, batch_sharding()
         progress(stage, 0, n)  # the clock starts here, so the first chunk's rate includes its compile
+        best = math.inf
         for start in range(0, n, chunk):
             idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad by repeating the last row
             part = jax.tree.map(lambda x, i=idx: x[i], batch)
@@ -203,17 +224,29 @@ class Evaluator:
             # Wait for the chunk before reporting it: JAX dispatches asynchronously, and a bar that advances
             # at dispatch shows nothing but the compile of the first chunk.
             out = jax.block_until_ready(self._batch(part))
-            progress(stage, min(start + chunk, n), n)
-            yield out, min(chunk, n - start)
+            m = min(chunk, n - start)
+            if weights is None:
+                progress(stage, min(start + chunk, n), n)
+            else:
+                best = lowest(_costs_of(out, m).J(*weights), best)
+                progress(stage, min(start + chunk, n), n, best_J=best)
+            yield out, m
 
-    def costs(self, batch: Any, progress: ProgressFn = no_progress, stage: str = "rollouts") -> Costs:
-        """Scalar costs of a batch of any size (leading axis of every leaf), in batch order."""
+    def costs(
+        self,
+        batch: Any,
+        progress: ProgressFn = no_progress,
+        stage: str = "rollouts",
+        weights: tuple[float, float] | None = None,
+    ) -> Costs:
+        """Scalar costs of a batch of any size (leading axis of every leaf), in batch order.
+
+        ``weights`` ``(w1 per rad, w2 per N^2 m^2 s)``: the J by which ``progress`` reports the lowest J so far
+        (the batch is a search); the costs returned do not depend on it.
+        """
         if _batch_size(batch) == 0:  # an empty sweep has empty costs (no compile, no rollout)
             return Costs(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
-        outs = [
-            (np.asarray(o.rmse_total)[:m], np.asarray(o.effort)[:m], np.asarray(o.diverged)[:m])
-            for o, m in self._chunks(batch, progress, stage)
-        ]
+        outs = [_costs_of(o, m) for o, m in self._chunks(batch, progress, stage, weights)]
         return Costs(*(np.concatenate(c) for c in zip(*outs)))
 
     def trajectories(self, batch: Any) -> Rollout:
@@ -222,6 +255,11 @@ class Evaluator:
             raise ValueError("Evaluator.trajectories: the batch is empty (0 parameter sets); pass at least one")
         outs = [jax.tree.map(lambda x, m=m: np.asarray(x)[:m], o) for o, m in self._chunks(batch, no_progress, "")]
         return jax.tree.map(lambda *xs: np.concatenate(xs), *outs)
+
+
+def _costs_of(out: Rollout, m: int) -> Costs:
+    """The costs of the first ``m`` rollouts of a chunk (the rest is padding), numpy."""
+    return Costs(np.asarray(out.rmse_total)[:m], np.asarray(out.effort)[:m], np.asarray(out.diverged)[:m])
 
 
 def _batch_size(batch: Any) -> int:
@@ -250,7 +288,7 @@ def grid_search(
     ev: Evaluator, batch: Any, w1: float, w2: float, progress: ProgressFn = no_progress, stage: str = "grid"
 ) -> tuple[Costs, int]:
     """Costs of every candidate of a batch and the index of the lowest finite J (-1 if every one diverged)."""
-    costs = ev.costs(batch, progress, stage)
+    costs = ev.costs(batch, progress, stage, weights=(w1, w2))
     J = costs.J(w1, w2)
     return costs, int(np.argmin(J)) if np.isfinite(J).any() else -1
 
@@ -307,7 +345,7 @@ def tune_pid(
     grid = [(a, b) for a in kp_scales for b in kd_scales]
     n_types = len(JOINT_TYPES)
     batch = [as_params(_scaled_pid(base, np.full(n_types, a), np.full(n_types, b))) for a, b in grid]
-    J = ev.costs(stack(batch), progress, "PID common scale").J(w1, w2)
+    J = ev.costs(stack(batch), progress, "PID common scale", weights=(w1, w2)).J(w1, w2)
     best = int(np.argmin(J))
     if np.isfinite(J[best]):
         s_p[:], s_d[:] = grid[best]
@@ -321,7 +359,7 @@ def tune_pid(
                 sp, sd = s_p.copy(), s_d.copy()
                 sp[j], sd[j] = a, b
                 batch.append(as_params(_scaled_pid(base, sp, sd)))
-            J = ev.costs(stack(batch), progress, f"PID pass {p + 1} {joint}").J(w1, w2)
+            J = ev.costs(stack(batch), progress, f"PID pass {p + 1} {joint}", weights=(w1, w2)).J(w1, w2)
             best = int(np.argmin(J))
             if np.isfinite(J[best]):
                 s_p[j], s_d[j] = grid[best]
@@ -386,7 +424,7 @@ def tune_lqr_scale(
     alpha = 1)."""
     q11, q22, r = weights
     designs = [linearize.design_lqr(lin, s * q11, s * q22, r) for s in q_scales]
-    J = ev.costs(stack([as_params(d) for d in designs]), progress, "LQR Q scale").J(w1, w2)
+    J = ev.costs(stack([as_params(d) for d in designs]), progress, "LQR Q scale", weights=(w1, w2)).J(w1, w2)
     best = int(np.argmin(J))
     return float(q_scales[best]), designs[best], J
 
@@ -394,10 +432,17 @@ def tune_lqr_scale(
 # ---- alpha: grid and gradient descent -----------------------------------------------------------------
 
 
-def alpha_grid_search(ev: Evaluator, base: HybridParams, alphas, progress: ProgressFn = no_progress) -> Costs:
-    """Costs of the Hybrid at every alpha of the grid (one vmapped batch per chunk)."""
+def alpha_grid_search(
+    ev: Evaluator,
+    base: HybridParams,
+    alphas,
+    progress: ProgressFn = no_progress,
+    weights: tuple[float, float] | None = None,
+) -> Costs:
+    """Costs of the Hybrid at every alpha of the grid (one vmapped batch per chunk); with ``weights``
+    ``(w1, w2)``, ``progress`` reports the lowest J so far."""
     alphas = jnp.asarray(alphas, dtype=base.lqr.K.dtype)
-    return ev.costs(broadcast(base, alphas.shape[0])._replace(alpha=alphas), progress, "alpha grid")
+    return ev.costs(broadcast(base, alphas.shape[0])._replace(alpha=alphas), progress, "alpha grid", weights)
 
 
 class GDPath(NamedTuple):
@@ -531,12 +576,14 @@ def gradient_descent(
     state = opt.init(theta)
     thetas, Js = [], []
     accepted, last = theta, jax.tree.map(jnp.zeros_like, theta)
+    best = math.inf
     for k in range(steps + 1):
         J, g = value_and_grad(theta)
         J = np.asarray(J)
         thetas.append(jax.tree.map(np.asarray, theta))
         Js.append(J)
-        progress("gradient descent", k, steps)
+        best = lowest(J, best)
+        progress("gradient descent", k, steps, best_J=best)
         # A step into a diverged rollout (J = inf) or a NaN is rejected, not applied: that run goes back to
         # its last finite iterate and retries half the step (a start that diverges cannot move: its J is inf).
         bad = ~np.isfinite(J)

@@ -227,6 +227,7 @@ def tune(
     accepted_theta, last = theta, jax.tree.map(jnp.zeros_like, theta)
     thetas, values, falls, oks = [], [], [], []
     kept_falls = np.inf
+    best = np.inf
     progress(stage, 0, steps)
     for k in range(steps + 1):
         (v, (_, _, fell)), g = value_and_grad(theta)
@@ -240,7 +241,8 @@ def tune(
         values.append(v if np.isfinite(v) else np.inf)
         falls.append(n_fell / max(np.size(np.asarray(fell)), 1))
         oks.append(ok)
-        progress(stage, k, steps)
+        best = tuning.lowest([v], best) if ok else best  # the tuner's objective (risk) at accepted iterates
+        progress(stage, k, steps, best_J=best)
         if k == steps:
             break
         if ok:

@@ -166,7 +166,7 @@ def cmaes_minimize(
         rollouts.append((g + 1) * population_size)
         wall.append(time.perf_counter() - t0)
         trace.append(best_J)
-        progress("CMA-ES", g + 1, generations)
+        progress("CMA-ES", g + 1, generations, best_J=best_J)
     return Search(method, best_theta, best_J, np.asarray(rollouts), np.asarray(wall), np.asarray(trace), compile_s)
 
 
@@ -196,16 +196,16 @@ def _timed_descent(
     compiles it before the clock starts (``compile_s``). Then ``steps + 1`` evaluations per start, one rollout
     counted per start each, with the wall time after each. The answer is the lowest-J iterate of any start,
     ``as_theta(path.theta)`` (a pytree of iterates) indexed at it. ``progress`` gets ``stage``, done and
-    total counted from 1.
+    total counted from 1, and the descent's best J so far.
     """
     t0 = time.perf_counter()
     descend(0, tuning.no_progress)
     compile_s = time.perf_counter() - t0
     marks: list[float] = []
 
-    def record(_: str, done: int, total: int) -> None:
+    def record(_: str, done: int, total: int, best_J: float | None = None) -> None:
         marks.append(time.perf_counter() - t0)
-        progress(stage, done + 1, total + 1)
+        progress(stage, done + 1, total + 1, best_J=best_J)
 
     t0 = time.perf_counter()
     paths = descend(steps, record)
