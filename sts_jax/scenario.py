@@ -34,6 +34,7 @@ from sts_jax.loop.rollout import Loop, LoopParams, Trajectory
 from sts_jax.plant import model, simulator
 from sts_jax.plant.model import Plant, PlantParams
 from sts_jax.plant.simulator import Simulator
+from sts_jax.reference.processing import CUTOFF_HZ
 
 
 class Weights(NamedTuple):
@@ -178,7 +179,20 @@ def load_reference(cfg: Config) -> reference.Reference:
             f"scenario.motion_duration_s = {cfg.scenario.motion_duration_s} applies to a reference "
             f"file; the shipped reference {name!r} is {MOTION_DURATION_S} s"
         )
+    file_only = _file_only_keys(cfg)
+    if file_only:
+        raise ValueError(
+            f"scenario.{file_only[0]} applies to a reference file; the shipped reference {name!r} is already "
+            f"processed (flexion positive, rad, {CUTOFF_HZ:g} Hz low-pass)"
+        )
     return reference.load(name, hold_s=hold_s)
+
+
+def _file_only_keys(cfg: Config) -> list[str]:
+    """The ``[scenario]`` keys that read a reference file which ``cfg`` sets away from their defaults."""
+    sc, default = cfg.scenario, type(cfg.scenario)()
+    keys = ("reference_units", "reference_flip", "reference_cutoff_hz")
+    return [k for k in keys if getattr(sc, k) != getattr(default, k)]
 
 
 def loop_from_config(cfg: Config, n_joints: int, max_delay: int | None = None) -> tuple[Loop, LoopParams]:

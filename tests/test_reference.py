@@ -468,6 +468,29 @@ def test_a_knee_flipped_by_mistake_is_told_to_remove_the_flip(ref, tmp_path):
         load_file(path, signs={"knee": -1})
 
 
+def test_the_config_sets_a_reference_files_units_signs_and_cut_off(ref, tmp_path):
+    """``scenario.reference_units``, ``reference_flip`` and ``reference_cutoff_hz`` reach the file reader; on the
+    shipped (already processed) reference they are refused rather than ignored."""
+    from sts_jax import scenario
+    from sts_jax.config import loader as config
+
+    m = ref.motion
+    q = np.degrees(ref.q[m][:, :3]) * [1.0, -1.0, 1.0]  # knee flexion negative, no unit suffix
+    path = _write_csv(tmp_path / "walk.csv", ["time", "hip", "knee", "ankle"], np.column_stack([ref.t[m], q])[::5])
+    keys = {"reference": str(path), "reference_units": "deg", "reference_flip": ["knee"]}
+    soft, sharp = (
+        scenario.load_reference(config.from_dict({"scenario": {**keys, "reference_cutoff_hz": hz}}))
+        for hz in (2.0, 12.0)
+    )
+    np.testing.assert_array_equal(soft.q, load_file(path, in_degrees=True, signs={"knee": -1}, cutoff_hz=2.0).q)
+    assert soft.q[:, 1].max() > 80 * DEG and np.abs(soft.qdd).max() < np.abs(sharp.qdd).max()
+    with pytest.raises(ReferenceFileError, match="cannot tell the units"):
+        scenario.load_reference(config.from_dict({"scenario": {"reference": str(path)}}))
+    for key, value in (("reference_flip", ["knee"]), ("reference_units", "rad"), ("reference_cutoff_hz", 3.0)):
+        with pytest.raises(ValueError, match=f"scenario.{key} applies to a reference file"):
+            scenario.load_reference(config.from_dict({"scenario": {key: value}}))
+
+
 def test_units_consistent_across_the_file(tmp_path):
     """Fix 4: an ankle in degrees labelled _rad (peak under 2 pi) passed next to degree hip/knee columns."""
     rows = _good_rows()
