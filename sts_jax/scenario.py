@@ -6,7 +6,7 @@ LQR operating pose, and collects the weights of J, the loop's structure and para
 paper's presets. Everything downstream (linearisation, rollouts, tuning, reports) takes a :class:`Scenario`
 or pieces of it; nothing downstream reads the configuration's scenario keys again.
 
-Example:
+Examples:
     >>> from sts_jax import scenario
     >>> scn = scenario.build()                 # Config()'s defaults: human_exo, 75 kg, 1.75 m
     >>> scn.trajectory.q.shape, float(scn.trajectory.t_motion_end)

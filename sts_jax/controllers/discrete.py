@@ -186,9 +186,12 @@ def design_dtvlqr_from(
 
     Args:
         t: Uniform control-sample times, s, (N,) (N >= 2); dt = t[1] - t[0].
-        A: Continuous df/dx at the samples, (N, 12, 12). B: df/du, (N, 12, 6).
+        A: Continuous df/dx at the samples, (N, 12, 12).
+        B: Continuous df/du at the samples, (N, 12, 6).
         u_ff: Feed-forward torque at the samples, N m, (N, 6).
-        q11, q22, r: Per-joint weights (each (6,)) as for the continuous design.
+        q11: Per-joint angle weights, (6,), as for the continuous design (1/rad^2).
+        q22: Per-joint velocity weights, (6,) (s^2/rad^2).
+        r: Per-joint torque weights, (6,) (1/(N m)^2).
         final: Terminal condition, one of :data:`DISCRETE_FINAL_COSTS`.
 
     Returns:

@@ -93,7 +93,7 @@ def _lqr_torque(p: LQRParams, obs: Observation) -> Array:
 def pid() -> Controller[PIDParams, PIDState]:
     """Per-joint PID with output saturation and conditional-integration anti-windup.
 
-    Example:
+    Examples:
         >>> ctrl = pid()
         >>> state = ctrl.init(gains)
         >>> tau, state = ctrl.torque(gains, state, obs)

@@ -195,10 +195,13 @@ def riccati_backward(
 
     Args:
         t: Uniform sample times, s, (N,) (N >= 2); the solution is saved at them.
-        A: (N, n, n) and B: (N, n, m) at those times, linearly interpolated in between.
-        Q: (n, n) symmetric PSD and R: (m, m) symmetric PD weights (their symmetric parts are used).
+        A: df/dx at those times, (N, n, n), linearly interpolated in between.
+        B: df/du at those times, (N, n, m), likewise.
+        Q: State weight, (n, n), symmetric PSD (its symmetric part is used).
+        R: Input weight, (m, m), symmetric PD (its symmetric part is used).
         P_final: Terminal value (n, n), symmetric PSD.
-        rtol, atol: diffrax PID step-size controller tolerances (relative, absolute in units of P).
+        rtol: diffrax PID step-size controller relative tolerance.
+        atol: Its absolute tolerance, in units of P.
         max_steps: Step cap (static); an exhausted cap gives NaN (the solve's throw is off so jit keeps going).
 
     Returns:
@@ -294,11 +297,14 @@ def design_full(
             ``tau_wearer`` N m, (T, 6)), as the closed loop tracks it.
         qdd: Reference joint accelerations at the trajectory's physics samples, rad/s^2, (T, 6) or longer
             (only the first T rows are read; a scenario's ``reference_qdd()``).
-        q11, q22, r: Per-joint weights, each (6,): Q = diag(q11, q22) on angles (1/rad^2) and velocities
-            (s^2/rad^2), R = diag(r) on torques (1/(N m)^2).
+        q11: Per-joint angle weights, (6,), 1/rad^2: Q = diag(q11, q22).
+        q22: Per-joint velocity weights, (6,), s^2/rad^2.
+        r: Per-joint torque weights, (6,), 1/(N m)^2: R = diag(r).
         physics_substeps: Physics steps per control sample (the loop's ``physics_substeps``).
         final: Terminal condition P(T) (:data:`FINAL_COSTS`).
-        rtol, atol, max_steps: The Riccati solve's tolerances and step cap (:func:`riccati_backward`).
+        rtol: The Riccati solve's relative tolerance (:func:`riccati_backward`).
+        atol: Its absolute tolerance.
+        max_steps: Its step cap.
 
     Returns:
         The design at the N = ceil(T / physics_substeps) control samples.

@@ -347,10 +347,14 @@ def delay_margin(
     """The largest delay d in 0 .. d_max (control samples) with rho < 1 for every delay 0 .. d.
 
     Args:
-        Ad, Bd: The sampled plant (:func:`zoh`, with any motor lag folded in).
-        Kx, Ki, C_int, gain: The feedback (:func:`closed_loop`).
+        Ad: The sampled plant's state matrix (:func:`zoh`, with any motor lag folded in).
+        Bd: Its input matrix.
+        Kx: State feedback gain (:func:`closed_loop`).
+        Ki: Integral gain, or ``None`` without an integrator.
         dt: Control period, s.
         d_max: Largest delay tried, samples; a returned ``d_max`` means "at least d_max".
+        gain: Scale of the feedback.
+        C_int: The integrator's output matrix (:func:`closed_loop`).
 
     Returns:
         (margin, radii): margin = -1 if unstable at d = 0; radii = rho at d = 0, 1, ... up to the first
@@ -406,8 +410,11 @@ def gain_margin(
     regained between two grid points (a stable interval narrower than a grid step is not resolved).
 
     Args:
-        Ad, Bd: The sampled plant.
-        Kx, Ki, C_int: The feedback (:func:`closed_loop`).
+        Ad: The sampled plant's state matrix.
+        Bd: Its input matrix.
+        Kx: State feedback gain (:func:`closed_loop`).
+        Ki: Integral gain, or ``None`` without an integrator.
+        C_int: The integrator's output matrix.
         dt: Control period, s.
         delay_samples: Command delay, samples.
         k_max: Largest scale searched (> 1).

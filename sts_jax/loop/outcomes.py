@@ -133,9 +133,13 @@ def outcomes(
     """The outcome metrics of one rollout's records (see the module docstring).
 
     Args:
-        plant, params: The plant and the plant parameters the rollout ran with.
-        t: Record times, s, (T,). q, qd: joint angles rad and velocities rad/s, (T, 6). tau: delivered
-            exoskeleton torques, N m, (T, 6). q_ref: reference angles, rad, (T, 6).
+        plant: The plant the rollout ran on.
+        params: The plant parameters it ran with.
+        t: Record times, s, (T,).
+        q: Joint angles, rad, (T, 6).
+        qd: Joint velocities, rad/s, (T, 6).
+        tau: Delivered exoskeleton torques, N m, (T, 6).
+        q_ref: Reference angles, rad, (T, 6).
         t_motion_end: End of the motion window, s.
 
     Returns:

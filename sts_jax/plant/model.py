@@ -294,7 +294,7 @@ class Plant:
 def load(name: str = "human_exo") -> Plant:
     """Load a plant by name (``"human_exo"``, the default, or ``"exo"``) or by MJCF path.
 
-    Example:
+    Examples:
         >>> plant = load("human_exo")
         >>> plant.joints.names[:3]
         ('hip_r', 'knee_r', 'ankle_r')

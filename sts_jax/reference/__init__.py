@@ -8,7 +8,7 @@ the file's own duration unless ``duration=`` asks for a stretch. ``resample`` pu
 rate (e.g. a 10 kHz physics step); ``check_ranges`` checks it against a plant's joint ranges. Every problem
 with a file raises ``ReferenceFileError`` (a ``ValueError``).
 
-Example:
+Examples:
     >>> from sts_jax import reference
     >>> ref = reference.load()            # 3.0 s motion + 1.0 s hold, 1 kHz
     >>> ref.q.shape                       # (4000, 6): hip_r, knee_r, ankle_r, hip_l, knee_l, ankle_l (rad)

@@ -597,8 +597,9 @@ def write_reference(
     Args:
         csv_path: Output CSV path; the sidecar is ``csv_path`` with suffix ``.json``.
         t: Time, shape ``(N,)``, s.
-        q, qd, qdd: Hip/knee/ankle angles, velocities, accelerations, shape ``(N, 3)``, rad, rad/s, rad/s^2,
-            flexion positive (converted to degrees in the file).
+        q: Hip/knee/ankle angles, shape ``(N, 3)``, rad, flexion positive (converted to degrees in the file).
+        qd: Their velocities, shape ``(N, 3)``, rad/s.
+        qdd: Their accelerations, shape ``(N, 3)``, rad/s^2.
         meta: JSON-serialisable provenance (written to the sidecar).
         comments: Extra ``#`` header lines.
     """

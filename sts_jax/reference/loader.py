@@ -148,7 +148,9 @@ def assemble(
 
     Args:
         t: Motion time stamps ``0, dt, ..., t_motion_end``, shape ``(N,)``, s.
-        q, qd, qdd: Motion, shape ``(N, 6)`` (rad, rad/s, rad/s^2) in ``JOINT_NAMES`` order.
+        q: Joint angles, shape ``(N, 6)``, rad, in ``JOINT_NAMES`` order.
+        qd: Joint velocities, shape ``(N, 6)``, rad/s.
+        qdd: Joint accelerations, shape ``(N, 6)``, rad/s^2.
         hold_s: Hold at the final pose, s (>= 0).
         name: Reference name.
         meta: Provenance.

@@ -111,7 +111,10 @@ def inverse_dynamics(settings: MocoSettings, q: np.ndarray, qd: np.ndarray, qdd:
     """Joint torques (two-sided chain, N m, flexion positive) that produce a given motion.
 
     Args:
-        q, qd, qdd: Hip/knee/ankle angles, velocities, accelerations, shape ``(N, 3)``, rad, rad/s, rad/s^2.
+        settings: The Moco problem (its model's segments).
+        q: Hip/knee/ankle angles, shape ``(N, 3)``, rad.
+        qd: Their velocities, shape ``(N, 3)``, rad/s.
+        qdd: Their accelerations, shape ``(N, 3)``, rad/s^2.
 
     Returns:
         Torques, shape ``(N, 3)``.

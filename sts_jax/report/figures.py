@@ -12,10 +12,11 @@ from __future__ import annotations
 import io
 import os
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
 
 from sts_jax.conventions import JOINT_TYPES, JOINTS, PHASE_FRACTIONS, PHASE_NAMES, joint_index
 from sts_jax.paper import PAPER_ALPHA
@@ -41,6 +42,10 @@ LAW_COLORS = {**CONTROLLER_COLORS, **OTHER_CONTROLLER_COLORS}
 """A colour for every registered law; a name the registry does not know gets C3, C4, ... by position."""
 REFERENCE_COLORS = {"hip": "tab:blue", "knee": "tab:orange", "ankle": "tab:green"}
 JOINT_TITLES = {"hip": "Hip flexion", "knee": "Knee flexion", "ankle": "Ankle dorsiflexion"}
+
+
+FigurePath = str | os.PathLike | None
+"""Where a plotting function writes its PNG (``None``: nowhere; the figure is returned either way)."""
 
 
 def _color(name: str, i: int) -> str:
@@ -133,7 +138,13 @@ def plot_reference(ref: Reference, path: str | os.PathLike | None = None, ax: Ax
 
 
 def plot_tracking(
-    t, q_ref, q: Mapping[str, np.ndarray], phase_times=(0.99, 1.98), t_motion_end=3.0, path=None, side: str = "r"
+    t: ArrayLike,
+    q_ref: ArrayLike,
+    q: Mapping[str, np.ndarray],
+    phase_times: Sequence[float] | None = (0.99, 1.98),
+    t_motion_end: float | None = 3.0,
+    path: FigurePath = None,
+    side: str = "r",
 ) -> Figure:
     """Tracking and error per joint type for every controller (paper's Figs 4-5).
 
@@ -181,7 +192,7 @@ def plot_tracking(
 def plot_metric_bars(
     controllers: Mapping[str, Mapping],
     metrics: Sequence[str],
-    path=None,
+    path: FigurePath = None,
     ylabel: str | Sequence[str] | None = None,
     paper: bool = False,
     side: str = "r",
@@ -239,13 +250,13 @@ def plot_metric_bars(
 
 
 def plot_torques(
-    t,
+    t: ArrayLike,
     tau: Mapping[str, np.ndarray],
-    path=None,
-    torque_limits=None,
+    path: FigurePath = None,
+    torque_limits: Mapping[str, float] | ArrayLike | None = None,
     side: str = "r",
-    t_motion_end=None,
-    phase_times=None,
+    t_motion_end: float | None = None,
+    phase_times: Sequence[float] | None = None,
 ) -> Figure:
     """Joint torque (N m) vs time (s) per joint type, one line per controller.
 
@@ -256,7 +267,8 @@ def plot_torques(
         torque_limits: Optional limits drawn as red dashed +-lines: a mapping joint type -> N m, a sequence
             of 3 (hip, knee, ankle) or of 6 (:data:`JOINTS` order).
         side: ``"r"`` or ``"l"``.
-        t_motion_end, phase_times: Optional time marks, s.
+        t_motion_end: Optional end of the motion, s (a dash-dot line).
+        phase_times: Optional phase boundaries, s (dotted lines).
     """
     t = np.asarray(t, float)
     limits = None
@@ -297,11 +309,11 @@ def _gd_path(p, alphas, J):
 
 
 def plot_cost_curve(
-    alphas,
-    J,
+    alphas: ArrayLike,
+    J: ArrayLike,
     alpha_grid_opt: float,
-    gd_paths=(),
-    path=None,
+    gd_paths: Sequence[Any] = (),
+    path: FigurePath = None,
     paper_alpha: float = PAPER_ALPHA,
     ylabel: str = r"$J_c = w_1\,\mathrm{RMSE_{total}} + w_2 \int \|\tau\|^2 dt$",
 ) -> Figure:
@@ -361,9 +373,9 @@ def plot_cost_curve(
 
 
 def plot_alpha_vs_weight_ratio(
-    ratios,
-    alpha_star,
-    path=None,
+    ratios: ArrayLike,
+    alpha_star: ArrayLike,
+    path: FigurePath = None,
     paper_alpha: float = PAPER_ALPHA,
     calibrated_ratio: float | None = None,
     xlabel: str = r"weight ratio $w_2/w_1$",
@@ -388,7 +400,7 @@ def plot_alpha_vs_weight_ratio(
 
 def plot_alpha_vs_weight_ratios(
     curves: Mapping[str, tuple],
-    path=None,
+    path: FigurePath = None,
     paper_alpha: float = PAPER_ALPHA,
     calibrated_ratio: float | None = None,
     xlabel: str = r"weight ratio $w_2/w_1$ (rad per N$^2$ m$^2$ s)",
@@ -423,7 +435,7 @@ def plot_alpha_vs_weight_ratios(
     return finish_figure(fig, path)
 
 
-def plot_cost_curves(curves: Mapping[str, tuple], path=None, paper_alpha: float = PAPER_ALPHA) -> Figure:
+def plot_cost_curves(curves: Mapping[str, tuple], path: FigurePath = None, paper_alpha: float = PAPER_ALPHA) -> Figure:
     """J(alpha) of several studies on one axis, each divided by its own minimum (their J scales differ):
     ``curves[name] = (alphas, J, alpha_grid_opt, alpha_gd_list)``."""
     fig = Figure(figsize=(7, 4.2), layout="constrained")
@@ -455,7 +467,7 @@ def plot_cost_curves(curves: Mapping[str, tuple], path=None, paper_alpha: float 
 
 
 def plot_alpha_vs_level(
-    curves: Mapping[str, tuple], xlabel: str, path=None, paper_alpha: float = PAPER_ALPHA, title: str = ""
+    curves: Mapping[str, tuple], xlabel: str, path: FigurePath = None, paper_alpha: float = PAPER_ALPHA, title: str = ""
 ) -> Figure:
     """alpha* against a swept level (noise, delay) for several studies: ``curves[name] = (levels, alpha_star)``."""
     fig = Figure(figsize=(6.5, 4), layout="constrained")
@@ -472,7 +484,7 @@ def plot_alpha_vs_level(
     return finish_figure(fig, path)
 
 
-def plot_com_paths(by_controller: Mapping[str, Mapping], path=None) -> Figure:
+def plot_com_paths(by_controller: Mapping[str, Mapping], path: FigurePath = None) -> Figure:
     """Centre-of-mass paths (forward x, up z; m) of each controller (:func:`sts_jax.loop.outcomes.outcomes`), the
     feet's extent (base of support) shaded on the floor line, and each path's seat-off point."""
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")

@@ -18,13 +18,21 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
+from numpy.typing import ArrayLike
 
 from sts_jax.conventions import JOINT_TYPES
-from sts_jax.report.figures import finish_figure
+from sts_jax.report.figures import FigurePath, finish_figure
+
+if TYPE_CHECKING:
+    import mujoco  # imported where it is used: the caller picks MuJoCo's GL backend first
+
+QposIndex = Sequence[int] | Mapping[str, int] | np.ndarray
+"""qpos index per column of the joint angles: a sequence, an array, or a mapping joint name -> index."""
 
 
 def _qpos_indices(joints_qpos_index) -> list[int]:
@@ -41,15 +49,15 @@ def _body_id(m, name: str):
 
 
 def posture_points(
-    mj_model,
-    joints_qpos_index,
-    q_frames,
+    mj_model: mujoco.MjModel,
+    joints_qpos_index: QposIndex,
+    q_frames: ArrayLike,
     side: str = "r",
     trunk_body: str | None = None,
     trunk_length: float = 0.55,
     head_length: float = 0.75,
-    toe=(0.21, 0.0, -0.08),
-    heel=(-0.05, 0.0, -0.08),
+    toe: Sequence[float] = (0.21, 0.0, -0.08),
+    heel: Sequence[float] = (-0.05, 0.0, -0.08),
 ) -> list[dict[str, np.ndarray]]:
     """Sagittal (x, z) key points of the model for each posture, in m (world frame).
 
@@ -110,14 +118,14 @@ def _seat_box(m):
 
 
 def plot_posture_sequence(
-    mj_model,
-    joints_qpos_index,
-    q_frames,
+    mj_model: mujoco.MjModel,
+    joints_qpos_index: QposIndex,
+    q_frames: ArrayLike,
     labels: Sequence[str] | None = None,
-    path=None,
+    path: FigurePath = None,
     side: str = "r",
     spacing: float | None = None,
-    **points_kw,
+    **points_kw: Any,
 ) -> Figure:
     """Stick figure of the model at several postures side by side (sagittal plane; paper's Fig. 3 inset).
 
@@ -185,7 +193,7 @@ def plot_posture_sequence(
 
 
 def render_posture_images(
-    mj_model, joints_qpos_index, q_frames, width: int = 320, height: int = 480
+    mj_model: mujoco.MjModel, joints_qpos_index: QposIndex, q_frames: ArrayLike, width: int = 320, height: int = 480
 ) -> np.ndarray | None:
     """Postures rendered by MuJoCo (side view) as RGB images ``(frames, height, width, 3)``, or None on any
     failure (e.g. no GL backend).
@@ -222,7 +230,7 @@ def render_posture_images(
         return None
 
 
-def plot_posture_images(images: np.ndarray, labels: Sequence[str] | None = None, path=None) -> Figure:
+def plot_posture_images(images: np.ndarray, labels: Sequence[str] | None = None, path: FigurePath = None) -> Figure:
     """A row of rendered postures (:func:`render_posture_images`) with their labels."""
     labels = list(labels) if labels is not None else [str(i) for i in range(len(images))]
     fig = Figure(figsize=(2.2 * len(images), 3.8), layout="constrained")
@@ -234,11 +242,11 @@ def plot_posture_images(images: np.ndarray, labels: Sequence[str] | None = None,
 
 
 def render_posture_sequence(
-    mj_model,
-    joints_qpos_index,
-    q_frames,
+    mj_model: mujoco.MjModel,
+    joints_qpos_index: QposIndex,
+    q_frames: ArrayLike,
     labels: Sequence[str] | None = None,
-    path=None,
+    path: FigurePath = None,
     width: int = 320,
     height: int = 480,
 ) -> Figure | None:
