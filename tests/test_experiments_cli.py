@@ -1,6 +1,10 @@
-"""The research experiments run from the CLI on their shipped configs (``--quick``) and write what they say."""
+"""The research experiments run from the CLI on their shipped configs (``--quick``) and write what they say.
+
+They run a small problem (:data:`SMALL`: the planar backend, whose dynamics equal MJX's to ~1e-10, a shorter
+motion and hold, 4 ensemble members): what is under test here is each study's pipeline."""
 
 import json
+from pathlib import Path
 
 import jax
 
@@ -10,12 +14,26 @@ import numpy as np
 
 from sts_jax import tune
 
-QUICK_MEMBERS = 8  # [ensemble] size under --quick
+QUICK_MEMBERS = 4  # [ensemble] size of these runs
+REFERENCE = Path(__file__).resolve().parents[1] / "sts_jax" / "reference" / "data" / "default.csv"
+SMALL = [
+    "--backend",
+    "planar",
+    "--set",
+    f"scenario.reference='{REFERENCE}'",  # the shipped reference as a file, so that it can be resampled:
+    "--set",
+    "scenario.motion_duration_s=1.5",  # the rise in 1.5 s instead of its 3 s
+    "--set",
+    "scenario.hold_s=0.25",
+    "--set",
+    f"ensemble.size={QUICK_MEMBERS}",
+]
+"""A small problem: what is under test is each study's pipeline, not the backend or the numbers."""
 
 
 def _run(tmp_path, config: str) -> dict:
     out = tmp_path / config
-    assert tune.main(["--config", f"tuning/{config}.toml", "--quick", "--out", str(out)]) == 0
+    assert tune.main(["--config", f"tuning/{config}.toml", "--quick", *SMALL, "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert "held-out test ensemble" in (out / "tables.md").read_text()
     return s
@@ -51,7 +69,7 @@ def _check_margins(s: dict, controllers: set[str]) -> None:
 
 def test_phase_alpha_experiment_runs_and_is_no_worse_than_the_single_alpha(tmp_path):
     out = tmp_path / "phase"
-    assert tune.main(["--config", "tuning/phase_alpha.toml", "--quick", "--out", str(out)]) == 0
+    assert tune.main(["--config", "tuning/phase_alpha.toml", "--quick", *SMALL, "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["experiment"] == "phase_alpha" and s["quick"] is True
     single, phase = s["controllers"]
@@ -74,7 +92,7 @@ def test_phase_alpha_experiment_runs_and_is_no_worse_than_the_single_alpha(tmp_p
 
 def test_wearer_effort_experiment_sweeps_the_fraction(tmp_path):
     out = tmp_path / "effort"
-    assert tune.main(["--config", "tuning/wearer_effort.toml", "--quick", "--out", str(out)]) == 0
+    assert tune.main(["--config", "tuning/wearer_effort.toml", "--quick", *SMALL, "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     fr = [lv["effort_fraction"] for lv in s["levels"]]
     assert fr == [0.0, 0.5]
