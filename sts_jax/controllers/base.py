@@ -93,32 +93,64 @@ def saturate_and_integrate(tau: Array, s: PIDState, obs: Observation) -> tuple[A
 NONNEGATIVE_FIELDS = frozenset({"kp", "ki", "kd"})
 """Parameter fields every law needs >= 0 (PID gains, N m/rad, N m/(rad s), N m s/rad)."""
 
-UNIT_INTERVAL_FIELDS = frozenset({"alpha"})
-"""Parameter fields every law needs in [0, 1] (the blend)."""
+UNIT_INTERVAL_FIELDS = frozenset({"alpha", "alphas"})
+"""Parameter fields every law needs in [0, 1] (the blend; a phase schedule's blends)."""
+
+
+def _float_leaves(params: Any) -> list[tuple[str, str, Any]]:
+    """``(field path, rule, leaf)`` of every floating-point leaf of ``params`` (concrete or traced); ``rule``
+    is ``"finite"``, ``"finite and >= 0"`` (:data:`NONNEGATIVE_FIELDS`) or ``"in [0, 1]"``
+    (:data:`UNIT_INTERVAL_FIELDS`), by the leaf's own field name."""
+    out = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
+        if leaf is None or not jnp.issubdtype(jnp.result_type(leaf), jnp.floating):
+            continue
+        names = [getattr(k, "name", None) for k in path]
+        field = ".".join(n for n in names if n) or "params"
+        last = next((n for n in reversed(names) if n), "")
+        rule = (
+            "finite and >= 0"
+            if last in NONNEGATIVE_FIELDS
+            else "in [0, 1]"
+            if last in UNIT_INTERVAL_FIELDS
+            else "finite"
+        )
+        out.append((field, rule, leaf))
+    return out
+
+
+def _breaks(a: Any, rule: str, xp: Any) -> Any:
+    """Elementwise: where ``a`` breaks ``rule`` (``xp``: numpy or jax.numpy). A NaN breaks every rule."""
+    bad = ~xp.isfinite(a)
+    if rule == "finite and >= 0":
+        bad |= a < 0
+    elif rule == "in [0, 1]":
+        bad |= (a < 0) | (a > 1)
+    return bad
+
+
+def params_valid(params: Any) -> Array:
+    """Traced validity flag of controller parameters: the rules of :func:`check_params` in ``jax.numpy``.
+
+    Usable inside jit/vmap, where :func:`check_params` cannot see the values: the closed loop flags such a
+    lane ``invalid`` (neither a stand nor a fall) and never simulates its parameters. Returns a boolean scalar.
+    """
+    ok = jnp.asarray(True)
+    for _, rule, leaf in _float_leaves(params):
+        ok &= ~jnp.any(_breaks(jnp.asarray(leaf), rule, jnp))
+    return ok
 
 
 def check_params(params: Any) -> Any:
     """Raise ``ValueError`` naming the field if concrete controller parameters cannot be right: a value that
     is not finite, a PID gain below 0 (:data:`NONNEGATIVE_FIELDS`) or a blend outside [0, 1]
     (:data:`UNIT_INTERVAL_FIELDS`). Traced values (a sweep inside ``jit``/``vmap``) are left to the rollout,
-    which flags a lane whose state stops being finite. Returns ``params``."""
-    for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
-        if isinstance(leaf, jax.core.Tracer) or leaf is None:
+    which flags such a lane ``invalid`` by :func:`params_valid`. Returns ``params``."""
+    for field, rule, leaf in _float_leaves(params):
+        if isinstance(leaf, jax.core.Tracer):
             continue
         a = np.asarray(leaf)
-        if not np.issubdtype(a.dtype, np.floating):
-            continue
-        names = [getattr(k, "name", None) for k in path]
-        field = ".".join(n for n in names if n) or "params"
-        last = next((n for n in reversed(names) if n), "")
-        bad = ~np.isfinite(a)
-        rule = "finite"
-        if last in NONNEGATIVE_FIELDS:
-            bad |= a < 0
-            rule = "finite and >= 0"
-        elif last in UNIT_INTERVAL_FIELDS:
-            bad |= (a < 0) | (a > 1)
-            rule = "in [0, 1]"
+        bad = _breaks(a, rule, np)
         if bad.any():
             i = int(np.argmax(bad.ravel()))
             raise ValueError(

@@ -29,6 +29,19 @@ of motion ``sim.joint_range`` — the wearer fell — or |q'| > ``qd_bound``), o
 plant parameters (:func:`~sts_jax.plant.model.params_valid`), is flagged ``diverged`` and its state frozen from that
 step on, so its numbers stay finite and its lane of a vmapped batch cannot poison
 the others (or their gradients).
+
+Controller parameters that no law accepts (a non-finite value, a negative PID gain, a blend outside [0, 1]:
+:func:`~sts_jax.controllers.base.check_params`) raise ``ValueError`` when they are concrete. Traced ones (a lane
+of a vmapped sweep inside ``jit``) cannot raise: such a lane is flagged ``invalid`` instead
+(:func:`~sts_jax.controllers.base.params_valid`), never ``diverged`` — it is neither a stand nor a fall. Its
+parameters never move the plant (its state stays at the initial pose; its numbers are finite but mean
+nothing; its gradient is not defined and may be NaN) and its J is +inf, like a fall's, so no search ever
+picks it (the tuners drop a lane whose J is not finite, gradient included); reports exclude it and count it
+apart. Every other lane is bit for bit what it is without it.
+
+The reference's sample interval is checked against the simulator's ``dt`` where the rollout is traced, from
+the trajectory's static ``sample_dt`` (see :class:`Trajectory`), so a reference at the wrong rate is refused
+under ``jit`` too.
 """
 
 from __future__ import annotations
@@ -45,6 +58,7 @@ from jax.typing import ArrayLike
 from sts_jax import conventions
 from sts_jax.controllers.base import Controller, Observation
 from sts_jax.controllers.base import check_params as check_controller_params
+from sts_jax.controllers.base import params_valid as controller_params_valid
 from sts_jax.loop import actuation as act
 from sts_jax.loop import metrics
 from sts_jax.loop import sensing as sen
@@ -52,8 +66,21 @@ from sts_jax.plant.model import PlantParams, check_params, default_params, param
 from sts_jax.plant.simulator import Simulator
 
 
-class Trajectory(NamedTuple):
+class _TrajectoryFields(NamedTuple):
+    t: Array
+    q: Array
+    qd: Array
+    t_motion_end: Array
+    tau_wearer: Array | None = None
+    sample_dt: float | None = None
+
+
+class Trajectory(_TrajectoryFields):
     """Reference as a pytree of arrays, sampled at the simulator's physics rate.
+
+    A pytree whose leaves are the arrays; ``sample_dt`` is static metadata (the pytree's auxiliary data, so
+    it survives ``jit``, ``vmap`` and ``tree.map``): the rollout compares it with the simulator's ``dt`` at
+    trace time, where ``t`` itself is traced.
 
     Attributes:
         t: Time, s, (T,), uniform step equal to the simulator's time step.
@@ -63,13 +90,33 @@ class Trajectory(NamedTuple):
         tau_wearer: Torque the wearer's own muscles apply at every physics step, N m, (T, 6), added to the
             exoskeleton's at the plant and not counted in its effort; ``None`` (the default): a passive wearer
             (see :func:`sts_jax.loop.wearer.wearer_torque`).
+        sample_dt: Sample interval of ``t``, s, a static Python float; left ``None``, it is read from ``t``
+            when ``t`` is concrete (a trajectory built from traced times inside ``jit`` has none and its rate
+            is not checked).
     """
 
-    t: Array
-    q: Array
-    qd: Array
-    t_motion_end: Array
-    tau_wearer: Array | None = None
+    __slots__ = ()
+
+    def __new__(
+        cls,
+        t: Any,
+        q: Any,
+        qd: Any,
+        t_motion_end: Any,
+        tau_wearer: Any = None,
+        sample_dt: float | None = None,
+    ) -> Trajectory:
+        if sample_dt is None and not isinstance(t, jax.core.Tracer) and np.shape(t)[0] > 1:
+            t01 = np.asarray(t[:2], dtype=float)
+            sample_dt = float(t01[1] - t01[0])
+        return super().__new__(cls, t, q, qd, t_motion_end, tau_wearer, None if sample_dt is None else float(sample_dt))
+
+    def _replace(self, **changes: Any) -> Trajectory:
+        """A copy with ``changes``; new times ``t`` without a ``sample_dt`` get theirs read anew."""
+        if "t" in changes and "sample_dt" not in changes:
+            changes["sample_dt"] = None
+        fields = {**self._asdict(), **changes}
+        return Trajectory(**fields)
 
     @classmethod
     def from_reference(cls, ref: Any) -> Trajectory:
@@ -83,6 +130,36 @@ class Trajectory(NamedTuple):
         return self.t[1] - self.t[0]
 
 
+_TRAJECTORY_LEAVES = ("t", "q", "qd", "t_motion_end", "tau_wearer")
+
+
+def _flatten_trajectory(tr: Trajectory) -> tuple[tuple[tuple[Any, Any], ...], float | None]:
+    return tuple((jax.tree_util.GetAttrKey(k), getattr(tr, k)) for k in _TRAJECTORY_LEAVES), tr.sample_dt
+
+
+def _unflatten_trajectory(sample_dt: float | None, leaves: Any) -> Trajectory:
+    # tuple.__new__: unflattening (also with tracers or placeholder leaves) must not read ``t``.
+    return tuple.__new__(Trajectory, (*leaves, sample_dt))
+
+
+jax.tree_util.register_pytree_with_keys(Trajectory, _flatten_trajectory, _unflatten_trajectory)
+
+
+def check_sample_rate(ref: Trajectory, sim_dt: float) -> None:
+    """Raise ``ValueError`` if the reference is not sampled at the simulator's step ``sim_dt`` (s): from its
+    concrete ``t`` or, traced, from its static ``sample_dt`` (a relative tolerance of 1e-6)."""
+    if not isinstance(ref.t, jax.core.Tracer):
+        t01 = np.asarray(ref.t[:2], dtype=float)
+        ref_dt: float | None = float(t01[1] - t01[0]) if t01.size > 1 else None
+    else:
+        ref_dt = ref.sample_dt
+    if ref_dt is not None and abs(ref_dt - sim_dt) > 1e-6 * sim_dt:
+        raise ValueError(
+            f"reference sampled every {ref_dt:g} s but the simulator steps {sim_dt:g} s; "
+            "resample the reference to the physics rate (reference.resample)"
+        )
+
+
 class Rollout(NamedTuple):
     """Result of one closed-loop rollout (every ``decimation``-th control sample recorded).
 
@@ -91,10 +168,14 @@ class Rollout(NamedTuple):
         q, qd: True joint angles (rad) and velocities (rad/s), (N, 6).
         tau: Delivered (saturated) torques, N m, (N, 6).
         q_ref: Reference angles, rad, (N, 6).
-        diverged: True if the rollout left the valid range (its state froze there).
+        diverged: True if the rollout left the valid range (its state froze there): the wearer fell, or the
+            plant parameters are non-physical.
         sq_error_sum: Sum over motion-window physics steps and joints of (q_ref - q)^2, rad^2.
         n_error: Number of (step, joint) samples in that sum.
         effort: Integral of ||tau||^2 dt over the whole rollout, N^2 m^2 s (every physics step).
+        invalid: True if the controller parameters break a rule of
+            :func:`~sts_jax.controllers.base.check_params` (a traced lane: concrete ones raise). Such a lane is
+            never simulated (its records hold the initial pose) and never ``diverged``.
     """
 
     t: Array
@@ -106,6 +187,7 @@ class Rollout(NamedTuple):
     sq_error_sum: Array
     n_error: Array
     effort: Array
+    invalid: Array
 
     @property
     def rmse_total(self) -> Array:
@@ -225,14 +307,12 @@ def rollout_closed_loop(
     n_steps, n_joints = ref.q.shape
     if n_steps % n_sub:
         raise ValueError(f"reference length {n_steps} is not a multiple of physics_substeps = {n_sub}")
-    if not isinstance(ref.t, jax.core.Tracer):
-        t01 = np.asarray(ref.t)[:2]
-        ref_dt = float(t01[1] - t01[0])
-        if abs(ref_dt - sim.dt) > 1e-6 * sim.dt:
-            raise ValueError(
-                f"reference sampled every {ref_dt:g} s but the simulator steps {sim.dt:g} s; "
-                "resample the reference to the physics rate (reference.resample)"
-            )
+    check_sample_rate(ref, sim.dt)
+    # Controller parameters no law accepts (a traced lane: concrete ones raised above): the lane is flagged
+    # invalid and frozen from the start, so every record and cost term is the initial pose's (finite). The
+    # parameters are left as they are: substituting values there (a select on every gain) made XLA fuse the
+    # valid lanes' arithmetic differently, a last-bit change of their results.
+    ctrl_ok = controller_params_valid(ctrl_params)
     # A non-physical lane is flagged (ok = False from the start) and simulated on the nominal parameters, so
     # nothing downstream sees a NaN: its J is +inf and its gradient exactly zero, not NaN.
     valid = params_valid(plant_params)
@@ -314,7 +394,7 @@ def rollout_closed_loop(
         actuator=loop.actuation.init(lp.actuator, tau_first),
         delay=jnp.broadcast_to(tau_first, (ring, n_joints)),
         key=key,
-        ok=valid,
+        ok=valid & ctrl_ok,
         sq_error=zero,
         effort=zero,
     )
@@ -328,15 +408,25 @@ def rollout_closed_loop(
     n_err = jnp.sum(in_motion) * n_joints
     s = slice(None, None, decimation)
     return Rollout(
-        t_ctrl[s], q[s], qd[s], tau[s], ref.q[::n_sub][s], ~carry.ok, carry.sq_error, n_err.astype(dtype), carry.effort
+        t_ctrl[s],
+        q[s],
+        qd[s],
+        tau[s],
+        ref.q[::n_sub][s],
+        ~carry.ok & ctrl_ok,
+        carry.sq_error,
+        n_err.astype(dtype),
+        carry.effort,
+        ~ctrl_ok,
     )
 
 
 def composite_cost(rollout: Rollout, w1: ArrayLike, w2: ArrayLike) -> Array:
     """Paper Eq. 5: J = w1 RMSE_total + w2 int ||tau||^2 dt (w1 in 1/rad, w2 in 1/(N^2 m^2 s)).
 
-    +inf for a diverged rollout (the wearer fell, or non-physical parameters), so no search or gradient
-    step ever prefers it; its gradient is zero (the value does not depend on the parameters).
+    +inf for a diverged rollout (the wearer fell, or non-physical parameters) and for an invalid one (controller
+    parameters no law accepts), so no search or gradient step ever prefers it; its gradient is zero (the value
+    does not depend on the parameters).
     """
     J = metrics.composite_index(rollout.rmse_total, rollout.effort, w1, w2)
-    return jnp.where(rollout.diverged, jnp.inf, J)
+    return jnp.where(rollout.diverged | rollout.invalid, jnp.inf, J)

@@ -53,11 +53,16 @@ ORACLE = "per-member alpha*"
 
 def distribution(c: PopulationCosts, w1: float, w2: float, level: float, penalty: float) -> dict[str, Any]:
     """Success rate, J (inf: fell) quantiles, mean and CVaR, the tuner's penalised CVaR, and the RMSE (deg)
-    quantiles of the members who did not fall."""
+    quantiles of the members who did not fall. Over the scored members: an invalid one (controller parameters
+    no law accepts) is neither a success nor a fall, and is counted apart (``invalid``)."""
+    scored = c.scored
+    n_invalid = int(np.sum(~scored))
+    c = PopulationCosts(c.rmse_total[scored], c.effort[scored], np.asarray(c.diverged)[scored])
     J = c.J(w1, w2)
     ok = ~c.diverged
     rmse_deg = np.rad2deg(c.rmse_total[ok])
     out: dict[str, Any] = {"n": int(J.size), "success_rate": c.success_rate, "fell": int(np.sum(c.diverged))}
+    out["invalid"] = n_invalid
     out.update({f"J_q{round(100 * q):02d}": float(v) for q, v in zip(QUANTILES, risk.quantiles(J, QUANTILES))})
     out["J_mean"] = float(np.mean(J))
     out["J_mean_standing"] = float(np.mean(J[ok])) if ok.any() else float("nan")

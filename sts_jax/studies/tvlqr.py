@@ -258,7 +258,8 @@ def study_rule(
     grids, best, rollouts, params = {}, {}, {}, {}
     for name, fixed in (("Hybrid", "LQR"), ("TVLQR-Hybrid", "TVLQR")):
         batch = grid_rollouts(evs[name], bases[name], alphas, progress, f"{rule} Q,R: {name} alpha grid", (w1, w2))
-        J = tuning.Costs(*(np.asarray(x) for x in (batch.rmse_total, batch.effort, batch.diverged))).J(w1, w2)
+        fields = (batch.rmse_total, batch.effort, batch.diverged, batch.invalid)
+        J = tuning.Costs(*(np.asarray(x) for x in fields)).J(w1, w2)
         grids[name] = J
         i = int(np.argmin(J)) if np.isfinite(J).any() else alphas.size - 1
         best[name] = float(alphas[i]) if np.isfinite(J).any() else float("nan")

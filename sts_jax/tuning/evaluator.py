@@ -70,17 +70,29 @@ class Costs(NamedTuple):
     """Scalar outcome of each rollout of a batch (numpy, shape (B,)).
 
     Attributes:
-        rmse_total: rad. effort: N^2 m^2 s. diverged: bool.
+        rmse_total: rad. effort: N^2 m^2 s.
+        diverged: bool: the rollout fell (or its plant parameters are non-physical).
+        invalid: bool: its controller parameters break a rule of
+            :func:`~sts_jax.controllers.base.check_params` (a lane of a traced sweep): neither a stand nor a
+            fall, never simulated; ``None`` (a hand-built ``Costs``): no lane is.
     """
 
     rmse_total: np.ndarray
     effort: np.ndarray
     diverged: np.ndarray
+    invalid: np.ndarray | None = None
 
     def J(self, w1: float, w2: float) -> np.ndarray:
-        """Composite index per rollout; +inf for a diverged rollout so it is never chosen."""
+        """Composite index per rollout; +inf for a diverged or an invalid rollout, so neither is ever chosen
+        (``diverged`` and ``invalid`` tell the two apart)."""
         J = np.asarray(metrics.composite_index(self.rmse_total, self.effort, w1, w2))
-        return np.where(self.diverged, np.inf, J)
+        return np.where(self.unusable, np.inf, J)
+
+    @property
+    def unusable(self) -> np.ndarray:
+        """Lanes with no usable J: diverged or invalid, (B,) bool."""
+        d = np.asarray(self.diverged, dtype=bool)
+        return d if self.invalid is None else d | np.asarray(self.invalid, dtype=bool)
 
 
 @functools.lru_cache(maxsize=1)
@@ -245,7 +257,7 @@ class Evaluator:
         (the batch is a search); the costs returned do not depend on it.
         """
         if _batch_size(batch) == 0:  # an empty sweep has empty costs (no compile, no rollout)
-            return Costs(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
+            return Costs(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0, dtype=bool))
         outs = [_costs_of(o, m) for o, m in self._chunks(batch, progress, stage, weights)]
         return Costs(*(np.concatenate(c) for c in zip(*outs)))
 
@@ -259,7 +271,7 @@ class Evaluator:
 
 def _costs_of(out: Rollout, m: int) -> Costs:
     """The costs of the first ``m`` rollouts of a chunk (the rest is padding), numpy."""
-    return Costs(np.asarray(out.rmse_total)[:m], np.asarray(out.effort)[:m], np.asarray(out.diverged)[:m])
+    return Costs(*(np.asarray(x)[:m] for x in (out.rmse_total, out.effort, out.diverged, out.invalid)))
 
 
 def _batch_size(batch: Any) -> int:

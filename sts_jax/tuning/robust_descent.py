@@ -44,24 +44,35 @@ class PopulationCosts(NamedTuple):
         rmse_total: rad (of the rollout up to the fall, frozen after it, for a fallen member).
         effort: N^2 m^2 s.
         diverged: True where the member fell.
+        invalid: True where the member's controller parameters are invalid (a traced lane no law accepts):
+            neither a stand nor a fall; ``None``: no member is.
     """
 
     rmse_total: np.ndarray
     effort: np.ndarray
     diverged: np.ndarray
+    invalid: np.ndarray | None = None
+
+    @property
+    def scored(self) -> np.ndarray:
+        """Members whose outcome counts (not invalid), (N,) bool."""
+        return np.ones(np.shape(self.diverged), bool) if self.invalid is None else ~np.asarray(self.invalid, bool)
 
     def J(self, w1: float, w2: float) -> np.ndarray:
-        """Composite index per member; +inf where the member fell."""
-        return tuning.Costs(self.rmse_total, self.effort, self.diverged).J(w1, w2)
+        """Composite index per member; +inf where the member fell or is invalid."""
+        return tuning.Costs(self.rmse_total, self.effort, self.diverged, self.invalid).J(w1, w2)
 
     def penalized(self, w1: float, w2: float, penalty: float) -> np.ndarray:
-        """The tuner's finite J per member (see the module docstring)."""
-        return np.asarray(metrics.composite_index(self.rmse_total, self.effort, w1, w2)) + penalty * self.diverged
+        """The tuner's finite J per member (see the module docstring; an invalid member is penalised like a
+        fall)."""
+        fell = np.asarray(self.diverged) | ~self.scored
+        return np.asarray(metrics.composite_index(self.rmse_total, self.effort, w1, w2)) + penalty * fell
 
     @property
     def success_rate(self) -> float:
-        """Fraction of members who did not fall."""
-        return float(1.0 - np.mean(self.diverged))
+        """Fraction of the scored members who did not fall (NaN where none is scored)."""
+        d = np.asarray(self.diverged)[self.scored]
+        return float(1.0 - np.mean(d)) if d.size else float("nan")
 
 
 def population_costs(
@@ -73,7 +84,7 @@ def population_costs(
 ) -> PopulationCosts:
     """Costs of one controller (parameters ``ctrl``) on every member (a batch of ``ev``'s chunk size)."""
     c = ev.costs(cases(ctrl, members), progress, stage)
-    return PopulationCosts(c.rmse_total, c.effort, c.diverged)
+    return PopulationCosts(c.rmse_total, c.effort, c.diverged, c.invalid)
 
 
 class Objective(NamedTuple):
@@ -116,19 +127,20 @@ def _risk_value_and_grad(
     mode: str,
 ) -> tuple[tuple[Array, tuple[Array, Array, Array]], Any]:
     """``((risk, (rmse, effort, fell)), d risk / d theta)`` of one parameter point over the members (a batch
-    of cases without a controller): the risk of the penalised J (units of J), each member's RMSE (rad),
-    effort (N^2 m^2 s) and fall flag, (N,)."""
+    of cases without a controller): the risk of the penalised J (units of J; +inf where the point's controller
+    parameters are invalid, so the step is rolled back), each member's RMSE (rad), effort (N^2 m^2 s) and fall
+    flag, (N,)."""
 
     def value(th):
         ctrl = to_params(th, extra)
 
         def one(member: tuning.Case):
             r = tuning.rollout_case(static, member._replace(ctrl=ctrl), loop_params, plant_params, trajectory, key)
-            return r.rmse_total, r.effort, r.diverged
+            return r.rmse_total, r.effort, r.diverged, r.invalid
 
-        rmse, effort, fell = jax.vmap(one)(members)
+        rmse, effort, fell, invalid = jax.vmap(one)(members)
         J = metrics.composite_index(rmse, effort, w1, w2) + penalty * fell
-        return risk.mixture(J, risk_weights, level), (rmse, effort, fell)
+        return jnp.where(jnp.any(invalid), jnp.inf, risk.mixture(J, risk_weights, level)), (rmse, effort, fell)
 
     return tuning.value_and_grad_fn(value, theta, mode, has_aux=True)(theta)
 
