@@ -107,7 +107,7 @@ class Trajectory(_TrajectoryFields):
         sample_dt: float | None = None,
     ) -> Trajectory:
         if sample_dt is None and not isinstance(t, jax.core.Tracer) and np.shape(t)[0] > 1:
-            t01 = np.asarray(t[:2], dtype=float)
+            t01 = np.asarray(t, dtype=float)[:2]
             sample_dt = float(t01[1] - t01[0])
         return super().__new__(cls, t, q, qd, t_motion_end, tau_wearer, None if sample_dt is None else float(sample_dt))
 
@@ -149,7 +149,7 @@ def check_sample_rate(ref: Trajectory, sim_dt: float) -> None:
     """Raise ``ValueError`` if the reference is not sampled at the simulator's step ``sim_dt`` (s): from its
     concrete ``t`` or, traced, from its static ``sample_dt`` (a relative tolerance of 1e-6)."""
     if not isinstance(ref.t, jax.core.Tracer):
-        t01 = np.asarray(ref.t[:2], dtype=float)
+        t01 = np.asarray(ref.t, dtype=float)[:2]
         ref_dt: float | None = float(t01[1] - t01[0]) if t01.size > 1 else None
     else:
         ref_dt = ref.sample_dt
