@@ -303,11 +303,30 @@ def _print_study(name: str, s: dict[str, Any], controller_names) -> None:
         f"[{name}] alpha* grid = {_alpha(a['alpha_star_grid'], 3)}; GD = "
         + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
     )
+    sides = s.get("sides") or {}
     for ctrl in controller_names:
         c = s["controllers"][ctrl]
-        rm = [c["joints"][j]["rmse_deg"] for j in JOINTS[: len(JOINT_TYPES)]]
-        J = f"{c['J']:.4g}" if c["J"] is not None and math.isfinite(c["J"]) else "inf (diverged)"
-        print(f"[{name}] {ctrl:7s} RMSE hip/knee/ankle (deg): {rm[0]:.2f} / {rm[1]:.2f} / {rm[2]:.2f}   J = {J}")
+        J = (
+            f"{c['J']:.4g}"
+            if c["J"] is not None and math.isfinite(c["J"])
+            else "inf (invalid parameters)"
+            if c.get("invalid")
+            else "inf (diverged)"
+        )
+        if sides.get("differ"):  # asymmetric: each side, never the right one for both
+            rm = " ".join(
+                f"{side} " + " / ".join(f"{c['joints'][f'{jt}_{s_}']['rmse_deg']:.2f}" for jt in JOINT_TYPES)
+                for side, s_ in (("right", "r"), ("left", "l"))
+            )
+            print(f"[{name}] {ctrl:7s} RMSE hip/knee/ankle (deg): {rm}   J = {J}")
+        else:
+            rm_r = [c["joints"][j]["rmse_deg"] for j in JOINTS[: len(JOINT_TYPES)]]
+            print(
+                f"[{name}] {ctrl:7s} RMSE hip/knee/ankle (deg): {rm_r[0]:.2f} / {rm_r[1]:.2f} / {rm_r[2]:.2f}   J = {J}"
+            )
+    if sides.get("differ"):
+        why = "the reference is asymmetric" if not sides["reference_symmetric"] else "the results differ"
+        print(f"[{name}] the right and left sides differ ({why}): RMSE given per side")
     ens = s.get("ensemble")
     if ens:
         level = ens["cvar_level"]
@@ -315,10 +334,16 @@ def _print_study(name: str, s: dict[str, Any], controller_names) -> None:
             f"[{name}] held-out ensemble ({ens['test']['members']} members): alpha* = "
             f"{ens['alpha_star_ensemble']:.2f} (nominal {_alpha(a['alpha_star_grid'], 2)}); "
             f"stand rate, CVaR_{level:g} J: "
-            + "; ".join(
-                f"{n} {r['stand_rate']:.0%}, {r['J'][f'cvar_{level:g}']:.4g}" for n, r in ens["test_results"].items()
-            )
+            + "; ".join(_ensemble_cell(n, r, level) for n, r in ens["test_results"].items())
         )
+
+
+def _ensemble_cell(name: str, r: dict[str, Any], level: float) -> str:
+    """``name stand-rate, CVaR J`` of one controller on the test ensemble (its invalid members apart)."""
+    stand = "n/a" if r["stand_rate"] is None else f"{r['stand_rate']:.0%}"
+    J = r["J"][f"cvar_{level:g}"]
+    cell = f"{name} {stand}, {'n/a' if J is None else format(J, '.4g')}"
+    return cell + (f" ({r['invalid']} invalid)" if r.get("invalid") else "")
 
 
 def _alpha(value: float | None, digits: int) -> str:

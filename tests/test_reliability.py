@@ -287,3 +287,137 @@ def test_the_cli_resolves_configs_before_it_imports_mujoco():
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     assert out.returncode == 0, out.stderr[-1500:]
+
+
+# ---- traced lanes, the sample rate under jit, asymmetric references ------------------------------------
+
+
+def _short(scn, n=200):
+    import dataclasses
+
+    from sts_jax.loop.rollout import Trajectory
+
+    f = scn.trajectory
+    return dataclasses.replace(scn, trajectory=Trajectory(f.t[:n], f.q[:n], f.qd[:n], f.t_motion_end))
+
+
+def test_invalid_lanes_of_a_traced_batch_are_neither_stands_nor_falls(planar_scenario):
+    from sts_jax.controllers import linearize
+    from sts_jax.controllers.pid_lqr import hybrid
+    from sts_jax.tuning import evaluator as tuning
+
+    scn = _short(planar_scenario)
+    lqr = linearize.design_lqr(scn.linearization(), *presets.paper_lqr_weights())
+    good = [tuning.as_hybrid(a, presets.paper_pid("hybrid_pid"), lqr) for a in (0.3, 0.8)]
+    nan_kp = good[0]._replace(pid=good[0].pid._replace(kp=good[0].pid.kp.at[1].set(jnp.nan)))
+    alpha_2 = good[1]._replace(alpha=jnp.asarray(2.0, lqr.K.dtype))
+    negative_kd = good[1]._replace(pid=good[1].pid._replace(kd=-good[1].pid.kd))
+    ev = tuning.Evaluator(scn, hybrid(), chunk=4)  # inside jit + vmap: check_params sees only tracers
+    mixed = ev.costs(tuning.stack([good[0], nan_kp, alpha_2, good[1], negative_kd]))
+    clean = ev.costs(tuning.stack(good))
+    assert mixed.invalid.tolist() == [False, True, True, False, True]
+    assert not mixed.diverged.any() and not clean.invalid.any()
+    J = mixed.J(*scn.weights)
+    assert np.isinf(J[[1, 2, 4]]).all() and np.isfinite(J[[0, 3]]).all()
+    for field in ("rmse_total", "effort", "diverged"):  # the valid lanes, bit for bit
+        assert getattr(mixed, field)[[0, 3]].tobytes() == getattr(clean, field).tobytes()
+    # a search never picks an invalid lane, and the grid's best is the clean batch's
+    assert tuning.grid_search(ev, tuning.stack([nan_kp, alpha_2]), *scn.weights)[1] == -1
+
+
+def test_ensemble_statistics_count_invalid_members_apart():
+    from sts_jax.studies import alpha_report
+    from sts_jax.tuning import ensemble
+
+    rmse_joint = np.tile(np.deg2rad([1.0, 1.0, 1.0, 3.0, 3.0, 3.0]), (4, 1))  # the left side tracks worse
+    costs = ensemble.MemberCosts(
+        rmse_total=np.deg2rad([2.0, 2.0, 9.0, 2.0]),
+        effort=np.ones(4),
+        diverged=np.array([False, True, False, False]),
+        rmse_joint=rmse_joint,
+        peak_torque=np.ones((4, 6)),
+        saturated=np.zeros(4),
+        invalid=np.array([False, False, True, False]),
+    )
+    s = ensemble.summary(costs, 1.0, 0.0, 0.5)
+    assert (s["members"], s["falls"], s["invalid"]) == (4, 1, 1)
+    assert s["stand_rate"] == pytest.approx(2 / 3)
+    assert s["rmse_total_deg"]["worst"] == pytest.approx(2.0)  # the invalid member's 9 deg is not a number
+    assert s["rmse_side_deg"]["r"]["median"] == pytest.approx(1.0)
+    assert s["rmse_side_deg"]["l"]["median"] == pytest.approx(3.0)
+    ens = {"cvar_level": 0.5, "test_results": {"Hybrid": s}}
+    row = alpha_report.ensemble_rows(ens)[0]
+    assert row["stand rate"] == "67% (2/3), 1 invalid"
+    assert row["RMSE median right / left (deg)"] == "1 / 3"
+    none = ensemble.summary(costs._replace(invalid=np.ones(4, bool)), 1.0, 0.0, 0.5)
+    assert none["stand_rate"] is None and none["J"]["median"] is None and none["invalid"] == 4
+
+
+def test_a_reference_at_the_wrong_rate_is_refused_under_jit(planar_scenario):
+    from sts_jax.controllers.pid_lqr import pid
+    from sts_jax.loop.rollout import Trajectory, rollout_closed_loop
+
+    scn, n = planar_scenario, 20
+    f = scn.trajectory
+    right = Trajectory(f.t[:n], f.q[:n], f.qd[:n], f.t_motion_end)
+    wrong = Trajectory(jnp.arange(n) * 2 * scn.sim.dt, f.q[:n], f.qd[:n], f.t_motion_end)
+    assert wrong.sample_dt == pytest.approx(2e-3) and right._replace(tau_wearer=None).sample_dt == right.sample_dt
+
+    @jax.jit
+    def effort(traj):  # the trajectory is a traced argument: its times are tracers here
+        return rollout_closed_loop(scn.sim, pid(), presets.paper_pid("pid"), scn.plant_params, traj).effort
+
+    assert np.isfinite(effort(right))
+    with pytest.raises(ValueError, match=r"^reference sampled every 0.002 s but the simulator steps 0.001 s; "):
+        effort(wrong)
+
+
+def _asymmetric_reference(tmp_path):
+    from sts_jax.reference import load as load_shipped
+
+    ref = load_shipped()
+    m = ref.motion
+    q = np.rad2deg(ref.q[m][:, :3])
+    path = tmp_path / "asymmetric.csv"
+    names = [f"{j}_{s}_deg" for s in ("r", "l") for j in ("hip_flexion", "knee_angle", "ankle_angle")]
+    np.savetxt(
+        path, np.column_stack([ref.t[m], q, 0.8 * q]), delimiter=",", header=",".join(["time", *names]), comments=""
+    )
+    return scenario.load_reference(config.from_dict({"scenario": {"reference": str(path)}}))
+
+
+def test_an_asymmetric_reference_is_reported_per_side(tmp_path, capsys):
+    from sts_jax.loop.rollout import Rollout
+    from sts_jax.reference import load as load_shipped
+    from sts_jax.report import tables as report
+    from sts_jax.studies import alpha_report, alpha_summary
+
+    ref = _asymmetric_reference(tmp_path)
+    assert not ref.symmetric and load_shipped().symmetric
+    n = 400
+    q_ref = jnp.asarray(ref.q[:n])
+    q = q_ref + jnp.deg2rad(jnp.array([1.0, 1.0, 1.0, 3.0, 3.0, 3.0]))  # the left side tracks worse
+    zero = jnp.zeros((n, 6))
+    sq = jnp.sum((q - q_ref) ** 2)
+    out = Rollout(jnp.asarray(ref.t[:n]), q, zero, zero, q_ref, jnp.asarray(False), sq, 6.0 * n, 0.0, False)
+    c = alpha_summary.controller_summary(out, float(ref.t[n - 1]), 1.0, 0.0)
+    np.testing.assert_allclose(c["rmse_side_deg"]["r"], [1.0] * 3, rtol=1e-9)
+    np.testing.assert_allclose(c["rmse_side_deg"]["l"], [3.0] * 3, rtol=1e-9)
+    ctrl = {"PID": c, "LQR": c, "Hybrid": c}
+    sides = report.sides_summary(ctrl, ref.symmetric)
+    assert sides["differ"] and not sides["reference_symmetric"]
+    assert sides["max_rmse_diff_deg"] == pytest.approx(2.0)
+    note = report.paper_comparison_markdown(report.paper_comparison(ctrl), sides=sides)
+    assert "are left/right symmetric" not in note and "the reference is left/right asymmetric" in note
+    table = alpha_report.sides_markdown({"controllers": ctrl, "sides": sides})
+    assert "| PID | left | 3.000 | 3.000 | 3.000 |" in table and "| PID | right | 1.000 |" in table
+    study = {"alpha": {"alpha_star_grid": 0.5, "alpha_star_gd": [0.5]}, "controllers": ctrl, "sides": sides}
+    tune._print_study("asym", study, ["PID"])
+    printed = capsys.readouterr().out
+    assert "right 1.00 / 1.00 / 1.00 left 3.00 / 3.00 / 3.00" in printed and "sides differ" in printed
+    # symmetric sides (to rounding): the note and the CLI line as before
+    same = {"PID": {**c, "joints": {**c["joints"], **{f"{j}_l": c["joints"][f"{j}_r"] for j in ("hip", "knee")}}}}
+    same["PID"]["joints"]["ankle_l"] = {**c["joints"]["ankle_r"], "rmse_deg": c["joints"]["ankle_r"]["rmse_deg"] + 1e-9}
+    sym = report.sides_summary(same, True)
+    assert not sym["differ"] and report.side_note(sym) == report.SIDE_NOTE
+    assert alpha_report.sides_markdown({"controllers": same, "sides": sym}) == ""

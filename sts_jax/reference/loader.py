@@ -100,6 +100,15 @@ class Reference:
         """Column of ``joint`` (e.g. ``"knee_l"``) in ``q``."""
         return self.joint_names.index(joint)
 
+    @property
+    def symmetric(self) -> bool:
+        """Whether every joint's right and left angles agree (to 1e-12 rad) at every sample: a reference read
+        from one side, or from two equal ones. A file with ``_r`` and ``_l`` columns that differ is not."""
+        q = np.asarray(self.q)
+        right = [self.index(f"{jt}_r") for jt in conventions.JOINT_TYPES]
+        left = [self.index(f"{jt}_l") for jt in conventions.JOINT_TYPES]
+        return bool(np.allclose(q[:, right], q[:, left], rtol=0.0, atol=1e-12))
+
 
 def available() -> tuple[str, ...]:
     """Names of the shipped references."""

@@ -7,7 +7,8 @@ A per-controller *summary* (as built by the tuning job) is::
 
     {"joints": {joint: {"rmse_deg", "mae_deg", "peak_error_deg", "overshoot_pct", "rise_time_s",
                         "settling_time_s", "peak_torque_Nm"}},
-     "rmse_total_deg": float, "effort_N2m2s": float, "J": float, "diverged": bool}
+     "rmse_total_deg": float, "effort_N2m2s": float, "J": float, "diverged": bool,
+     "rmse_side_deg": {"r": [hip, knee, ankle], "l": [hip, knee, ankle]}}
 
 with joints named as in :data:`sts_jax.conventions.JOINTS`, angles in degrees (flexion positive), times in s,
 torques in N m. Values may be NaN (e.g. a settling time that is never reached): NaN is written as ``n/a``
@@ -65,6 +66,63 @@ SIDE_NOTE = (
     "sts_jax values per joint type are the mean of the right and left sides "
     "(the plant and the reference are left/right symmetric)."
 )
+"""The paper comparison's note where the sides agree (:func:`side_note`)."""
+
+SIDE_TOLERANCE_DEG = 1e-4
+"""Largest right/left RMSE difference, deg, still reported as the sides agreeing: rounding makes a symmetric
+plant's sides differ by ~1e-9 deg in float64; 1e-4 deg is invisible in every table."""
+
+
+def side_rmse(summary: Mapping) -> dict[str, list[float]]:
+    """A controller summary's RMSE per joint type on each side, deg: ``{"r": [hip, knee, ankle], "l": [...]}``
+    (NaN where a joint is missing)."""
+    return {s: [joint_type_value(summary, "rmse_deg", jt, s) for jt in JOINT_TYPES] for s in SIDES}
+
+
+def sides_summary(controllers: Mapping[str, Mapping], reference_symmetric: bool) -> dict[str, Any]:
+    """Whether a study's right and left sides differ: ``reference_symmetric`` (the reference's right and left
+    columns are equal), ``max_rmse_diff_deg`` (the largest |RMSE right - RMSE left| over controllers and
+    joint types) and ``differ`` (the reference is asymmetric, or that difference exceeds
+    :data:`SIDE_TOLERANCE_DEG`)."""
+    diffs = [
+        abs(r - left)
+        for c in controllers.values()
+        for r, left in zip(*side_rmse(c).values())
+        if math.isfinite(r) and math.isfinite(left)
+    ]
+    worst = max(diffs, default=0.0)
+    return {
+        "reference_symmetric": bool(reference_symmetric),
+        "max_rmse_diff_deg": worst,
+        "differ": (not reference_symmetric) or worst > SIDE_TOLERANCE_DEG,
+        "tolerance_deg": SIDE_TOLERANCE_DEG,
+    }
+
+
+def side_note(sides: Mapping[str, Any] | None) -> str:
+    """How the paper comparison combines the sides: :data:`SIDE_NOTE` where they agree (or nothing is known),
+    else what differs and where the per-side numbers are."""
+    if not sides or not sides.get("differ"):
+        return SIDE_NOTE
+    why = (
+        "the reference is left/right asymmetric"
+        if not sides.get("reference_symmetric", True)
+        else f"the results differ by up to {sides['max_rmse_diff_deg']:.3g} deg"
+    )
+    return (
+        "sts_jax values per joint type are the mean of the right and left sides, which are not the same here "
+        f"({why}): the per-side RMSE is in the table of each side."
+    )
+
+
+def side_rows(controllers: Mapping[str, Mapping]) -> list[dict[str, Any]]:
+    """One row per controller and side: ``{"controller", "side", "hip", "knee", "ankle"}``, RMSE in deg."""
+    names = {"r": "right", "l": "left"}
+    return [
+        {"controller": name, "side": names[side], **dict(zip(JOINT_TYPES, values))}
+        for name, c in controllers.items()
+        for side, values in side_rmse(c).items()
+    ]
 
 
 # --------------------------------------------------------------------------------------------- writing
@@ -258,10 +316,13 @@ def paper_comparison(controllers: Mapping[str, Mapping]) -> list[dict]:
     return rows
 
 
-def paper_comparison_markdown(rows: Sequence[Mapping], float_fmt: str = ".3g") -> str:
+def paper_comparison_markdown(
+    rows: Sequence[Mapping], float_fmt: str = ".3g", sides: Mapping[str, Any] | None = None
+) -> str:
     """Side-by-side Markdown table of :func:`paper_comparison` rows: one line per metric and joint type,
     ``paper``, ``sts_jax`` and ``ratio`` (sts_jax / paper) columns per controller (``—`` where the paper
-    gives no number), and a note on how the sides are combined."""
+    gives no number), and a note on how the sides are combined (:func:`side_note` of ``sides``, a
+    :func:`sides_summary`)."""
     ctrls = [c for c in CONTROLLERS if any(r["controller"] == c for r in rows)]
     ctrls += sorted({r["controller"] for r in rows} - set(ctrls))
     cell = {(r["metric"], r["joint"], r["controller"]): r for r in rows}
@@ -276,7 +337,7 @@ def paper_comparison_markdown(rows: Sequence[Mapping], float_fmt: str = ".3g") -
                 ["—", "—", "—"] if r is None else [format_value(r[k], float_fmt) for k in ("paper", "sts_jax", "ratio")]
             )
         lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n\n" + SIDE_NOTE + "\n"
+    return "\n".join(lines) + "\n\n" + side_note(sides) + "\n"
 
 
 def rmse_reduction(controllers: Mapping[str, Mapping], baseline: str, target: str = "Hybrid") -> float:

@@ -120,8 +120,9 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         "",
         "## Paper vs sts_jax",
         "",
-        report.paper_comparison_markdown(report.paper_comparison(ctrl)),
+        report.paper_comparison_markdown(report.paper_comparison(ctrl), sides=summary.get("sides")),
         "",
+        sides_markdown(summary),
         "## The paper's presets (Table 3) as they are",
         "",
     ]
@@ -137,30 +138,59 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _J(value: float) -> str:
+def sides_markdown(summary: Mapping[str, Any]) -> str:
+    """The per-side RMSE table of a study whose right and left sides differ (empty where they agree)."""
+    sides = summary.get("sides")
+    if not sides or not sides.get("differ"):
+        return ""
+    why = (
+        "the reference is left/right asymmetric"
+        if not sides["reference_symmetric"]
+        else f"the sides' RMSE differ by up to {sides['max_rmse_diff_deg']:.3g} deg"
+    )
+    return (
+        f"## RMSE per side (deg): the right and left sides differ ({why})\n\n"
+        + report.markdown_table(report.side_rows(summary["controllers"]))
+        + "\n"
+    )
+
+
+def _J(value: float | None) -> str:
     """A J statistic; +inf where a member who fell counts (CVaR and worst when any member falls)."""
     return "inf (falls)" if value == float("inf") else report.format_value(value, ".4g")
 
 
+def _pct(value: float | None, digits: int = 0) -> str:
+    return "n/a" if value is None else f"{value:.{digits}%}"
+
+
 def ensemble_rows(ens: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """One row per controller on the held-out test ensemble (deg, N m, fractions)."""
+    """One row per controller on the held-out test ensemble (deg, N m, fractions). Counts are of the scored
+    members (an invalid member, whose controller parameters no law accepts, is neither a stand nor a fall and
+    is counted apart); the per-side RMSE where the summary has it."""
     level = ens["cvar_level"]
     rows = []
     for name, r in ens["test_results"].items():
-        rows.append(
-            {
-                "controller": name,
-                "stand rate": f"{r['stand_rate']:.0%} ({r['members'] - r['falls']}/{r['members']})",
-                "J median": _J(r["J"]["median"]),
-                f"J CVaR {level:g}": _J(r["J"][f"cvar_{level:g}"]),
-                "J worst": _J(r["J"]["worst"]),
-                "RMSE median (deg)": f"{r['rmse_total_deg']['median']:.3g}",
-                f"RMSE CVaR {level:g} (deg)": f"{r['rmse_total_deg'][f'cvar_{level:g}']:.3g}",
-                "peak torque worst (N m)": f"{r['peak_torque_Nm']['worst']:.4g}",
-                "saturated (mean / worst)": f"{r['saturated_fraction']['mean']:.1%} / "
-                f"{r['saturated_fraction']['worst']:.1%}",
-            }
-        )
+        scored = r["members"] - r.get("invalid", 0)
+        row = {
+            "controller": name,
+            "stand rate": f"{_pct(r['stand_rate'])} ({scored - r['falls']}/{scored})"
+            + (f", {r['invalid']} invalid" if r.get("invalid") else ""),
+            "J median": _J(r["J"]["median"]),
+            f"J CVaR {level:g}": _J(r["J"][f"cvar_{level:g}"]),
+            "J worst": _J(r["J"]["worst"]),
+            "RMSE median (deg)": report.format_value(r["rmse_total_deg"]["median"], ".3g"),
+            f"RMSE CVaR {level:g} (deg)": report.format_value(r["rmse_total_deg"][f"cvar_{level:g}"], ".3g"),
+        }
+        if "rmse_side_deg" in r:
+            side = r["rmse_side_deg"]
+            row["RMSE median right / left (deg)"] = (
+                f"{report.format_value(side['r']['median'], '.3g')} / {report.format_value(side['l']['median'], '.3g')}"
+            )
+        row["peak torque worst (N m)"] = report.format_value(r["peak_torque_Nm"]["worst"], ".4g")
+        sat = r["saturated_fraction"]
+        row["saturated (mean / worst)"] = f"{_pct(sat['mean'], 1)} / {_pct(sat['worst'], 1)}"
+        rows.append(row)
     return rows
 
 
@@ -206,7 +236,7 @@ def ensemble_markdown(summary: Mapping[str, Any]) -> str:
             + (
                 ""
                 if te is None
-                else f"; test ensemble stand rate {te['stand_rate']:.0%}, J CVaR {_J(te['J'][cvar_key])}"
+                else f"; test ensemble stand rate {_pct(te['stand_rate'])}, J CVaR {_J(te['J'][cvar_key])}"
             )
             + ".",
             "",
@@ -464,7 +494,7 @@ def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
         for name, e in ens.items():
             level = e["cvar_level"]
             cells = [
-                f"{r['stand_rate']:.0%}; {report.format_value(r['J'][f'cvar_{level:g}'], '.4g')}"
+                f"{_pct(r['stand_rate'])}; {report.format_value(r['J'][f'cvar_{level:g}'], '.4g')}"
                 for r in e["test_results"].values()
             ]
             lines.append(
@@ -487,6 +517,16 @@ def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
             ]
             lines.append(f"| {ctrl} | {jt} | {report.format_value(paper_v, '.2f')} | " + " | ".join(ours) + " |")
     lines += [""]
+    for name, s in summaries.items():
+        if s.get("sides", {}).get("differ"):
+            per_side = "; ".join(
+                f"{ctrl} right "
+                + " / ".join(report.format_value(v, ".2f") for v in s["controllers"][ctrl]["rmse_side_deg"]["r"])
+                + ", left "
+                + " / ".join(report.format_value(v, ".2f") for v in s["controllers"][ctrl]["rmse_side_deg"]["l"])
+                for ctrl in CONTROLLER_NAMES
+            )
+            lines += [f"The `{name}` study's sides differ: RMSE hip / knee / ankle (deg) {per_side}.", ""]
     for name in summaries:
         lines += [f"See [`{name}/tables.md`]({name}/tables.md) for every table of the `{name}` study.", ""]
     return "\n".join(lines) + "\n"

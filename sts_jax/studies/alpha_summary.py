@@ -53,6 +53,8 @@ def controller_summary(out: Rollout, t_motion_end: float, w1: float, w2: float) 
         "effort_N2m2s": float(out.effort),
         "J": float(composite_cost(out, w1, w2)),
         "diverged": bool(out.diverged),
+        "invalid": bool(out.invalid),
+        "rmse_side_deg": report.side_rmse({"joints": joints}),
     }
 
 
@@ -134,8 +136,8 @@ def build(
     q11, q22, r = res.lqr_weights
     J_grid = res.J_grid
     ctrl = controller_summaries(res.rollouts, t_end, w1, w2)
-    # Every grid rollout fell: there is no alpha*, and the summary says so (null), not 0.0.
-    alpha_grid = None if bool(np.all(res.alpha_costs.diverged)) else res.alpha_grid
+    # Every grid rollout fell (or was invalid): there is no alpha*, and the summary says so (null), not 0.0.
+    alpha_grid = None if bool(np.all(res.alpha_costs.unusable)) else res.alpha_grid
     presets = {
         name: {
             "controllers": controller_summaries(p.rollouts, p.scenario.t_motion_end, w1, w2),
@@ -200,6 +202,7 @@ def build(
                 "rmse_total_deg": np.rad2deg(res.alpha_costs.rmse_total).tolist(),
                 "effort_N2m2s": res.alpha_costs.effort.tolist(),
                 "diverged": res.alpha_costs.diverged.tolist(),
+                "invalid": np.asarray(res.alpha_costs.unusable & ~res.alpha_costs.diverged).tolist(),
                 "alpha_star": alpha_grid,
             },
             "gradient_descent": [
@@ -223,6 +226,7 @@ def build(
             },
         },
         "controllers": ctrl,
+        "sides": report.sides_summary(ctrl, scn.reference.symmetric),
         "outcomes": {n: outcomes.from_rollout(scn.plant, scn.plant_params, r, t_end) for n, r in res.rollouts.items()},
         "sampled_pd_stability": {
             "note": "per joint type: a = Kp dt^2 / I, b = Kd dt / I at the operating pose; stable iff 0 < b < 2 "

@@ -86,6 +86,7 @@ def effort_split(res: study.StudyResult) -> dict[str, Any]:
     out: dict[str, Any] = {k: int(m.sum()) for k, m in groups.items()}
     for name, c in ens.test_costs.items():
         J = c.J(w1, w2)
+        scored = {k: m & ~c.invalid for k, m in groups.items()}  # an invalid member is neither a stand nor a fall
         out[name] = {
             k: None
             if not m.any()
@@ -93,7 +94,7 @@ def effort_split(res: study.StudyResult) -> dict[str, Any]:
                 "stand_rate": float(np.mean(~c.diverged[m])),
                 "J_median": float(np.quantile(J[m], 0.5, method="inverted_cdf")),
             }
-            for k, m in groups.items()
+            for k, m in scored.items()
         }
     return out
 

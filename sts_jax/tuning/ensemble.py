@@ -15,9 +15,11 @@ An ensemble member is a wearer and a loop (``[ensemble]``, :class:`~sts_jax.conf
 
 Fall criterion (every study): a member falls when its rollout leaves a joint's range of motion or a joint
 speed exceeds 50 rad/s (``rollout_closed_loop``'s ``diverged``); its J is then +inf. The stand rate is the
-fraction of members that do not fall. :func:`evaluate` scores one controller on a whole ensemble in one
-vmapped batch (sharded over the devices like every batch) and reduces each rollout inside the compiled
-function, so a large ensemble costs no more memory than its scalars.
+fraction of the scored members that do not fall: a member whose controller parameters are invalid (a traced
+lane no law accepts: :func:`sts_jax.controllers.base.params_valid`) is neither a stand nor a fall; it is
+excluded from every statistic and counted apart (``invalid``). :func:`evaluate` scores one controller on a
+whole ensemble in one vmapped batch (sharded over the devices like every batch) and reduces each rollout
+inside the compiled function, so a large ensemble costs no more memory than its scalars.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from jax import Array
 from sts_jax.config.loader import Config
 from sts_jax.config.sections import Ensemble as EnsembleSpec
 from sts_jax.config.studies import Population as PopulationSpec
+from sts_jax.conventions import JOINT_TYPES, SIDES
 from sts_jax.loop import actuation, metrics, sensing
 from sts_jax.loop.rollout import Loop, LoopParams
 from sts_jax.plant import model
@@ -225,6 +228,7 @@ class MemberCosts(NamedTuple):
         rmse_joint: RMS error per joint over the motion window's recorded samples, rad, (N, 6).
         peak_torque: Largest |tau| per joint, N m, (N, 6).
         saturated: Fraction of recorded samples and joints at the torque limit, (N,).
+        invalid: The member's controller parameters are invalid (never simulated; neither a stand nor a fall).
     """
 
     rmse_total: np.ndarray
@@ -233,11 +237,12 @@ class MemberCosts(NamedTuple):
     rmse_joint: np.ndarray
     peak_torque: np.ndarray
     saturated: np.ndarray
+    invalid: np.ndarray
 
     def J(self, w1: float, w2: float) -> np.ndarray:
-        """Composite index per member; +inf for a member who fell."""
+        """Composite index per member; +inf for a member who fell and for an invalid one."""
         J = np.asarray(metrics.composite_index(self.rmse_total, self.effort, w1, w2))
-        return np.where(self.diverged, np.inf, J)
+        return np.where(self.diverged | self.invalid, np.inf, J)
 
 
 @functools.partial(jax.jit, static_argnames=("static",))
@@ -251,7 +256,8 @@ def _member_costs(
         rmse_joint = jnp.sqrt(jnp.sum(err2, axis=0) / jnp.maximum(jnp.sum(window), 1))
         limit = case.plant.torque_limit
         sat = jnp.mean(jnp.abs(out.tau) >= limit * (1.0 - 1e-9))
-        return (out.rmse_total, out.effort, out.diverged, rmse_joint, jnp.max(jnp.abs(out.tau), axis=0), sat)
+        peak = jnp.max(jnp.abs(out.tau), axis=0)
+        return (out.rmse_total, out.effort, out.diverged, rmse_joint, peak, sat, out.invalid)
 
     return jax.vmap(one)(batch)
 
@@ -347,32 +353,63 @@ def descend(
 
 def training_risk(costs: MemberCosts, w1: float, w2: float, level: float, penalty: float) -> float:
     """CVaR_level over the members of J_i + P x fell_i (a fall keeps the J of its frozen rollout plus the
-    finite penalty P, as the robust tuner scores it), the objective every ensemble tuner minimises."""
-    J = np.asarray(metrics.composite_index(costs.rmse_total, costs.effort, w1, w2)) + penalty * costs.diverged
+    finite penalty P, as the robust tuner scores it; an invalid member is scored like a fall, so it is never
+    preferred), the objective every ensemble tuner minimises."""
+    fell = costs.diverged | costs.invalid
+    J = np.asarray(metrics.composite_index(costs.rmse_total, costs.effort, w1, w2)) + penalty * fell
     return float(risk.cvar(np.where(np.isfinite(J), J, np.finfo(float).max / 1e3), level))
 
 
-def summary(costs: MemberCosts, w1: float, w2: float, level: float) -> dict[str, Any]:
-    """What every study reports of a controller on the test ensemble (deg, N m, fractions; J dimensionless)."""
-    J = costs.J(w1, w2)
-    rmse_deg = np.rad2deg(costs.rmse_total)
-    peak = costs.peak_torque.max(axis=1)
+def side_rmse(rmse_joint: np.ndarray) -> dict[str, np.ndarray]:
+    """Each member's RMS error over one side's three joints, rad, (N,) per side (``"r"``, ``"l"``), from the
+    per-joint RMS errors (N, 6) in :data:`~sts_jax.conventions.JOINTS` order."""
+    n = len(JOINT_TYPES)
+    return {
+        side: np.sqrt(np.mean(np.asarray(rmse_joint)[:, i * n : (i + 1) * n] ** 2, axis=1))
+        for i, side in enumerate(SIDES)
+    }
 
-    def stats(x: np.ndarray) -> dict[str, float]:
+
+def summary(costs: MemberCosts, w1: float, w2: float, level: float) -> dict[str, Any]:
+    """What every study reports of a controller on the test ensemble (deg, N m, fractions; J dimensionless).
+
+    Statistics are over the scored members: an invalid member (``MemberCosts.invalid``) is neither a stand nor
+    a fall and is counted apart (``invalid``); ``stand_rate`` is the standing fraction of the scored ones.
+    Where no member is scored, every statistic is ``None``. ``rmse_side_deg``: the same statistics of each
+    side's RMS error (over its three joints, recorded samples), which differ where the members are
+    left/right asymmetric.
+    """
+    scored = ~np.asarray(costs.invalid, dtype=bool)
+    J = costs.J(w1, w2)[scored]
+    rmse_deg = np.rad2deg(costs.rmse_total[scored])
+    peak = costs.peak_torque[scored].max(axis=1)
+    saturated = costs.saturated[scored]
+    diverged = costs.diverged[scored]
+    sides = {s: np.rad2deg(r[scored]) for s, r in side_rmse(costs.rmse_joint).items()}
+    any_scored = bool(scored.any())
+
+    def stats(x: np.ndarray) -> dict[str, float | None]:
+        if not any_scored:
+            return {"median": None, f"cvar_{level:g}": None, "worst": None}
         return {
             "median": float(risk.quantiles(x, (0.5,))[0]),
             f"cvar_{level:g}": float(risk.cvar(x, level)),
             "worst": float(np.max(x)),
         }
 
+    def spread(x: np.ndarray, centre: str, centre_fn: Any) -> dict[str, float | None]:
+        return {centre: float(centre_fn(x)), "worst": float(np.max(x))} if any_scored else {centre: None, "worst": None}
+
     return {
-        "members": int(J.shape[0]),
-        "stand_rate": float(np.mean(~costs.diverged)),
-        "falls": int(np.sum(costs.diverged)),
+        "members": int(scored.shape[0]),
+        "stand_rate": float(np.mean(~diverged)) if any_scored else None,
+        "falls": int(np.sum(diverged)),
+        "invalid": int(np.sum(~scored)),
         "J": stats(J),
         "rmse_total_deg": stats(rmse_deg),
-        "peak_torque_Nm": {"median": float(np.median(peak)), "worst": float(np.max(peak))},
-        "saturated_fraction": {"mean": float(np.mean(costs.saturated)), "worst": float(np.max(costs.saturated))},
+        "rmse_side_deg": {s: stats(x) for s, x in sides.items()},
+        "peak_torque_Nm": spread(peak, "median", np.median),
+        "saturated_fraction": spread(saturated, "mean", np.mean),
     }
 
 
@@ -423,7 +460,10 @@ def fit_adaptive_alpha(
 ) -> AdaptiveAlpha:
     """Fit :class:`AdaptiveAlpha` on the training members (``grid_costs``: their outcomes at each alpha)."""
     J = np.stack(
-        [np.asarray(metrics.composite_index(c.rmse_total, c.effort, w1, w2)) + penalty * c.diverged for c in grid_costs]
+        [
+            np.asarray(metrics.composite_index(c.rmse_total, c.effort, w1, w2)) + penalty * (c.diverged | c.invalid)
+            for c in grid_costs
+        ]
     )  # (A, N)
     best = alphas[np.argmin(J, axis=0)]
     m, h = np.asarray(train.wearers.body_mass_kg), np.asarray(train.wearers.height_m)
@@ -482,7 +522,7 @@ def alpha_study(
 
     grid_costs = grid(ev, train, batch, progress, "ensemble alpha grid (training members)", risk_of)
     train_risk = np.array([risk_of(c) for c in grid_costs])
-    stand = np.array([float(np.mean(~c.diverged)) for c in grid_costs])
+    stand = np.array([float(np.mean(~(c.diverged | c.invalid))) for c in grid_costs])
     best = int(np.lexsort((-stand, train_risk))[0])
     alpha_star = float(alphas[best])
     tuned = {
