@@ -170,12 +170,29 @@ def _shipped() -> list[str]:
     return sorted(p.stem for p in config_mod.config_dir().glob("*.toml"))
 
 
+def _exists(path: Path, kind: str = "any") -> bool:
+    """``path.exists()`` (``kind="file"``: ``is_file()``), False where the system refuses even to look (a name
+    too long, say): the config loader then says what is wrong with it."""
+    try:
+        return path.is_file() if kind == "file" else path.exists()
+    except (OSError, ValueError):
+        return False
+
+
 def _resolve_config(path: Path) -> Path:
     """A config given by path, or the shipped config of that name (``robust`` or ``robust.toml``)."""
-    if path.exists() or path.parent != Path("."):
+    if _exists(path) or path.parent != Path("."):
         return path
     shipped = config_mod.config_dir() / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
-    return shipped if shipped.is_file() else path
+    return shipped if _exists(shipped, "file") else path
+
+
+def _error(message: object) -> int:
+    """Print ``error: message`` as one line (a control character or line break in a path is escaped, not
+    written) on stderr; return the exit status of bad input, 2."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(message))
+    print(f"error: {text}", file=sys.stderr)
+    return 2
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -186,7 +203,7 @@ def _run(args: argparse.Namespace) -> int:
             config_mod.with_seed(config_mod.Config(), args.seed)  # checks it before any work
         if args.config is not None:
             args.config = _resolve_config(args.config)
-            if args.config.is_file() and not overrides and _sets_nothing(args.config):
+            if _exists(args.config, "file") and not overrides and _sets_nothing(args.config):
                 print(
                     f"note: {args.config} sets no key: running the built-in defaults (those of tuning/retuned.toml)",
                     file=sys.stderr,
@@ -194,8 +211,7 @@ def _run(args: argparse.Namespace) -> int:
             cfg = config_mod.load(args.config, quick=args.quick)
             cfg = config_mod.with_seed(config_mod.with_overrides(cfg, overrides, args.quick), args.seed, args.backend)
     except config_mod.ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return _error(e)
     # MuJoCo picks its GL backend when first imported: on a headless machine with EGL, ask for it so the
     # posture figure and the rollout videos are rendered by MuJoCo itself (a stick figure is drawn either way).
     if "MUJOCO_GL" not in os.environ and "mujoco" not in sys.modules and ctypes.util.find_library("EGL"):
@@ -219,8 +235,7 @@ def _run(args: argparse.Namespace) -> int:
             cfg, args.config, out_dir, quick=args.quick, seed=args.seed, backend=args.backend, overrides=overrides
         )
     except job.InputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return _error(e)
 
     from sts_jax import studies
     from sts_jax.report.write import OutputBusy
@@ -232,8 +247,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         out = job.run(cfg, label, out_dir, progress, quick=args.quick, plan=plan)
     except OutputBusy as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return _error(e)
     s = out.summary
     if kind == "default":
         for name, st in out.parts.items():

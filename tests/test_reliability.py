@@ -421,3 +421,36 @@ def test_an_asymmetric_reference_is_reported_per_side(tmp_path, capsys):
     sym = report.sides_summary(same, True)
     assert not sym["differ"] and report.side_note(sym) == report.SIDE_NOTE
     assert alpha_report.sides_markdown({"controllers": same, "sides": sym}) == ""
+
+
+_PATH_PART = st.one_of(
+    st.text(st.characters(exclude_characters="/\x00", exclude_categories=("Cs",)), min_size=1, max_size=12),
+    st.sampled_from(["..", ".", "afile", "adir", "x" * 300, " ", "-", "~"]),
+)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(_PATH_PART, min_size=1, max_size=4), st.sampled_from(["out", "config"]))
+def test_fuzzed_paths_give_exit_0_or_a_one_line_exit_2(tmp_path, capsys, monkeypatch, parts, which):
+    from sts_jax import job
+
+    monkeypatch.setattr(job, "_check_inputs", lambda *a, **k: None)  # the plant and reference are not under test
+    monkeypatch.setattr(job, "run", lambda *a, **k: (_ for _ in ()).throw(SystemExit(0)))
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "adir").mkdir(exist_ok=True)
+    good = tmp_path / "good.toml"
+    good.write_text("[run]\nseed = 1\n")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    path = str(tmp_path.joinpath(*parts))
+    argv = (
+        ["--out", path, "--config", str(good)] if which == "out" else ["--config", path, "--out", str(tmp_path / "o")]
+    )
+    try:
+        code = tune.main(argv)
+    except SystemExit as e:  # the run was reached: the inputs were valid
+        code = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code in (0, 2), (code, err)
+    if code == 2:
+        assert len(err) == 1 and err[0].startswith("error: "), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # the checks leave nothing behind

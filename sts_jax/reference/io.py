@@ -205,7 +205,11 @@ def read_table(path: str | os.PathLike) -> Table:
             ragged rows, non-numbers, no ``endheader``).
     """
     path = Path(path)
-    if not path.exists():
+    try:
+        exists = path.exists()
+    except OSError as e:  # a name the system refuses to look up (too long, say)
+        raise ReferenceFileError(f"{path}: cannot read the file ({e.strerror or e})") from None
+    if not exists:
         raise ReferenceFileError(f"reference file not found: {path}")
     storage = file_kind(path) == "storage"
     text = _LINE_BREAK.split(read_text(path))

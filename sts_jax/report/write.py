@@ -54,15 +54,20 @@ def check_writable(out_dir: Path) -> None:
     """Raise :class:`OutputError` unless ``out_dir`` can hold a run's results: it is a folder or can be made,
     and its staging folder can be created (and removed again) beside it. Nothing is left behind."""
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"--out {out_dir}: exists and is not a folder")
-    for p in out_dir.parents:
-        if p.exists() and not p.is_dir():
-            raise OutputError(f"--out {out_dir}: {p} is not a folder")
-        if p.exists():
-            break
+    try:  # a name the system refuses (too long, say) fails already here, in stat
+        if out_dir.exists() and not out_dir.is_dir():
+            raise OutputError(f"--out {out_dir}: exists and is not a folder")
+        for p in out_dir.parents:
+            if p.exists() and not p.is_dir():
+                raise OutputError(f"--out {out_dir}: {p} is not a folder")
+            if p.exists():
+                break
+        made = [p for p in [out_dir.parent, *out_dir.parent.parents] if not p.exists()]
+    except OutputError:
+        raise
+    except OSError as e:
+        raise OutputError(f"--out {out_dir}: cannot write there ({e.strerror or e})") from None
     probe = _sibling(out_dir, f"staging-{os.getpid()}-probe")
-    made = [p for p in [out_dir.parent, *out_dir.parent.parents] if not p.exists()]
     try:
         probe.mkdir(parents=True)
         probe.rmdir()
