@@ -15,6 +15,7 @@ _EXPORTS = {
     "no_progress": "evaluator",
     "lowest": "evaluator",
     "Costs": "evaluator",
+    "rollout_costs": "evaluator",
     "batch_sharding": "evaluator",
     "Static": "evaluator",
     "Case": "evaluator",

@@ -140,6 +140,16 @@ class Case(NamedTuple):
     key: Any = None
 
 
+def rollout_costs(rollout: Rollout) -> tuple[Array, Array, Array, Array]:
+    """What :class:`Costs` keeps of a rollout: (rmse_total rad, effort N^2 m^2 s, diverged, invalid), traceable.
+
+    The three come from the scan's running sums, not from the per-step records, so a compiled function that
+    returns only these never stores the records (they are dead code): e.g.
+    :func:`sts_jax.bench.problem.batch_costs_fn`.
+    """
+    return rollout.rmse_total, rollout.effort, rollout.diverged, rollout.invalid
+
+
 def _rollout(
     static: Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any
 ) -> Rollout:
@@ -271,7 +281,7 @@ class Evaluator:
 
 def _costs_of(out: Rollout, m: int) -> Costs:
     """The costs of the first ``m`` rollouts of a chunk (the rest is padding), numpy."""
-    return Costs(*(np.asarray(x)[:m] for x in (out.rmse_total, out.effort, out.diverged, out.invalid)))
+    return Costs(*(np.asarray(x)[:m] for x in rollout_costs(out)))
 
 
 def _batch_size(batch: Any) -> int:
