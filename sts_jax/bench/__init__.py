@@ -18,13 +18,28 @@ What is measured (every number goes to one JSON file, see :func:`sts_jax.bench.r
    loop at each batch size on as many threads as cores. ``ratios``: package steps/s over each baseline.
 5. ``drift``: the B = 1 rollout in float32 and float64 (the other precision in a subprocess, since x64 must be
    chosen before arrays exist): max |q32 - q64| and the difference in J.
+6. ``ensemble``: the cost of scoring the three paper controllers (PID, LQR, Hybrid) on an N-member ensemble
+   of the default scenario's ``[ensemble]``, one vmapped batch per controller, as every study does
+   (:mod:`~sts_jax.bench.ensemble_cost`): sampling, compile and warm time.
 
-Speed is reported, never asserted. ``--tiny`` (:func:`tiny_config`) runs in well under a minute on a small CPU.
+Throughput has two paths: ``throughput`` (full: the compiled function returns every step's q, q', tau, which
+the native baselines replay; batches up to ``full_max_batch``) and ``throughput_reduced`` (each lane reduced
+to (rmse_total, effort, diverged) inside the compiled function, no records stored: batches above
+``full_max_batch``, and every batch with ``reduce``). Each section's compile and execute time is in
+``stage_times_s`` and the printed table.
 
-Modules: :mod:`~sts_jax.bench.problem` (configuration and problem set-up), :mod:`~sts_jax.bench.measure`
-(timing helpers, throughput, gradients, memory), :mod:`~sts_jax.bench.native` (the MuJoCo baselines),
-:mod:`~sts_jax.bench.drift` (float32 vs float64), :mod:`~sts_jax.bench.report` (the JSON document and the
-table), :mod:`~sts_jax.bench.cli` (the flags; ``__main__`` calls its :func:`main`).
+A run can have a deadline (``deadline_s``) and writes its JSON after every measurement; what did not run is
+marked ``"not measured: deadline"`` (:mod:`~sts_jax.bench.budget`). :mod:`sts_jax.bench.gpu` runs the whole
+GPU measurement as one command within a time budget.
+
+Speed is reported, never asserted. ``--tiny`` (:func:`tiny_config`) runs in about a minute on a quiet small CPU.
+
+Modules: :mod:`~sts_jax.bench.problem` (configuration and problem set-up), :mod:`~sts_jax.bench.budget`
+(deadline and partial results), :mod:`~sts_jax.bench.measure` (timing helpers, throughput, gradients,
+memory), :mod:`~sts_jax.bench.native` (the MuJoCo baselines), :mod:`~sts_jax.bench.drift` (float32 vs
+float64), :mod:`~sts_jax.bench.ensemble_cost` (the ensemble evaluation), :mod:`~sts_jax.bench.report` (the
+JSON document and the table), :mod:`~sts_jax.bench.cli` (the flags; ``__main__`` calls its :func:`main`),
+:mod:`~sts_jax.bench.gpu` (the one-command GPU runner).
 """
 
 from sts_jax._exports import lazy
@@ -36,8 +51,28 @@ _EXPORTS = {
     "drift": "",
     "report": "",
     "cli": "",
+    "budget": "",
+    "ensemble_cost": "",
+    "gpu": "",
     "DTYPES": "problem",
     "N_GAINS": "problem",
+    "GRAD_MODES": "problem",
+    "SECTIONS": "problem",
+    "with_steps": "problem",
+    "batch_costs_fn": "problem",
+    "NOT_MEASURED": "budget",
+    "Deadline": "budget",
+    "Session": "budget",
+    "measured": "budget",
+    "plan": "budget",
+    "device_memory": "measure",
+    "bench_throughput_reduced": "measure",
+    "grad_modes": "measure",
+    "paper_controllers": "ensemble_cost",
+    "measure_ensemble": "ensemble_cost",
+    "bench_ensemble": "ensemble_cost",
+    "stage_times": "report",
+    "marks": "report",
     "usable_cpus": "problem",
     "BenchConfig": "problem",
     "tiny_config": "problem",

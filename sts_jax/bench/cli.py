@@ -19,7 +19,7 @@ from typing import Any
 import jax
 
 from sts_jax.bench.drift import drift_worker
-from sts_jax.bench.problem import DTYPES, BenchConfig, tiny_config
+from sts_jax.bench.problem import DTYPES, GRAD_MODES, SECTIONS, BenchConfig, tiny_config
 from sts_jax.bench.report import format_table, run
 
 
@@ -40,13 +40,25 @@ def _names(s: str) -> tuple[str, ...]:
     return names
 
 
+def _pairs(s: str) -> tuple[tuple[int, int], ...]:
+    try:
+        return tuple((int(b), int(n)) for b, n in (x.split(":") for x in s.split(",") if x.strip()))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected B:steps pairs, comma-separated (e.g. 65536:1000), got {s!r}") from e
+
+
+def _words(s: str) -> tuple[str, ...]:
+    return tuple(x.strip() for x in s.split(",") if x.strip())
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m sts_jax.bench``."""
     p = argparse.ArgumentParser(prog="python -m sts_jax.bench", description=(__doc__ or "").splitlines()[0])
     p.add_argument(
         "--tiny",
         action="store_true",
-        help="the CI configuration (200 steps, B 1,4, one repeat, one backend: planar if available, gradients at B=1)",
+        help="the CI configuration (200 steps, B 1,4 by both paths, one repeat, one backend: planar if available, "
+        "gradients at B=1, a 4-member ensemble)",
     )
     p.add_argument("--batches", type=_ints, default=None, help="batch sizes (default 1,16,64,256)")
     p.add_argument("--backends", type=_names, default=None, help="simulator backends (default mjx,planar)")
@@ -65,6 +77,59 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=None, help="blend weight (default 0.65)")
     p.add_argument("--no-drift", action="store_true", help="skip the float32-vs-float64 comparison")
     p.add_argument("--no-gradients", action="store_true", help="skip the gradient section")
+    p.add_argument("--no-native", action="store_true", help="skip the native MuJoCo baselines")
+    p.add_argument(
+        "--reduce",
+        action="store_true",
+        help="also time the reduced path (per-lane J inputs only, no per-step records) at every batch the "
+        "full-record path runs",
+    )
+    p.add_argument(
+        "--full-max-batch",
+        type=int,
+        default=None,
+        help="largest batch of the full-record path and the native baselines; larger batches run the reduced "
+        "path only (default 4096)",
+    )
+    p.add_argument(
+        "--steps-at",
+        type=_pairs,
+        default=None,
+        help="other rollout lengths at some batch sizes, B:steps comma-separated (e.g. 65536:1000)",
+    )
+    p.add_argument(
+        "--grad-modes",
+        type=_words,
+        default=None,
+        help=f"what the gradient section times, comma-separated (default all: {','.join(GRAD_MODES)})",
+    )
+    p.add_argument(
+        "--ensemble",
+        type=_ints,
+        default=None,
+        help="members of each timed ensemble of the three paper controllers, comma-separated (default 64; "
+        "0: none), e.g. 64,10000",
+    )
+    p.add_argument(
+        "--ensemble-backends", type=_names, default=None, help="backends of the ensemble section (default: the first)"
+    )
+    p.add_argument(
+        "--sections",
+        type=_words,
+        default=None,
+        help=f"sections to run, in this order (default {','.join(SECTIONS)})",
+    )
+    p.add_argument(
+        "--deadline",
+        type=float,
+        default=None,
+        help="seconds after which no new measurement starts; the rest is marked 'not measured: deadline'",
+    )
+    p.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="record a measurement that fails as 'failed: ...' and go on (e.g. out of device memory)",
+    )
     p.add_argument(
         "--out", type=Path, default=None, help="JSON file (default results/bench/<device kind or host>_<dtype>.json)"
     )
@@ -96,14 +161,26 @@ def config_from_args(args: argparse.Namespace, dtype: str) -> BenchConfig:
         "grad_batch": args.grad_batch,
         "native_threads": args.threads,
         "alpha": args.alpha,
+        "full_max_batch": args.full_max_batch,
+        "steps_at": args.steps_at,
+        "grad_modes": args.grad_modes,
+        "ensemble_sizes": None if args.ensemble is None else tuple(n for n in args.ensemble if n),
+        "ensemble_backends": args.ensemble_backends,
+        "sections": args.sections,
+        "deadline_s": args.deadline,
     }
     over: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
     if args.backends is not None:
         over["max_backends"] = None
-    if args.no_drift:
-        over["drift"] = False
-    if args.no_gradients:
-        over["gradients"] = False
+    for flag, field, value in (
+        (args.no_drift, "drift", False),
+        (args.no_gradients, "gradients", False),
+        (args.no_native, "native", False),
+        (args.reduce, "reduce", True),
+        (args.keep_going, "keep_going", True),
+    ):
+        if flag:
+            over[field] = value
     return dataclasses.replace(cfg, dtype=dtype, **over)
 
 

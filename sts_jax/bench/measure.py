@@ -3,10 +3,15 @@
 * :func:`time_compiled`: compile ahead of time, warm up, time ``repeats`` calls; :func:`memory_of` the
   compiled executable's bytes.
 * :func:`bench_throughput`: closed-loop rollouts/s and steps/s of the vmapped, jitted rollout per backend and
-  batch size (lanes differ: alpha = linspace over ``alpha_range``).
+  batch size (lanes differ: alpha = linspace over ``alpha_range``), returning every step's records (the
+  full path); :func:`bench_throughput_reduced`: the same rollouts reduced to per-lane scalars inside the
+  compiled function (the reduced path: no records stored, for batches whose records would not fit).
 * :func:`bench_gradients`: dJ/dalpha by reverse mode, reverse mode with per-step checkpointing and forward
   mode, and dJ/d(all 37 gains) by reverse mode and a jvp, each over the time of J itself; the modes are
   checked to agree (relative differences). :func:`memory_summary`: bytes per rollout of each.
+
+Each measurement runs through a :class:`~sts_jax.bench.budget.Session` into its slot of the results (see
+:mod:`sts_jax.bench.budget`: a deadline, partial results saved as they come).
 
 The native MuJoCo baselines are in :mod:`sts_jax.bench.native`, the float32-vs-float64 drift in
 :mod:`sts_jax.bench.drift`.
@@ -26,14 +31,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sts_jax.bench.budget import Deadline, Session, measured, plan
 from sts_jax.bench.problem import (
     BenchConfig,
     GainTheta,
     Problem,
     alpha_cost_fn,
     batch_alphas,
+    batch_costs_fn,
     batch_rollout_fn,
     gains_cost_fn,
+    with_steps,
 )
 
 Echo: TypeAlias = Callable[[str], None] | None
@@ -49,7 +57,9 @@ def say(echo: Echo, msg: str) -> None:
 # ---- timing helpers ---------------------------------------------------------------------------------------
 
 
-def _device_memory() -> dict[str, int] | None:
+def device_memory() -> dict[str, int] | None:
+    """The first device's memory counters (``jax.Device.memory_stats()``: bytes_in_use, peak_bytes_in_use,
+    bytes_limit, ... in bytes), or ``None`` where the backend keeps none (the CPU)."""
     with contextlib.suppress(Exception):
         stats = jax.devices()[0].memory_stats()
         if stats:
@@ -84,20 +94,23 @@ def memory_of(compiled: Any) -> dict[str, Any] | None:
     return out
 
 
-def time_compiled(fn: Callable[..., Any], args: Sequence[Any], repeats: int) -> tuple[Any, dict[str, Any]]:
+def time_compiled(
+    fn: Callable[..., Any], args: Sequence[Any], repeats: int, deadline: Deadline | None = None
+) -> tuple[Any, dict[str, Any]]:
     """Compile ``fn`` ahead of time on ``args``, call it once (warm-up), then ``repeats`` timed calls.
 
     Args:
         fn: The function to ``jax.jit``.
         args: Its positional arguments.
-        repeats: Timed calls after the warm-up.
+        repeats: Timed calls after the warm-up (past ``deadline``, no more than one).
+        deadline: Stops the timed calls after the first once it has passed.
 
     Returns:
         The last output and ``{"trace_lower_s", "compile_s", "compile_total_s", "first_call_s", "times_s",
         "median_s", "memory": memory_of(...), "device_memory": ...}``; times are wall clock in s with the
         outputs waited for (``jax.block_until_ready``); ``device_memory`` (bytes) only where the device counts.
     """
-    before = _device_memory()
+    before = device_memory()
     t0 = time.perf_counter()
     lowered = jax.jit(fn).lower(*args)
     t1 = time.perf_counter()
@@ -105,8 +118,10 @@ def time_compiled(fn: Callable[..., Any], args: Sequence[Any], repeats: int) -> 
     t2 = time.perf_counter()
     out = jax.block_until_ready(compiled(*args))
     t3 = time.perf_counter()
-    times = []
+    times: list[float] = []
     for _ in range(repeats):
+        if times and deadline is not None and deadline.passed():
+            break
         s = time.perf_counter()
         out = jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - s)
@@ -119,7 +134,7 @@ def time_compiled(fn: Callable[..., Any], args: Sequence[Any], repeats: int) -> 
         "median_s": statistics.median(times),
         "memory": memory_of(compiled),
     }
-    after = _device_memory()
+    after = device_memory()
     if before is not None and after is not None and "peak_bytes_in_use" in after:
         rose = after["peak_bytes_in_use"] > before.get("peak_bytes_in_use", 0)
         res["device_memory"] = {
@@ -141,49 +156,139 @@ def _rel(a: Any, b: Any, scale: Any = None) -> float:
 
 # ---- 1. throughput ---------------------------------------------------------------------------------------
 
+LANES_KEPT = 16
+"""Up to this batch size a throughput entry lists every lane's J (``J_lanes``), for checks across paths."""
+
+
+def _outcome(problem: Problem, B: int, t: dict[str, Any], costs: Any, alphas: Any) -> None:
+    """Add the rates, memory per rollout and the lanes' outcome (``costs``: a ``tuning.evaluator.Costs``) to
+    a timing ``t`` of :func:`time_compiled` (in place)."""
+    steps = int(problem.trajectory.q.shape[0])
+    mem = t["memory"]
+    J = costs.J(problem.w1, problem.w2)
+    finite = J[np.isfinite(J)]
+    t.update(
+        {
+            "B": B,
+            "steps": steps,
+            "rollouts_per_s": B / t["median_s"],
+            "steps_per_s": B * steps / t["median_s"],
+            "bytes_per_rollout": mem["peak"] / B if mem else None,
+            "temp_bytes_per_rollout": mem["temp"] / B if mem else None,
+            "diverged_lanes": int(np.sum(costs.diverged)),
+            "J": {
+                "median": float(np.median(finite)) if finite.size else None,
+                "min": float(finite.min()) if finite.size else None,
+                "max": float(finite.max()) if finite.size else None,
+            },
+            "alpha_min": float(alphas.min()),
+            "alpha_max": float(alphas.max()),
+        }
+    )
+    dm = t.get("device_memory")
+    if dm is not None and dm["call_peak_bytes"] is not None:
+        t["device_peak_bytes_per_rollout"] = dm["call_peak_bytes"] / B
+    if B <= LANES_KEPT:
+        t["J_lanes"] = J.tolist()
+        t["diverged"] = np.asarray(costs.diverged).tolist()
+
 
 def bench_throughput(
-    problem: Problem, cfg: BenchConfig, echo: Echo = None
+    problem: Problem,
+    cfg: BenchConfig,
+    echo: Echo = None,
+    session: Session | None = None,
+    into: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], dict[str, dict[int, Any]]]:
-    """Rollouts/s and steps/s per backend and batch size.
+    """Rollouts/s and steps/s per backend and batch size of the full path: the compiled function returns every
+    step's records (q, q', tau), as the native baselines need them. Batches ``cfg.full_batches()``.
 
     Args:
         problem: The problem.
-        cfg: Batch sizes, repeats, alphas.
+        cfg: Batch sizes, steps per batch size, repeats, alphas.
         echo: Progress lines.
+        session: Deadline and partial saves (default: none).
+        into: The results dict to fill (and return), so a saved document shows each entry as it comes.
 
     Returns:
-        ``{backend: {str(B): timing of :func:`time_compiled` + rollouts_per_s, steps_per_s, bytes_per_rollout,
-        diverged_lanes, alpha_min, alpha_max}}`` and the rollouts (numpy) of the first backend at every B and of
-        every backend at B = 1, ``{backend: {B: Rollout}}`` (for the native checks).
+        ``{backend: {str(B): timing of :func:`time_compiled` + B, steps, rollouts_per_s, steps_per_s,
+        bytes_per_rollout, temp_bytes_per_rollout[, device_peak_bytes_per_rollout], diverged_lanes,
+        J: {median, min, max}[, J_lanes, diverged], alpha_min, alpha_max}}`` (an entry not measured: its mark)
+        and the rollouts (numpy) of the first backend at every B and of every backend at B = 1,
+        ``{backend: {B: Rollout}}`` (for the native checks).
     """
+    from sts_jax.tuning.evaluator import Costs, rollout_costs
+
+    session = Session() if session is None else session
+    out = {} if into is None else into
     dtype = problem.base.lqr.K.dtype
-    out: dict[str, Any] = {}
     kept: dict[str, dict[int, Any]] = {}
     first = problem.design_backend
+    batches = cfg.full_batches()
     for backend in problem.sims:
-        out[backend], kept[backend] = {}, {}
-        f = batch_rollout_fn(problem, backend)
-        for B in cfg.batches:
-            say(echo, f"throughput: {backend} B={B}")
+        plan(out.setdefault(backend, {}), [str(B) for B in batches])
+    for backend in problem.sims:
+        kept[backend] = {}
+        for B in batches:
+            prob = with_steps(problem, cfg.steps_for(B))
             alphas = batch_alphas(cfg, B, dtype)
-            ro, t = time_compiled(f, (alphas,), cfg.repeats)
-            mem = t["memory"]
-            t.update(
-                {
-                    "rollouts_per_s": B / t["median_s"],
-                    "steps_per_s": B * cfg.steps / t["median_s"],
-                    "bytes_per_rollout": mem["peak"] / B if mem else None,
-                    "diverged_lanes": int(np.sum(ro.diverged)),
-                    "alpha_min": float(alphas.min()),
-                    "alpha_max": float(alphas.max()),
-                }
-            )
-            out[backend][str(B)] = t
-            if backend == first or B == 1:
-                kept[backend][B] = jax.tree.map(np.asarray, ro)
-            del ro
+
+            def measure(prob=prob, alphas=alphas, B=B, backend=backend) -> dict[str, Any]:
+                say(echo, f"throughput (full records): {backend} B={B} steps={cfg.steps_for(B)}")
+                ro, t = time_compiled(batch_rollout_fn(prob, backend), (alphas,), cfg.repeats, session.deadline)
+                _outcome(prob, B, t, Costs(*(np.asarray(x) for x in rollout_costs(ro))), alphas)
+                if backend == first or B == 1:
+                    kept[backend][B] = jax.tree.map(np.asarray, ro)
+                return t
+
+            session.attempt(out[backend], str(B), measure)
     return out, kept
+
+
+def bench_throughput_reduced(
+    problem: Problem,
+    cfg: BenchConfig,
+    echo: Echo = None,
+    session: Session | None = None,
+    into: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Rollouts/s and steps/s per backend and batch size of the reduced path: the same lanes as
+    :func:`bench_throughput`, the compiled function returning only each lane's (rmse_total, effort,
+    diverged) (:func:`~sts_jax.bench.problem.batch_costs_fn`); J per lane as the evaluator computes it
+    (``Costs.J``). Batches ``cfg.reduced_batches()``.
+
+    Args:
+        problem: The problem.
+        cfg: Batch sizes, steps per batch size, repeats, alphas.
+        echo: Progress lines.
+        session: Deadline and partial saves (default: none).
+        into: The results dict to fill (and return).
+
+    Returns:
+        ``{backend: {str(B): the same keys as :func:`bench_throughput`'s entries}}``; memory per rollout is
+        the compiled executable's (and the device's counter where it rose), with no records in it.
+    """
+    from sts_jax.tuning.evaluator import Costs
+
+    session = Session() if session is None else session
+    out = {} if into is None else into
+    dtype = problem.base.lqr.K.dtype
+    batches = cfg.reduced_batches()
+    for backend in problem.sims:
+        plan(out.setdefault(backend, {}), [str(B) for B in batches])
+    for backend in problem.sims:
+        for B in batches:
+            prob = with_steps(problem, cfg.steps_for(B))
+            alphas = batch_alphas(cfg, B, dtype)
+
+            def measure(prob=prob, alphas=alphas, B=B, backend=backend) -> dict[str, Any]:
+                say(echo, f"throughput (reduced): {backend} B={B} steps={cfg.steps_for(B)}")
+                c, t = time_compiled(batch_costs_fn(prob, backend), (alphas,), cfg.repeats, session.deadline)
+                _outcome(prob, B, t, Costs(*(np.asarray(x) for x in c)), alphas)
+                return t
+
+            session.attempt(out[backend], str(B), measure)
+    return out
 
 
 # ---- 2./3. gradients and memory ------------------------------------------------------------------------
@@ -201,23 +306,48 @@ def _dot(a: Any, b: Any) -> tuple[float, float]:
     return float(sum(p.sum() for p in prods)), float(sum(np.abs(p).sum() for p in prods))
 
 
-def bench_gradients(problem: Problem, cfg: BenchConfig, backend: str, B: int, echo: Echo = None) -> dict[str, Any]:
+def grad_modes(cfg: BenchConfig) -> tuple[str, ...]:
+    """``cfg.grad_modes`` in :data:`~sts_jax.bench.problem.GRAD_MODES` order, with the J each ratio divides by
+    (``J_alpha`` for the alpha ones, ``J_gains`` for the gains ones) added where missing."""
+    from sts_jax.bench.problem import GRAD_MODES
+
+    want = set(cfg.grad_modes)
+    if want & {"alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode"}:
+        want.add("J_alpha")
+    if want & {"gains_reverse", "gains_jvp"}:
+        want.add("J_gains")
+    return tuple(m for m in GRAD_MODES if m in want)
+
+
+def bench_gradients(
+    problem: Problem,
+    cfg: BenchConfig,
+    backend: str,
+    B: int,
+    echo: Echo = None,
+    session: Session | None = None,
+    into: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Gradient and forward timings at batch ``B`` on one backend, the ratios, and the modes' agreement.
 
     Args:
         problem: The problem.
-        cfg: Alpha, alphas of a batch, repeats.
+        cfg: Alpha, alphas of a batch, repeats, which modes (:func:`grad_modes`).
         backend: One of ``problem.sims``.
         B: Lanes per call.
         echo: Progress lines.
+        session: Deadline and partial saves (default: none).
+        into: The results dict to fill (and return).
 
     Returns:
-        ``{B, n_params_alpha, n_params_gains, J_alpha, alpha_reverse, alpha_reverse_checkpoint,
-        alpha_forward_mode, J_gains, gains_reverse, gains_jvp: timing of :func:`time_compiled` +
-        bytes_per_rollout, ratios_to_forward (dimensionless), agreement (relative differences), values}``.
+        ``{B, n_params_alpha, n_params_gains, <mode>: timing of :func:`time_compiled` + bytes_per_rollout for
+        each of :func:`grad_modes` (J_alpha, alpha_reverse, alpha_reverse_checkpoint, alpha_forward_mode,
+        J_gains, gains_reverse, gains_jvp; one not measured: its mark), ratios_to_forward (dimensionless),
+        agreement (relative differences), values}``; ratios and agreements of the measured modes only.
     """
     from sts_jax.tuning.evaluator import value_and_grad_fn
 
+    session = Session() if session is None else session
     dtype = problem.base.lqr.K.dtype
     J = alpha_cost_fn(problem, backend)
     J_ckpt = alpha_cost_fn(problem, backend, checkpoint=True)
@@ -229,80 +359,118 @@ def bench_gradients(problem: Problem, cfg: BenchConfig, backend: str, B: int, ec
     def jvp_of(f):
         return lambda th, v: jax.jvp(f, (th,), (v,))
 
-    fns: dict[str, Callable[..., Any]] = {
-        "J_alpha": J,
-        "alpha_reverse": value_and_grad_fn(J, a0, "reverse"),
-        "alpha_reverse_checkpoint": value_and_grad_fn(J_ckpt, a0, "reverse"),
-        "alpha_forward_mode": value_and_grad_fn(J, a0, "forward"),
-        "J_gains": JG,
-        "gains_reverse": value_and_grad_fn(JG, th0, "reverse"),
-        "gains_jvp": jvp_of(JG),
+    makers: dict[str, Callable[[], Callable[..., Any]]] = {
+        "J_alpha": lambda: J,
+        "alpha_reverse": lambda: value_and_grad_fn(J, a0, "reverse"),
+        "alpha_reverse_checkpoint": lambda: value_and_grad_fn(J_ckpt, a0, "reverse"),
+        "alpha_forward_mode": lambda: value_and_grad_fn(J, a0, "forward"),
+        "J_gains": lambda: JG,
+        "gains_reverse": lambda: value_and_grad_fn(JG, th0, "reverse"),
+        "gains_jvp": lambda: jvp_of(JG),
     }
+    modes = grad_modes(cfg)
     alphas = batch_alphas(cfg, B, dtype)
     thetas = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x)), th0)._replace(alpha=alphas)
     vs = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x)), v0)
-    args: dict[str, tuple[Any, ...]] = {k: (alphas,) for k in fns}
+    args: dict[str, tuple[Any, ...]] = {k: (alphas,) for k in makers}
     args.update(J_gains=(thetas,), gains_reverse=(thetas,), gains_jvp=(thetas, vs))
-    res: dict[str, Any] = {
-        "B": B,
-        "n_params_alpha": 1,
-        "n_params_gains": sum(int(np.size(x)) for x in jax.tree.leaves(th0)),
-    }
+    res: dict[str, Any] = {} if into is None else into
+    res.update(
+        {
+            "B": B,
+            "n_params_alpha": 1,
+            "n_params_gains": sum(int(np.size(x)) for x in jax.tree.leaves(th0)),
+            "modes": list(modes),
+        }
+    )
+    plan(res, modes)
     outs: dict[str, Any] = {}
-    for name, f in fns.items():
-        say(echo, f"gradients: {backend} B={B} {name}")
-        o, t = time_compiled(jax.vmap(f), args[name], cfg.repeats)
-        outs[name] = jax.tree.map(np.asarray, o)
-        mem = t["memory"]
-        t["bytes_per_rollout"] = mem["peak"] / B if mem else None
-        res[name] = t
-    tJ, tG = res["J_alpha"]["median_s"], res["J_gains"]["median_s"]
-    res["ratios_to_forward"] = {
+    for name in modes:
+
+        def measure(name=name) -> dict[str, Any]:
+            say(echo, f"gradients: {backend} B={B} {name}")
+            o, t = time_compiled(jax.vmap(makers[name]()), args[name], cfg.repeats, session.deadline)
+            outs[name] = jax.tree.map(np.asarray, o)
+            mem = t["memory"]
+            t["bytes_per_rollout"] = mem["peak"] / B if mem else None
+            return t
+
+        session.attempt(res, name, measure)
+
+    def med(name: str) -> float | None:
+        return res[name]["median_s"] if measured(res.get(name)) else None
+
+    tJ, tG = med("J_alpha"), med("J_gains")
+    ratios: dict[str, Any] = {
         "note": "median time over that of J itself at the same B (alpha ones: J(alpha); gains ones: J(theta), "
         "which includes the LQR design)",
-        "alpha_reverse": res["alpha_reverse"]["median_s"] / tJ,
-        "alpha_reverse_checkpoint": res["alpha_reverse_checkpoint"]["median_s"] / tJ,
-        "alpha_forward_mode": res["alpha_forward_mode"]["median_s"] / tJ,
-        "gains_reverse": res["gains_reverse"]["median_s"] / tG,
-        "gains_jvp": res["gains_jvp"]["median_s"] / tG,
-        "J_gains_over_J_alpha": tG / tJ,
     }
-    g_rev, g_ck, g_fw = (outs[k][1] for k in ("alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode"))
-    Jv = outs["J_alpha"]
-    gG = outs["gains_reverse"][1]
-    jvp_val = outs["gains_jvp"][1]
-    gv = [
-        _dot(jax.tree.map(lambda x, i=i: x[i], gG), jax.tree.map(lambda x, i=i: np.asarray(x)[i], vs)) for i in range(B)
-    ]
-    dot, absdot = np.array([g[0] for g in gv]), np.array([g[1] for g in gv])
+    for name, base in (
+        ("alpha_reverse", tJ),
+        ("alpha_reverse_checkpoint", tJ),
+        ("alpha_forward_mode", tJ),
+        ("gains_reverse", tG),
+        ("gains_jvp", tG),
+    ):
+        t = med(name)
+        if t is not None and base is not None:
+            ratios[name] = t / base
+    if tJ is not None and tG is not None:
+        ratios["J_gains_over_J_alpha"] = tG / tJ
+    res["ratios_to_forward"] = ratios
+    res["agreement"], res["values"] = _agreement(outs, vs, B)
+    return res
+
+
+def _agreement(outs: dict[str, Any], vs: Any, B: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The modes' agreement (relative differences) and the values, over the modes in ``outs``."""
+    agree: dict[str, Any] = {}
+    values: dict[str, Any] = {}
+    g = {k: outs[k][1] for k in ("alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode") if k in outs}
+    Jv = outs.get("J_alpha")
     # The modes: one function, differentiated three ways (and the all-gains reverse gradient against a
     # forward-mode directional derivative of the same function).
-    agree: dict[str, Any] = {
-        "alpha_reverse_vs_forward_mode": _rel(g_rev, g_fw),
-        "alpha_reverse_vs_checkpoint": _rel(g_rev, g_ck),
-        "gains_reverse_dot_v_vs_jvp": _rel(dot, jvp_val, scale=absdot),
-        "J_values_across_modes": max(
-            _rel(Jv, outs[k][0]) for k in ("alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode")
-        ),
-    }
-    agree["max_rel_diff"] = max(agree.values())
+    if "alpha_reverse" in g and "alpha_forward_mode" in g:
+        agree["alpha_reverse_vs_forward_mode"] = _rel(g["alpha_reverse"], g["alpha_forward_mode"])
+    if "alpha_reverse" in g and "alpha_reverse_checkpoint" in g:
+        agree["alpha_reverse_vs_checkpoint"] = _rel(g["alpha_reverse"], g["alpha_reverse_checkpoint"])
+    if "gains_reverse" in outs and "gains_jvp" in outs:
+        gG = outs["gains_reverse"][1]
+        gv = [
+            _dot(jax.tree.map(lambda x, i=i: x[i], gG), jax.tree.map(lambda x, i=i: np.asarray(x)[i], vs))
+            for i in range(B)
+        ]
+        dot, absdot = np.array([x[0] for x in gv]), np.array([x[1] for x in gv])
+        agree["gains_reverse_dot_v_vs_jvp"] = _rel(dot, outs["gains_jvp"][1], scale=absdot)
+    if Jv is not None and g:
+        agree["J_values_across_modes"] = max(_rel(Jv, outs[k][0]) for k in g)
+    if agree:
+        agree["max_rel_diff"] = max(agree.values())
     # Two functions: J(theta) designs the LQR inside the compiled graph, J(alpha) takes the gains designed
     # beforehand, so they differ by the rounding of K (not a difference of differentiation modes).
-    agree["gains_path_alpha_component_vs_alpha_reverse"] = _rel(gG.alpha, g_rev)
-    agree["gains_path_J_vs_alpha_path_J"] = _rel(Jv, outs["J_gains"])
+    if "gains_reverse" in outs and "alpha_reverse" in g:
+        agree["gains_path_alpha_component_vs_alpha_reverse"] = _rel(outs["gains_reverse"][1].alpha, g["alpha_reverse"])
+    if Jv is not None and "J_gains" in outs:
+        agree["gains_path_J_vs_alpha_path_J"] = _rel(Jv, outs["J_gains"])
     agree["note"] = (
-        "relative differences |a - b| / max(|a|, |b|); max_rel_diff is over the modes (the first four); "
-        "the jvp check: v = each gain times a random sign, |grad . v - jvp(v)| / sum |grad_i v_i|"
+        "relative differences |a - b| / max(|a|, |b|); max_rel_diff is over the modes (the first four, those "
+        "measured); the jvp check: v = each gain times a random sign, |grad . v - jvp(v)| / sum |grad_i v_i|"
     )
-    res["agreement"] = agree
-    res["values"] = {
-        "J": Jv.tolist(),
-        "dJ_dalpha_reverse": g_rev.tolist(),
-        "dJ_dalpha_forward_mode": g_fw.tolist(),
-        "dJ_dalpha_checkpoint": g_ck.tolist(),
-        "dJ_dgains_lane0": {k: np.asarray(v)[0].tolist() for k, v in gG._asdict().items()},
-    }
-    return res
+    if Jv is not None:
+        values["J"] = Jv.tolist()
+    elif "J_gains" in outs:
+        values["J_gains"] = outs["J_gains"].tolist()
+    for key, name in (
+        ("dJ_dalpha_reverse", "alpha_reverse"),
+        ("dJ_dalpha_forward_mode", "alpha_forward_mode"),
+        ("dJ_dalpha_checkpoint", "alpha_reverse_checkpoint"),
+    ):
+        if name in g:
+            values[key] = g[name].tolist()
+    if "gains_reverse" in outs:
+        lane0 = outs["gains_reverse"][1]._asdict().items()
+        values["dJ_dgains_lane0"] = {k: np.asarray(v)[0].tolist() for k, v in lane0}
+    return agree, values
 
 
 def memory_summary(grads: dict[str, Any]) -> dict[str, Any]:
@@ -312,8 +480,9 @@ def memory_summary(grads: dict[str, Any]) -> dict[str, Any]:
         grads: ``{backend: {"B<n>": bench_gradients(...)}}``.
 
     Returns:
-        ``{"source", backend: {"B<n>": {forward, reverse, reverse_checkpoint, forward_mode, gains_reverse:
-        {bytes_per_rollout, temp_bytes_per_rollout[, device_peak_bytes_per_rollout]}}}}``.
+        ``{"source", backend: {"B<n>": {forward, reverse, reverse_checkpoint, forward_mode, gains_forward,
+        gains_reverse: {bytes_per_rollout, temp_bytes_per_rollout[, device_peak_bytes_per_rollout]}}}}`` (the
+        modes measured).
     """
     out: dict[str, Any] = {
         "source": "compiled.memory_analysis() peak (or temp+argument+output-alias) / B; "
@@ -322,6 +491,8 @@ def memory_summary(grads: dict[str, Any]) -> dict[str, Any]:
     for backend, per_b in grads.items():
         out[backend] = {}
         for key, r in per_b.items():
+            if not measured(r):
+                continue
             B = r["B"]
             row: dict[str, Any] = {}
             for label, name in (
@@ -329,8 +500,11 @@ def memory_summary(grads: dict[str, Any]) -> dict[str, Any]:
                 ("reverse", "alpha_reverse"),
                 ("reverse_checkpoint", "alpha_reverse_checkpoint"),
                 ("forward_mode", "alpha_forward_mode"),
+                ("gains_forward", "J_gains"),
                 ("gains_reverse", "gains_reverse"),
             ):
+                if not measured(r.get(name)):
+                    continue
                 m = r[name]["memory"]
                 row[label] = {
                     "bytes_per_rollout": m["peak"] / B if m else None,

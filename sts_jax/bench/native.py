@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from sts_jax.bench.budget import measured
 from sts_jax.bench.measure import Echo, say
 from sts_jax.bench.problem import BenchConfig, Problem
 
@@ -187,8 +188,11 @@ def bench_native(
         median_s, steps_per_s, max_abs_dq_rad: {backend}, max_abs_dtau_Nm: {backend}}, "mujoco_rollout":
         {function, str(B): {..., max_abs_dq_rad}}}}``.
     """
-    ref_q = np.asarray(problem.trajectory.q, float)
-    ref_qd = np.asarray(problem.trajectory.qd, float)
+    # The Python loop runs as long as the package's B = 1 rollout it is checked against (BenchConfig.steps_at).
+    one = kept.get(problem.design_backend, {}).get(1)
+    n_loop = int(problem.trajectory.q.shape[0]) if one is None else int(one.q.shape[1])
+    full = problem.scenario.trajectory
+    ref_q, ref_qd = (np.asarray(x, float)[:n_loop] for x in (full.q, full.qd))
     joints = problem.scenario.plant.joints
     gains = _numpy_gains(problem)
     first = problem.design_backend
@@ -210,27 +214,31 @@ def bench_native(
             Q, _, TAU = native_closed_loop(m, joints, gains, ref_q, ref_qd, problem.dt)
             times.append(time.perf_counter() - t0)
         med = statistics.median(times[1:])
+        assert Q is not None and TAU is not None
         loop: dict[str, Any] = {
             "first_call_s": times[0],
             "times_s": times[1:],
             "median_s": med,
-            "steps_per_s": cfg.steps / med,
+            "steps": int(ref_q.shape[0]),
+            "steps_per_s": ref_q.shape[0] / med,
             "max_abs_dq_rad": {},
             "max_abs_dtau_Nm": {},
         }
         for backend, ros in kept.items():
-            if 1 in ros:
+            if 1 in ros and ros[1].q.shape[1] == Q.shape[0]:
                 loop["max_abs_dq_rad"][backend] = float(np.max(np.abs(ros[1].q[0] - Q)))
                 loop["max_abs_dtau_Nm"][backend] = float(np.max(np.abs(ros[1].tau[0] - TAU)))
         roll: dict[str, Any] = {"function": "mujoco.rollout.Rollout(nthread).rollout, mjSTATE_FULLPHYSICS"}
-        for B in cfg.batches:
+        for B in sorted(kept.get(first, {})):
             say(echo, f"native: mujoco.rollout, {which} model, B={B}")
             ro = kept[first][B]
+            n = ro.tau.shape[1]  # this batch's own rollout length (BenchConfig.steps_at)
             q_after, t = native_rollout(
                 m, joints, ref_q[0], ref_qd[0], np.asarray(ro.tau, float), cfg.native_threads, cfg.repeats
             )
             # the package records the state before each step: its q[k + 1] is the state after step k
             t["max_abs_dq_rad"] = float(np.max(np.abs(q_after[:, :-1] - ro.q[:, 1:])))
+            t["steps"] = n
             roll[str(B)] = t
         out[which] = {"python_loop": loop, "mujoco_rollout": roll}
     return out
@@ -246,7 +254,7 @@ def ratios(throughput: dict[str, Any], native: dict[str, Any], batches: Sequence
 
     Returns:
         ``{"note", backend: {str(B): {vs_python_loop_detailed, vs_mujoco_rollout_detailed, ..._fused}}}``
-        (dimensionless).
+        (dimensionless), for the batches both sides measured.
     """
     out: dict[str, Any] = {
         "note": "package steps/s over the baseline's steps/s at the same B (the Python loop is "
@@ -255,10 +263,14 @@ def ratios(throughput: dict[str, Any], native: dict[str, Any], batches: Sequence
     for backend, per_b in throughput.items():
         out[backend] = {}
         for B in batches:
-            s = per_b[str(B)]["steps_per_s"]
+            entry = per_b.get(str(B))
+            if not measured(entry) or not measured(native):
+                continue
+            s = entry["steps_per_s"]
             row = {}
             for which in ("detailed", "fused"):
+                roll = native[which]["mujoco_rollout"].get(str(B))
                 row[f"vs_python_loop_{which}"] = s / native[which]["python_loop"]["steps_per_s"]
-                row[f"vs_mujoco_rollout_{which}"] = s / native[which]["mujoco_rollout"][str(B)]["steps_per_s"]
+                row[f"vs_mujoco_rollout_{which}"] = s / roll["steps_per_s"] if roll else None
             out[backend][str(B)] = row
     return out

@@ -24,6 +24,23 @@ DTYPES: tuple[str, ...] = ("float64", "float32")
 N_GAINS = 37
 """Parameters of the all-gains gradient: kp, ki, kd, Q11, Q22, R (6 each) and alpha."""
 
+GRAD_MODES: tuple[str, ...] = (
+    "J_alpha",
+    "alpha_reverse",
+    "alpha_reverse_checkpoint",
+    "alpha_forward_mode",
+    "J_gains",
+    "gains_reverse",
+    "gains_jvp",
+)
+"""What the gradient section can time (:func:`sts_jax.bench.measure.bench_gradients`): J(alpha) and its
+derivative three ways, J(37 gains) (the LQR designed inside), its reverse-mode gradient and a forward-mode
+directional derivative."""
+
+SECTIONS: tuple[str, ...] = ("gradients", "throughput", "native", "ensemble", "drift")
+"""The benchmark's sections in their default order (gradients first: the device's peak-memory counter only
+rises, so the smaller measurements go first where it matters)."""
+
 
 def usable_cpus() -> int:
     """The number of CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where unknown)."""
@@ -50,6 +67,22 @@ class BenchConfig:
         alpha: The blend weight of the B = 1 rollouts and the gradients.
         alpha_range: Lanes of a batch take alpha = linspace(*alpha_range, B) (B = 1: ``alpha``).
         tiny: Marks the CI configuration in the output.
+        full_max_batch: The full-record path (every step's q, q', tau returned: what the native baselines
+            replay and check) runs at batches up to this; larger ones run the reduced path only (per-lane
+            scalars, :func:`batch_costs_fn`), since their records would not fit (B x steps x 25 numbers: t,
+            q, q', tau, q_ref).
+        reduce: Also time the reduced path at every batch the full path runs.
+        steps_at: ``((B, steps), ...)``: a shorter (or longer) rollout at these batch sizes (both paths).
+        native: Run the native baselines (at the full path's batches; they need its records).
+        grad_modes: What the gradient section times (of :data:`GRAD_MODES`; the J each ratio divides by is
+            added where missing).
+        ensemble_sizes: Members of each ensemble the ensemble section times (the three paper controllers,
+            one vmapped batch each; :mod:`sts_jax.bench.ensemble_cost`); empty: no ensemble section.
+        ensemble_backends: Backends of the ensemble section (``None``: the first available one).
+        sections: Which sections run, in this order (of :data:`SECTIONS`; the flags above switch them too).
+        deadline_s: No measurement starts later than this many s after the run began; those left are marked
+            ``"not measured: deadline"`` (``None``: no deadline).
+        keep_going: A measurement that raises is recorded as ``"failed: ..."`` and the run goes on.
     """
 
     batches: tuple[int, ...] = (1, 16, 64, 256)
@@ -65,6 +98,16 @@ class BenchConfig:
     alpha: float = 0.65
     alpha_range: tuple[float, float] = (0.55, 0.75)
     tiny: bool = False
+    full_max_batch: int = 4096
+    reduce: bool = False
+    steps_at: tuple[tuple[int, int], ...] = ()
+    native: bool = True
+    grad_modes: tuple[str, ...] = GRAD_MODES
+    ensemble_sizes: tuple[int, ...] = (64,)
+    ensemble_backends: tuple[str, ...] | None = None
+    sections: tuple[str, ...] = SECTIONS
+    deadline_s: float | None = None
+    keep_going: bool = False
 
     def __post_init__(self) -> None:
         if self.dtype not in DTYPES:
@@ -79,11 +122,51 @@ class BenchConfig:
             raise ValueError(f"repeats must be >= 1, got {self.repeats}")
         if self.grad_batch < 0 or self.native_threads < 1:
             raise ValueError("grad_batch must be >= 0 and native_threads >= 1")
+        if self.full_max_batch < 0:
+            raise ValueError(f"full_max_batch must be >= 0, got {self.full_max_batch}")
+        if any(b < 1 or n < 2 for b, n in self.steps_at):
+            raise ValueError(f"steps_at needs batch sizes >= 1 and steps >= 2, got {self.steps_at}")
+        bad = sorted(set(self.grad_modes) - set(GRAD_MODES))
+        if bad:
+            raise ValueError(f"unknown gradient mode(s) {bad}; modes are {', '.join(GRAD_MODES)}")
+        if any(n < 1 for n in self.ensemble_sizes):
+            raise ValueError(f"ensemble sizes must be >= 1, got {self.ensemble_sizes}")
+        bad = sorted(set(self.sections) - set(SECTIONS))
+        if bad or len(set(self.sections)) != len(self.sections):
+            raise ValueError(f"sections must be distinct names of {', '.join(SECTIONS)}, got {self.sections}")
+        s = self.sections
+        if "native" in s and "throughput" in s and s.index("native") < s.index("throughput"):
+            raise ValueError("the native section replays the throughput section's records: put it after throughput")
+        if self.deadline_s is not None and self.deadline_s <= 0:
+            raise ValueError(f"deadline_s must be > 0, got {self.deadline_s}")
+
+    def steps_for(self, B: int) -> int:
+        """Steps per rollout at batch size ``B`` (``steps_at``'s, else ``steps``)."""
+        return dict(self.steps_at).get(B, self.steps)
+
+    def full_batches(self) -> tuple[int, ...]:
+        """The batch sizes of the full-record path (at most ``full_max_batch``)."""
+        return tuple(b for b in self.batches if b <= self.full_max_batch)
+
+    def reduced_batches(self) -> tuple[int, ...]:
+        """The batch sizes of the reduced path (those above ``full_max_batch``; every one with ``reduce``)."""
+        return tuple(b for b in self.batches if self.reduce or b > self.full_max_batch)
+
+    def runs(self, section: str) -> bool:
+        """Whether ``section`` runs: listed in ``sections`` and not switched off by its flag."""
+        switch = {
+            "gradients": self.gradients and bool(self.grad_modes),
+            "native": self.native,
+            "ensemble": bool(self.ensemble_sizes),
+            "drift": self.drift,
+        }
+        return section in self.sections and switch.get(section, True)
 
 
 def tiny_config(**overrides: Any) -> BenchConfig:
-    """The CI configuration: 200 steps, B in {1, 4}, one repeat, gradients at B = 1 only, one backend (the
-    closed-form ``planar`` one, whose compiles are seconds; ``mjx`` where planar is unavailable).
+    """The CI configuration: 200 steps, B in {1, 4} by both paths (full records and reduced), one repeat,
+    gradients at B = 1 only, a 4-member ensemble, one backend (the closed-form ``planar`` one, whose compiles
+    are seconds; ``mjx`` where planar is unavailable).
 
     Args:
         **overrides: Fields of :class:`BenchConfig` to set instead.
@@ -92,7 +175,15 @@ def tiny_config(**overrides: Any) -> BenchConfig:
         The configuration.
     """
     base = BenchConfig(
-        batches=(1, 4), backends=("planar", "mjx"), max_backends=1, steps=200, repeats=1, grad_batch=0, tiny=True
+        batches=(1, 4),
+        backends=("planar", "mjx"),
+        max_backends=1,
+        steps=200,
+        repeats=1,
+        grad_batch=0,
+        tiny=True,
+        reduce=True,
+        ensemble_sizes=(4,),
     )
     return dataclasses.replace(base, **overrides)
 
@@ -159,6 +250,21 @@ def _check_precision(dtype: str) -> None:
         )
 
 
+def _cut(trajectory: Any, steps: int) -> Any:
+    """The first ``steps`` samples of a ``Trajectory`` (its scoring window's end kept)."""
+    from sts_jax.loop.rollout import Trajectory
+
+    tr = trajectory
+    return Trajectory(tr.t[:steps], tr.q[:steps], tr.qd[:steps], tr.t_motion_end)
+
+
+def with_steps(problem: Problem, steps: int) -> Problem:
+    """The same problem over the reference's first ``steps`` physics steps (the same gains and simulators)."""
+    if steps == int(problem.trajectory.q.shape[0]):
+        return problem
+    return dataclasses.replace(problem, trajectory=_cut(problem.scenario.trajectory, steps))
+
+
 def setup(cfg: BenchConfig) -> Problem:
     """Build the problem: scenario, simulators, linearisation and LQR design, the Hybrid's parameters.
 
@@ -175,18 +281,17 @@ def setup(cfg: BenchConfig) -> Problem:
     from sts_jax.config import loader as config_mod
     from sts_jax.controllers import linearize, presets
     from sts_jax.controllers.pid_lqr import HybridParams
-    from sts_jax.loop.rollout import Trajectory
     from sts_jax.plant import simulator
 
     _check_precision(cfg.dtype)
     conf = config_mod.Config()
     conf = dataclasses.replace(conf, scenario=dataclasses.replace(conf.scenario, precision=cfg.dtype))
     scn = scenario.build(conf)
-    tr = scn.trajectory
-    n = int(tr.q.shape[0])
-    if cfg.steps > n:
-        raise ValueError(f"steps = {cfg.steps} exceeds the reference's {n} steps")
-    traj = Trajectory(tr.t[: cfg.steps], tr.q[: cfg.steps], tr.qd[: cfg.steps], tr.t_motion_end)
+    n = int(scn.trajectory.q.shape[0])
+    longest = max([cfg.steps, *(k for _, k in cfg.steps_at)])
+    if longest > n:
+        raise ValueError(f"steps = {longest} exceeds the reference's {n} steps")
+    traj = _cut(scn.trajectory, cfg.steps)
     timestep = None if abs(scn.sim.dt - scn.plant.dt) <= 1e-12 else scn.sim.dt
     sims: dict[str, Any] = {}
     skipped: dict[str, str] = {}
@@ -242,6 +347,17 @@ def rollout(problem: Problem, backend: str, params: Any, checkpoint: bool = Fals
 def batch_rollout_fn(problem: Problem, backend: str) -> Callable[[Any], Any]:
     """``alphas (B,) -> Rollout`` (batched): the vmapped closed loop of the Hybrid at each alpha."""
     return jax.vmap(lambda a: rollout(problem, backend, problem.base._replace(alpha=a)))
+
+
+def batch_costs_fn(problem: Problem, backend: str) -> Callable[[Any], tuple[Any, Any, Any]]:
+    """``alphas (B,) -> (rmse_total rad, effort N^2 m^2 s, diverged)``, each (B,): the rollouts of
+    :func:`batch_rollout_fn` reduced inside the compiled function to what
+    :class:`~sts_jax.tuning.evaluator.Costs` holds (:func:`~sts_jax.tuning.evaluator.rollout_costs`). The
+    per-step records are then dead code: the compiled function never stores them, so its memory does not
+    grow with the rollout's length."""
+    from sts_jax.tuning.evaluator import rollout_costs
+
+    return jax.vmap(lambda a: rollout_costs(rollout(problem, backend, problem.base._replace(alpha=a))))
 
 
 def alpha_cost_fn(problem: Problem, backend: str, checkpoint: bool = False) -> Callable[[Any], Any]:

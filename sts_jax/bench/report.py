@@ -24,8 +24,17 @@ from typing import Any
 import jax
 import numpy as np
 
+from sts_jax.bench.budget import FAILED, NOT_MEASURED, Deadline, Session, measured, plan
 from sts_jax.bench.drift import bench_drift
-from sts_jax.bench.measure import Echo, bench_gradients, bench_throughput, memory_summary
+from sts_jax.bench.ensemble_cost import bench_ensemble, ensemble_backends
+from sts_jax.bench.measure import (
+    Echo,
+    bench_gradients,
+    bench_throughput,
+    bench_throughput_reduced,
+    device_memory,
+    memory_summary,
+)
 from sts_jax.bench.native import bench_native, ratios
 from sts_jax.bench.problem import BenchConfig, setup, usable_cpus
 
@@ -89,7 +98,9 @@ def default_out(dtype: str) -> Path:
 
 
 def run(cfg: BenchConfig, out: str | os.PathLike | None = None, echo: Echo = None) -> dict[str, Any]:
-    """Run every section and write the JSON (atomically, :func:`sts_jax.report.tables.write_json`).
+    """Run the sections ``cfg`` asks for, in its order, writing the JSON after every measurement (atomically,
+    :func:`sts_jax.report.tables.write_json`), so a run stopped by its deadline or from outside leaves what it
+    measured; what it did not is marked (:mod:`sts_jax.bench.budget`).
 
     Args:
         cfg: What to measure; this process's ``jax_enable_x64`` must match ``cfg.dtype``.
@@ -97,14 +108,15 @@ def run(cfg: BenchConfig, out: str | os.PathLike | None = None, echo: Echo = Non
         echo: Progress lines.
 
     Returns:
-        The results (times in s, memory in bytes, rates per s)::
+        The results (times in s, memory in bytes, rates per s; a measurement not made: its mark, a string)::
 
             {"schema", "created", "tiny", "config": {...}, "machine": {...}, "versions": {...}, "dtype", "batches",
              "problem": {model, controller, alpha, steps, dt_s, backends, skipped_backends, lqr_design_backend,
                          pid, lqr_weights, K},
-             "throughput": {backend: {B: {rollouts_per_s, steps_per_s, median_s, times_s, first_call_s,
+             "throughput": {backend: {B: {rollouts_per_s, steps_per_s, steps, median_s, times_s, first_call_s,
                                           trace_lower_s, compile_s, compile_total_s, memory, bytes_per_rollout,
-                                          diverged_lanes, alpha_min, alpha_max}}},
+                                          temp_bytes_per_rollout, diverged_lanes, J, alpha_min, alpha_max}}},
+             "throughput_reduced": {backend: {B: {the same keys}}},
              "gradients": {backend: {"B1" | "B<n>": {J_alpha, alpha_reverse, alpha_reverse_checkpoint,
                            alpha_forward_mode, J_gains, gains_reverse, gains_jvp: <timing as above>,
                            ratios_to_forward, agreement, values, n_params_gains}}},
@@ -112,74 +124,215 @@ def run(cfg: BenchConfig, out: str | os.PathLike | None = None, echo: Echo = Non
              "native": {"detailed" | "fused": {"python_loop": {steps_per_s, max_abs_dq_rad: {backend}, ...},
                                                 "mujoco_rollout": {B: {steps_per_s, max_abs_dq_rad, ...}}}},
              "ratios": {backend: {B: {vs_python_loop_detailed, vs_mujoco_rollout_detailed, ..._fused}}},
+             "ensemble": {backend: {"N<members>": {sample_s, first_call_s, compile_s, warm_s, evaluation_warm_s,
+                                                   cold_total_s, outcomes, ...}}},
              "drift": {backend, how, float64: {J, ...}, float32: {J, ...}, K_max_rel_diff,
                        own_design | same_gains: {max_abs_dq_deg, final_abs_dq_deg, J_float32, J_abs_diff, J_rel_diff},
                        (own_design's keys repeated at the top level)} | null,
-             "wall_time_s": {...}}
+             "device_memory": {section: jax.Device.memory_stats() after it} (accelerators only),
+             "stage_times_s": {section: {wall_s, compile_s, execute_s}}, "wall_time_s": {...},
+             "finished": the run reached its end (False in a file of a run stopped from outside),
+             "not_measured": how many planned measurements hold a mark instead of a result}
     """
     from sts_jax.report import tables as report
 
-    t_start = time.perf_counter()
+    deadline = Deadline(cfg.deadline_s)
+    path = None if out == "" else (Path(out) if out is not None else default_out(cfg.dtype))
+    res: dict[str, Any] = {}
+
+    def save() -> None:
+        if path is not None:
+            res["wall_time_s"]["total"] = deadline.elapsed
+            res["not_measured"] = len(marks(res))
+            res["out"] = str(report.write_json(path, res))
+
+    session = Session(deadline, save, cfg.keep_going)
     wall: dict[str, float] = {}
     t0 = time.perf_counter()
     problem = setup(cfg)
     wall["setup"] = time.perf_counter() - t0
     b = problem.base
-    res: dict[str, Any] = {
-        "schema": SCHEMA,
-        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "tiny": cfg.tiny,
-        "config": dataclasses.asdict(cfg),
-        "machine": machine_info(),
-        "versions": versions(),
-        "dtype": cfg.dtype,
-        "batches": list(cfg.batches),
-        "problem": {
-            "model": problem.scenario.plant.name,
-            "controller": "Hybrid",
-            "alpha": cfg.alpha,
-            "steps": cfg.steps,
-            "dt_s": problem.dt,
-            "duration_s": cfg.steps * problem.dt,
-            "backends": list(problem.sims),
-            "skipped_backends": problem.skipped,
-            "lqr_design_backend": problem.design_backend,
-            "pid": "presets.paper_pid('hybrid_pid')",
-            "lqr_weights": "presets.paper_lqr_weights()",
-            "kp": np.asarray(b.pid.kp).tolist(),
-            "ki": np.asarray(b.pid.ki).tolist(),
-            "kd": np.asarray(b.pid.kd).tolist(),
-            "K": np.asarray(b.lqr.K).tolist(),
-            "u_op": np.asarray(b.lqr.u_op).tolist(),
-            "w1": problem.w1,
-            "w2": problem.w2,
-        },
-    }
-    t0 = time.perf_counter()
-    grads: dict[str, Any] = {}
-    for backend in problem.sims if cfg.gradients else ():  # first: throughput outputs would hold memory
-        grads[backend] = {}
-        for B in sorted({1, cfg.grad_batch} - {0}):
-            grads[backend][f"B{B}"] = bench_gradients(problem, cfg, backend, B, echo)
-    res["gradients"] = grads
-    res["memory"] = memory_summary(grads)
-    wall["gradients"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res["throughput"], kept = bench_throughput(problem, cfg, echo)
-    wall["throughput"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res["native"] = bench_native(problem, cfg, kept, echo)
-    res["ratios"] = ratios(res["throughput"], res["native"], cfg.batches)
-    wall["native"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res["drift"] = bench_drift(problem, cfg, echo) if cfg.drift else None
-    wall["drift"] = time.perf_counter() - t0
-    wall["total"] = time.perf_counter() - t_start
-    res["wall_time_s"] = wall
-    if out != "":
-        path = Path(out) if out is not None else default_out(cfg.dtype)
-        res["out"] = str(report.write_json(path, res))
+    res.update(
+        {
+            "schema": SCHEMA,
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "tiny": cfg.tiny,
+            "config": dataclasses.asdict(cfg),
+            "machine": machine_info(),
+            "versions": versions(),
+            "dtype": cfg.dtype,
+            "batches": list(cfg.batches),
+            "problem": {
+                "model": problem.scenario.plant.name,
+                "controller": "Hybrid",
+                "alpha": cfg.alpha,
+                "steps": cfg.steps,
+                "steps_at": {str(k): v for k, v in cfg.steps_at},
+                "dt_s": problem.dt,
+                "duration_s": cfg.steps * problem.dt,
+                "backends": list(problem.sims),
+                "skipped_backends": problem.skipped,
+                "lqr_design_backend": problem.design_backend,
+                "pid": "presets.paper_pid('hybrid_pid')",
+                "lqr_weights": "presets.paper_lqr_weights()",
+                "kp": np.asarray(b.pid.kp).tolist(),
+                "ki": np.asarray(b.pid.ki).tolist(),
+                "kd": np.asarray(b.pid.kd).tolist(),
+                "K": np.asarray(b.lqr.K).tolist(),
+                "u_op": np.asarray(b.lqr.u_op).tolist(),
+                "w1": problem.w1,
+                "w2": problem.w2,
+            },
+            "gradients": {},
+            "memory": {},
+            "throughput": {},
+            "throughput_reduced": {},
+            "native": None,
+            "ratios": {},
+            "ensemble": {},
+            "drift": None,
+            "wall_time_s": wall,
+            "finished": False,
+        }
+    )
+    _plan_document(res, problem, cfg)  # what will run, marked up front: a stopped run leaves the marks
+    kept: dict[str, dict[int, Any]] = {}
+    mem_after: dict[str, Any] = {}
+    save()
+    for section in cfg.sections:
+        if not cfg.runs(section):
+            continue
+        t0 = time.perf_counter()
+        if section == "gradients":
+            grads = res["gradients"]
+            for backend in problem.sims:
+                for key in _grad_keys(cfg):
+                    grads[backend][key] = {}
+                    bench_gradients(problem, cfg, backend, int(key[1:]), echo, session, grads[backend][key])
+            res["memory"] = memory_summary(grads)
+        elif section == "throughput":
+            _, kept = bench_throughput(problem, cfg, echo, session, res["throughput"])
+            bench_throughput_reduced(problem, cfg, echo, session, res["throughput_reduced"])
+        elif section == "native":
+            if kept:
+
+                def native(kept: dict[str, dict[int, Any]] = kept) -> dict[str, Any]:
+                    return bench_native(problem, cfg, kept, echo)
+
+                session.attempt(res, "native", native)
+                res["ratios"] = ratios(res["throughput"], res["native"], cfg.full_batches())
+            else:
+                res["native"] = "not measured: needs the throughput section's full records (none kept)"
+        elif section == "ensemble":
+            bench_ensemble(problem, cfg, echo, session, res["ensemble"])
+        elif section == "drift":
+            session.attempt(res, "drift", lambda: bench_drift(problem, cfg, echo))
+        wall[section] = time.perf_counter() - t0
+        stats = device_memory()
+        if stats is not None:
+            mem_after[section] = stats
+            res["device_memory"] = mem_after
+        res["stage_times_s"] = stage_times(res)
+        save()
+    wall["total"] = deadline.elapsed
+    res["stage_times_s"] = stage_times(res)
+    res["finished"] = True
+    save()
     return res
+
+
+def marks(res: dict[str, Any]) -> list[tuple[str, str]]:
+    """Every planned measurement of a results document that holds a mark instead of a result.
+
+    Args:
+        res: :func:`run`'s results (or the JSON document read back).
+
+    Returns:
+        ``[(where, mark)]``, ``where`` a slash-separated path into the document (e.g. ``"throughput/mjx/1"``).
+    """
+    found: list[tuple[str, str]] = []
+
+    def walk(node: Any, where: str) -> None:
+        if isinstance(node, str) and node.startswith(("not measured", FAILED)):
+            found.append((where, node))
+        elif isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{where}/{k}")
+
+    for section in ("throughput", "throughput_reduced", "gradients", "native", "ensemble", "drift"):
+        walk(res.get(section), section)
+    return found
+
+
+def _grad_keys(cfg: BenchConfig) -> list[str]:
+    return [f"B{B}" for B in sorted({1, cfg.grad_batch} - {0})]
+
+
+def _plan_document(res: dict[str, Any], problem: Any, cfg: BenchConfig) -> None:
+    """Mark every measurement the run will try :data:`~sts_jax.bench.budget.NOT_MEASURED` (in place)."""
+    if cfg.runs("gradients"):
+        for backend in problem.sims:
+            plan(res["gradients"].setdefault(backend, {}), _grad_keys(cfg))
+    if cfg.runs("throughput"):
+        for key, batches in (("throughput", cfg.full_batches()), ("throughput_reduced", cfg.reduced_batches())):
+            for backend in problem.sims:
+                plan(res[key].setdefault(backend, {}), [str(B) for B in batches])
+    if cfg.runs("ensemble"):
+        for backend in ensemble_backends(problem, cfg):
+            plan(res["ensemble"].setdefault(backend, {}), [f"N{n}" for n in cfg.ensemble_sizes])
+    for section in ("native", "drift"):
+        if cfg.runs(section):
+            res[section] = NOT_MEASURED
+
+
+def _timings(section: Any) -> list[dict[str, Any]]:
+    """Every timing of :func:`~sts_jax.bench.measure.time_compiled` (a dict with ``compile_total_s``) or of the
+    ensemble section (``sample_s``) nested in ``section``."""
+    if not isinstance(section, dict):
+        return []
+    if "compile_total_s" in section or "sample_s" in section:
+        return [section]
+    return [t for v in section.values() for t in _timings(v)]
+
+
+def stage_times(res: dict[str, Any]) -> dict[str, dict[str, float | None]]:
+    """Compile and execute time of each section that has run, from its measurements.
+
+    Compile: ``trace_lower_s + compile_s`` of each ahead-of-time compile (the ensemble: ``compile_s`` =
+    first call - warm call, and the members' sampling, its compile included, counted as execute). Execute:
+    the warm-up and timed calls. The rest of a section's wall time (building functions, host transfers,
+    checks) is ``other_s``. Setup, native and drift are not split (``compile_s`` None).
+
+    Args:
+        res: :func:`run`'s results, as far as they go.
+
+    Returns:
+        ``{section: {wall_s, compile_s, execute_s, other_s}}`` in s.
+    """
+    wall = res.get("wall_time_s", {})
+    parts = {
+        "gradients": [res.get("gradients")],
+        "throughput": [res.get("throughput"), res.get("throughput_reduced")],
+        "ensemble": [res.get("ensemble")],
+    }
+    out: dict[str, dict[str, float | None]] = {}
+    for section, w in wall.items():
+        if section == "total":
+            continue
+        if section not in parts:
+            out[section] = {"wall_s": w, "compile_s": None, "execute_s": None, "other_s": None}
+            continue
+        comp = ex = 0.0
+        for t in (t for part in parts[section] for t in _timings(part)):
+            if "sample_s" in t:
+                comp += t["compile_s"]
+                warm = sum(sum(v) for v in t["warm_times_s"].values())
+                ex += t["sample_s"] + t["first_call_s"] - t["compile_s"] + warm
+            else:
+                comp += t["compile_total_s"]
+                ex += t["first_call_s"] + sum(t["times_s"])
+        out[section] = {"wall_s": w, "compile_s": comp, "execute_s": ex, "other_s": max(w - comp - ex, 0.0)}
+    return out
 
 
 # ---- the table ------------------------------------------------------------------------------------------------
@@ -200,20 +353,230 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return [line(header), "  ".join("-" * n for n in w), *(line(r) for r in rows)]
 
 
+def _mb(x: Any) -> str:
+    return _fmt(x / 2.0**20 if isinstance(x, (int, float)) and x else None)
+
+
+def _mark(slot: Any) -> str:
+    """A slot that holds no result, as text (its mark)."""
+    return str(slot) if slot is not None else "not run"
+
+
+def _memory_cell(t: dict[str, Any]) -> str:
+    """MB per rollout: the compiled executable's peak, and the device's counter where it rose."""
+    dev = t.get("device_peak_bytes_per_rollout")
+    return _mb(t.get("bytes_per_rollout")) + (f" / {_mb(dev)}" if dev is not None else "")
+
+
+def _throughput_lines(res: dict[str, Any]) -> list[str]:
+    rows = []
+    for mode, key in (("full", "throughput"), ("reduced", "throughput_reduced")):
+        for backend, per_b in res.get(key, {}).items():
+            for B, t in per_b.items():
+                if not measured(t):
+                    rows.append([backend, B, mode, *[""] * 7, _mark(t)])
+                    continue
+                r = res.get("ratios", {}).get(backend, {}).get(B, {}) if mode == "full" else {}
+                rows.append(
+                    [
+                        backend,
+                        B,
+                        mode,
+                        str(t.get("steps", res["problem"]["steps"])),
+                        _fmt(t["rollouts_per_s"]),
+                        _fmt(t["steps_per_s"]),
+                        _fmt(t["compile_total_s"]),
+                        _fmt(t["first_call_s"] + sum(t["times_s"])),
+                        _memory_cell(t),
+                        f"{_fmt(r.get('vs_python_loop_detailed'))} / {_fmt(r.get('vs_python_loop_fused'))}"
+                        if r
+                        else "",
+                        f"{_fmt(r.get('vs_mujoco_rollout_detailed'))} / {_fmt(r.get('vs_mujoco_rollout_fused'))}"
+                        if r
+                        else "",
+                    ]
+                )
+    if not rows:
+        return ["1. Closed-loop rollouts: not run"]
+    return [
+        f"1. Closed-loop rollouts (median of {res['config']['repeats']}, after a warm-up; full: every step's "
+        "records returned; reduced: per-lane scalars only; MB/rollout: compiled peak [/ device peak]; "
+        "x = package steps/s over the native baseline's, detailed / fused model)",
+        *_table(
+            [
+                "backend",
+                "B",
+                "path",
+                "steps",
+                "rollouts/s",
+                "steps/s",
+                "compile s",
+                "execute s",
+                "MB/rollout",
+                "x python loop",
+                "x mujoco.rollout",
+            ],
+            rows,
+        ),
+    ]
+
+
+def _gradient_lines(res: dict[str, Any]) -> list[str]:
+    rows, notes = [], []
+    for backend, per_b in res.get("gradients", {}).items():
+        for key, g in per_b.items():
+            if not measured(g):
+                rows.append([backend, key[1:], "all", *[""] * 4, _mark(g)])
+                continue
+            rt = g.get("ratios_to_forward", {})
+            for name in g.get("modes", ()):
+                t = g[name]
+                if not measured(t):
+                    rows.append([backend, key[1:], name, *[""] * 4, _mark(t)])
+                    continue
+                rows.append(
+                    [
+                        backend,
+                        key[1:],
+                        name,
+                        _fmt(t["median_s"] * 1e3),
+                        _fmt(rt.get(name, 1.0 if name.startswith("J_") else None)),
+                        _fmt(t["compile_total_s"]),
+                        _fmt(t["first_call_s"] + sum(t["times_s"])),
+                        _mb(t.get("bytes_per_rollout")),
+                    ]
+                )
+            a = g.get("agreement", {})
+            if "max_rel_diff" in a:
+                parts = [
+                    f"{label} {a[k]:.1e}"
+                    for label, k in (
+                        ("reverse vs forward mode", "alpha_reverse_vs_forward_mode"),
+                        ("vs checkpoint", "alpha_reverse_vs_checkpoint"),
+                        ("gains grad.v vs jvp", "gains_reverse_dot_v_vs_jvp"),
+                    )
+                    if k in a
+                ]
+                dJ = g.get("values", {}).get("dJ_dalpha_reverse")
+                notes.append(
+                    f"  agreement {backend} {key}: max rel diff {a['max_rel_diff']:.2e} ({', '.join(parts)})"
+                    + (f"; dJ/dalpha = {dJ[0]:.6g}" if dJ else "")
+                )
+    if not rows:
+        return ["2./3. Gradients: not run"]
+    return [
+        "2./3. Gradients: time over J's at the same B (alpha: J(alpha); gains: J(37 gains), LQR design "
+        "inside); memory per rollout (compiled peak)",
+        *_table(["backend", "B", "what", "ms", "x forward", "compile s", "execute s", "MB/rollout"], rows),
+        *notes,
+    ]
+
+
+def _native_lines(res: dict[str, Any]) -> list[str]:
+    nat = res.get("native")
+    if not measured(nat):
+        return [f"4. Native baselines: {_mark(nat)}"]
+    rows = []
+    for which in ("detailed", "fused"):
+        lp = nat[which]["python_loop"]
+        dq = ", ".join(f"{k} {v:.1e}" for k, v in lp["max_abs_dq_rad"].items())
+        rows.append([which, "python loop + mj_step", "1", _fmt(lp["steps_per_s"]), dq])
+        for B, r in nat[which]["mujoco_rollout"].items():
+            if B == "function":
+                continue
+            dq = f"{nat['replayed_backend']} {r['max_abs_dq_rad']:.1e}"
+            rows.append([which, "mujoco.rollout", B, _fmt(r["steps_per_s"]), dq])
+    return [
+        f"4. Native baselines (mujoco.rollout on {nat['nthread']} threads, replaying the "
+        f"{nat['replayed_backend']} torques)",
+        *_table(["model", "baseline", "B", "steps/s", "max |dq| rad vs package"], rows),
+    ]
+
+
+def _ensemble_lines(res: dict[str, Any]) -> list[str]:
+    rows = []
+    for backend, per_n in res.get("ensemble", {}).items():
+        for key, e in per_n.items():
+            if not measured(e):
+                rows.append([backend, key[1:], *[""] * 6, _mark(e)])
+                continue
+            stand = "/".join(f"{100 * e['outcomes'][c]['stand_rate']:.0f}" for c in e["controllers"])
+            rows.append(
+                [
+                    backend,
+                    str(e["members"]),
+                    str(e["steps"]),
+                    _fmt(e["sample_s"]),
+                    _fmt(e["compile_s"]),
+                    _fmt(e["evaluation_warm_s"]),
+                    _fmt(e["cold_total_s"]),
+                    _fmt(e["steps_per_s"]),
+                    stand,
+                ]
+            )
+    if not rows:
+        return ["6. Ensemble cost: not run"]
+    return [
+        "6. Ensemble cost: PID, LQR and Hybrid on N held-out members ([ensemble], test seed), one vmapped batch "
+        "each (tuning.ensemble.evaluate); warm = the three batches, medians summed; cold = sampling + compile + "
+        "the three batches",
+        *_table(
+            ["backend", "N", "steps", "sample s", "compile s", "warm s", "cold s", "steps/s", "stand % PID/LQR/Hyb"],
+            rows,
+        ),
+    ]
+
+
+def _drift_lines(res: dict[str, Any]) -> list[str]:
+    d = res.get("drift")
+    if not measured(d):
+        return [f"5. float32 vs float64: {_mark(d)}"]
+    rows = [
+        [
+            label,
+            _fmt(r["max_abs_dq_deg"]),
+            _fmt(r["final_abs_dq_deg"]),
+            format(r["J_float32"], ".8g"),
+            _fmt(r["J_abs_diff"]),
+            _fmt(r["J_rel_diff"]),
+        ]
+        for label, r in (("own design each", d["own_design"]), ("float64 gains", d["same_gains"]))
+    ]
+    return [
+        f"5. float32 vs float64 ({d['backend']}, B=1, J64 = {d['float64']['J']:.8g}; "
+        f"K of the float32 design differs by {d['K_max_rel_diff']:.2g} of max |K|)",
+        *_table(["float32 run", "max |dq| deg", "final |dq| deg", "J32", "|dJ|", "|dJ|/J64"], rows),
+    ]
+
+
+def _stage_lines(res: dict[str, Any]) -> list[str]:
+    st = res.get("stage_times_s") or stage_times(res)
+    rows = [
+        [k, _fmt(v["wall_s"]), _fmt(v["compile_s"]), _fmt(v["execute_s"]), _fmt(v["other_s"])] for k, v in st.items()
+    ]
+    return [
+        "Stage times (s; compile: ahead-of-time compiles, the ensemble's first call minus a warm one; execute: "
+        "warm-up and timed calls; n/a: not split)",
+        *_table(["section", "wall", "compile", "execute", "other"], rows),
+    ]
+
+
 def format_table(res: dict[str, Any]) -> str:
     """The results as aligned text.
 
     Args:
-        res: :func:`run`'s results (or the JSON document read back).
+        res: :func:`run`'s results (or the JSON document read back, finished or not).
 
     Returns:
-        The five sections' tables and the wall time, newline-separated (rates per s, times in ms or s, MB).
+        Each section's table (a measurement not made shows its mark), the stage times (compile vs execute per
+        section) and the wall time, newline-separated (rates per s, times in ms or s, MB).
     """
-    m, p, nat = res["machine"], res["problem"], res["native"]
-    MB = 2.0**20
+    m, p = res["machine"], res["problem"]
     lines = [
         f"sts_jax benchmark: {p['model']}, Hybrid alpha={p['alpha']}, {p['steps']} steps at "
-        f"{1 / p['dt_s']:.0f} Hz, {res['dtype']}{' (tiny)' if res['tiny'] else ''}",
+        f"{1 / p['dt_s']:.0f} Hz, {res['dtype']}{' (tiny)' if res['tiny'] else ''}"
+        + ("" if res.get("finished", True) else " -- STOPPED before its end")
+        + (f"; {n} planned measurements not made (marked)" if (n := len(marks(res))) else ""),
         f"machine: {m['device_kind']} ({m['device_platform']}), CPU {m['cpu_model']}, {m['cpu_affinity']} cores; "
         f"jax {res['versions']['jax']}, mujoco {res['versions']['mujoco']}, "
         f"mujoco-mjx {res['versions']['mujoco-mjx']}",
@@ -222,113 +585,7 @@ def format_table(res: dict[str, Any]) -> str:
     ]
     if m.get("jax_compilation_cache_dir"):
         lines.append(f"NOTE: persistent compilation cache {m['jax_compilation_cache_dir']}: compile times may be reads")
-    lines.append("")
-    lines.append(
-        f"1. Closed-loop rollouts (median of {res['config']['repeats']}, after a warm-up; x = package "
-        "steps/s over the native baseline's, detailed / fused model)"
-    )
-    rows = []
-    for backend, per_b in res["throughput"].items():
-        for B, t in per_b.items():
-            r = res["ratios"][backend][B]
-            rows.append(
-                [
-                    backend,
-                    B,
-                    _fmt(t["rollouts_per_s"]),
-                    _fmt(t["steps_per_s"]),
-                    _fmt(t["compile_total_s"]),
-                    _fmt(t["bytes_per_rollout"] / MB if t["bytes_per_rollout"] else None),
-                    f"{_fmt(r['vs_python_loop_detailed'])} / {_fmt(r['vs_python_loop_fused'])}",
-                    f"{_fmt(r['vs_mujoco_rollout_detailed'])} / {_fmt(r['vs_mujoco_rollout_fused'])}",
-                ]
-            )
-    lines += _table(
-        ["backend", "B", "rollouts/s", "steps/s", "compile s", "MB/rollout", "x python loop", "x mujoco.rollout"], rows
-    )
-    lines += [
-        "",
-        "2./3. Gradients: time over J's at the same B (alpha: J(alpha); gains: J(37 gains), LQR design "
-        "inside); memory per rollout (compiled peak)",
-    ]
-    rows = []
-    for backend, per_b in res["gradients"].items():
-        for key, g in per_b.items():
-            rt = g["ratios_to_forward"]
-            for name in (
-                "J_alpha",
-                "alpha_reverse",
-                "alpha_reverse_checkpoint",
-                "alpha_forward_mode",
-                "J_gains",
-                "gains_reverse",
-                "gains_jvp",
-            ):
-                t = g[name]
-                rows.append(
-                    [
-                        backend,
-                        key[1:],
-                        name,
-                        _fmt(t["median_s"] * 1e3),
-                        _fmt(rt.get(name, 1.0)),
-                        _fmt(t["compile_total_s"]),
-                        _fmt(t["bytes_per_rollout"] / MB if t["bytes_per_rollout"] else None),
-                    ]
-                )
-    lines += _table(["backend", "B", "what", "ms", "x forward", "compile s", "MB/rollout"], rows)
-    for backend, per_b in res["gradients"].items():
-        for key, g in per_b.items():
-            a = g["agreement"]
-            lines.append(
-                f"  agreement {backend} {key}: max rel diff {a['max_rel_diff']:.2e} (reverse vs forward "
-                f"mode {a['alpha_reverse_vs_forward_mode']:.1e}, vs checkpoint "
-                f"{a['alpha_reverse_vs_checkpoint']:.1e}, gains grad.v vs jvp "
-                f"{a['gains_reverse_dot_v_vs_jvp']:.1e}); "
-                f"dJ/dalpha = {g['values']['dJ_dalpha_reverse'][0]:.6g}"
-            )
-    lines += [
-        "",
-        f"4. Native baselines (mujoco.rollout on {nat['nthread']} threads, replaying the "
-        f"{nat['replayed_backend']} torques)",
-    ]
-    rows = []
-    for which in ("detailed", "fused"):
-        lp = nat[which]["python_loop"]
-        dq = ", ".join(f"{k} {v:.1e}" for k, v in lp["max_abs_dq_rad"].items())
-        rows.append([which, "python loop + mj_step", "1", _fmt(lp["steps_per_s"]), dq])
-        for B in res["batches"]:
-            r = nat[which]["mujoco_rollout"][str(B)]
-            rows.append(
-                [
-                    which,
-                    "mujoco.rollout",
-                    str(B),
-                    _fmt(r["steps_per_s"]),
-                    f"{nat['replayed_backend']} {r['max_abs_dq_rad']:.1e}",
-                ]
-            )
-    lines += _table(["model", "baseline", "B", "steps/s", "max |dq| rad vs package"], rows)
-    d = res.get("drift")
-    lines.append("")
-    if d:
-        lines.append(
-            f"5. float32 vs float64 ({d['backend']}, B=1, J64 = {d['float64']['J']:.8g}; "
-            f"K of the float32 design differs by {d['K_max_rel_diff']:.2g} of max |K|)"
-        )
-        rows = [
-            [
-                label,
-                _fmt(r["max_abs_dq_deg"]),
-                _fmt(r["final_abs_dq_deg"]),
-                format(r["J_float32"], ".8g"),
-                _fmt(r["J_abs_diff"]),
-                _fmt(r["J_rel_diff"]),
-            ]
-            for label, r in (("own design each", d["own_design"]), ("float64 gains", d["same_gains"]))
-        ]
-        lines += _table(["float32 run", "max |dq| deg", "final |dq| deg", "J32", "|dJ|", "|dJ|/J64"], rows)
-    else:
-        lines.append("5. float32 vs float64: not run")
+    for part in (_throughput_lines, _gradient_lines, _native_lines, _drift_lines, _ensemble_lines, _stage_lines):
+        lines += ["", *part(res)]
     lines.append(f"wall time {res['wall_time_s']['total']:.1f} s" + (f"; wrote {res['out']}" if "out" in res else ""))
     return "\n".join(lines)
