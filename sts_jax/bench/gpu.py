@@ -17,7 +17,7 @@ leaves its time to the next. Files in ``DIR`` (at most 5): ``runner.json`` (the 
 versions, each step's command, limits, exit status and wall time, and a headline of the numbers), ``tiny.json``
 and ``bench_<card>_<dtype>.json`` per precision; the caller tees the output to a log beside them.
 ``--shrink`` (or ``STS_JAX_BENCH_SHRINK=1``) makes every size tiny (planar only, B 1/4/16, 100 steps,
-ensembles of 4 and 8) and the default budget 55 s, to check this logic on a CPU.
+ensembles of 4 and 8) and the default budget 50 s, to check this logic on a CPU in under a minute.
 """
 
 from __future__ import annotations
@@ -41,10 +41,10 @@ from typing import Any, NamedTuple
 SCHEMA = "sts_jax.bench.gpu/1"
 """Identifies the layout of ``runner.json``."""
 
-WEIGHTS = {"tiny": 0.12, "float32": 0.40, "float64": 0.48}
+WEIGHTS = {"tiny": 0.10, "float32": 0.42, "float64": 0.48}
 """Share of the time left that each step gets when it starts (of the steps left)."""
 
-CAPS_S = {"tiny": 60.0}
+CAPS_S = {"tiny": 45.0}
 """Most seconds a step may take whatever the budget."""
 
 RESERVE = 0.2
@@ -70,7 +70,7 @@ SHRUNK: dict[str, Any] = {
     "grad_batch": 2,
     "ensemble": "4,8",
     "repeats": 1,
-    "budget_s": 55.0,
+    "budget_s": 50.0,
     "min_step_s": 3.0,
 }
 """Sizes of ``--shrink``: every one tiny, for checking the runner on a CPU."""
@@ -341,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     p = argparse.ArgumentParser(prog="python -m sts_jax.bench.gpu", description=(__doc__ or "").splitlines()[0])
     p.add_argument("--out", type=Path, required=True, help="folder for the JSON files (e.g. $OUT)")
-    p.add_argument("--budget", type=float, default=None, help="seconds for everything (default 390; --shrink 55)")
+    p.add_argument("--budget", type=float, default=None, help="seconds for everything (default 390; --shrink 50)")
     p.add_argument("--shrink", action="store_true", help="every size tiny, to check the runner on a CPU")
     args = p.parse_args(argv)
     shrink = args.shrink or os.environ.get("STS_JAX_BENCH_SHRINK", "") not in ("", "0")
