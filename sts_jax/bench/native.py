@@ -180,7 +180,8 @@ def bench_native(
         problem: The problem.
         cfg: Batch sizes, repeats, threads.
         kept: The package's rollouts (numpy), ``{backend: {B: Rollout}}`` from
-            :func:`sts_jax.bench.measure.bench_throughput`: the first backend's at every B, every one's at B = 1.
+            :func:`sts_jax.bench.measure.bench_throughput`: the first backend's at every B of the full path,
+            every one's at B = 1.
         echo: Progress lines.
 
     Returns:
