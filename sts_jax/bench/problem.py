@@ -349,8 +349,8 @@ def batch_rollout_fn(problem: Problem, backend: str) -> Callable[[Any], Any]:
     return jax.vmap(lambda a: rollout(problem, backend, problem.base._replace(alpha=a)))
 
 
-def batch_costs_fn(problem: Problem, backend: str) -> Callable[[Any], tuple[Any, Any, Any]]:
-    """``alphas (B,) -> (rmse_total rad, effort N^2 m^2 s, diverged)``, each (B,): the rollouts of
+def batch_costs_fn(problem: Problem, backend: str) -> Callable[[Any], tuple[Any, Any, Any, Any]]:
+    """``alphas (B,) -> (rmse_total rad, effort N^2 m^2 s, diverged, invalid)``, each (B,): the rollouts of
     :func:`batch_rollout_fn` reduced inside the compiled function to what
     :class:`~sts_jax.tuning.evaluator.Costs` holds (:func:`~sts_jax.tuning.evaluator.rollout_costs`). The
     per-step records are then dead code: the compiled function never stores them, so its memory does not
