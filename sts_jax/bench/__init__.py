@@ -32,14 +32,15 @@ A run can have a deadline (``deadline_s``) and writes its JSON after every measu
 marked ``"not measured: deadline"`` (:mod:`~sts_jax.bench.budget`). :mod:`sts_jax.bench.gpu` runs the whole
 GPU measurement as one command within a time budget.
 
-Speed is reported, never asserted. ``--tiny`` (:func:`tiny_config`) runs in about a minute on a quiet small CPU.
+Speed is reported, never asserted. ``--tiny`` (:func:`tiny_config`) takes about 2 min of CPU time, most of
+it the seven gradient compiles.
 
 Modules: :mod:`~sts_jax.bench.problem` (configuration and problem set-up), :mod:`~sts_jax.bench.budget`
 (deadline and partial results), :mod:`~sts_jax.bench.measure` (timing helpers, throughput, gradients,
 memory), :mod:`~sts_jax.bench.native` (the MuJoCo baselines), :mod:`~sts_jax.bench.drift` (float32 vs
 float64), :mod:`~sts_jax.bench.ensemble_cost` (the ensemble evaluation), :mod:`~sts_jax.bench.report` (the
-JSON document and the table), :mod:`~sts_jax.bench.cli` (the flags; ``__main__`` calls its :func:`main`),
-:mod:`~sts_jax.bench.gpu` (the one-command GPU runner).
+JSON document), :mod:`~sts_jax.bench.table` (the printed table), :mod:`~sts_jax.bench.cli` (the flags;
+``__main__`` calls its :func:`main`), :mod:`~sts_jax.bench.gpu` (the one-command GPU runner).
 """
 
 from sts_jax._exports import lazy
@@ -50,6 +51,7 @@ _EXPORTS = {
     "native": "",
     "drift": "",
     "report": "",
+    "table": "",
     "cli": "",
     "budget": "",
     "ensemble_cost": "",
@@ -104,7 +106,7 @@ _EXPORTS = {
     "versions": "report",
     "default_out": "report",
     "run": "report",
-    "format_table": "report",
+    "format_table": "table",
     "parser": "cli",
     "config_from_args": "cli",
     "main": "cli",

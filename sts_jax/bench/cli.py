@@ -2,7 +2,7 @@
 
 The command line over the library: :func:`parser` reads the flags, :func:`config_from_args` turns them into a
 :class:`~sts_jax.bench.problem.BenchConfig`, :func:`main` runs :func:`sts_jax.bench.report.run`, prints
-:func:`~sts_jax.bench.report.format_table` and writes the JSON. ``--dtype both`` runs float32 in a child
+:func:`~sts_jax.bench.table.format_table` and writes the JSON. ``--dtype both`` runs float32 in a child
 process first (:func:`float32_child_argv`); the hidden ``--drift-worker`` serves
 :func:`sts_jax.bench.drift.bench_drift`'s subprocess.
 """
@@ -20,7 +20,8 @@ import jax
 
 from sts_jax.bench.drift import drift_worker
 from sts_jax.bench.problem import DTYPES, GRAD_MODES, SECTIONS, BenchConfig, tiny_config
-from sts_jax.bench.report import format_table, run
+from sts_jax.bench.report import run
+from sts_jax.bench.table import format_table
 
 
 def _ints(s: str) -> tuple[int, ...]:

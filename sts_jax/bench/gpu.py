@@ -314,7 +314,7 @@ def run(out_dir: Path, budget_s: float | None = None, shrink: bool = False) -> d
             doc["headline"][step.name] = headline(res)
             if rc != 0:  # the child printed no table: print what it saved
                 with contextlib.suppress(Exception):
-                    from sts_jax.bench.report import format_table
+                    from sts_jax.bench.table import format_table
 
                     print(format_table(res), flush=True)
         say(f"{step.name}: {rec['status']} after {wall:.0f} s")
