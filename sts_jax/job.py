@@ -168,9 +168,13 @@ def run(
     plan: list[tuple[Path, Config]] | None = None,
 ) -> Output:
     """Run the study of ``cfg`` (``None``: the default job) and write it into ``out_dir`` in one staged swap;
-    returns its output. ``plan``: the configs :func:`preflight` returned (built here when None)."""
+    returns its output. ``plan``: the configs :func:`preflight` returned (built here when None).
+
+    The output folder's lock is held from before the first rollout to the end of the write, so a second run
+    into the same folder is refused at once (:class:`~sts_jax.report.write.OutputBusy`)."""
     if plan is None:
         plan = default_configs(quick) if cfg is None else preflight(cfg, Path(config_path or "."), out_dir, quick)
-    out = studies.run(cfg, config_path, progress, quick, plan)
-    write.write_run(Path(out_dir), out.summary, out.files)
+    with write.locked(Path(out_dir)):
+        out = studies.run(cfg, config_path, progress, quick, plan)
+        write.write_run(Path(out_dir), out.summary, out.files, lock=False)
     return out

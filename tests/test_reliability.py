@@ -69,6 +69,17 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path):
         write.write_run(out, {}, {})
 
 
+def test_a_second_run_is_refused_before_it_computes_anything(tmp_path, monkeypatch):
+    from sts_jax import job, studies
+
+    computed = []
+    monkeypatch.setattr(studies, "run", lambda *a, **k: computed.append(1))
+    out = tmp_path / "r"
+    with write.locked(out), pytest.raises(write.OutputBusy, match="another run"):
+        job.run(None, None, out, plan=[])
+    assert not computed
+
+
 def test_the_output_folder_is_checked_before_any_work(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(write.OutputError, match="is not a folder"):

@@ -111,7 +111,7 @@ def side_note(sides: Mapping[str, Any] | None) -> str:
     )
     return (
         "sts_jax values per joint type are the mean of the right and left sides, which are not the same here "
-        f"({why}): the per-side RMSE is in the table of each side."
+        f"({why}); the RMSE per side table gives each side."
     )
 
 

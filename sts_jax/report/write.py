@@ -14,7 +14,9 @@ entries into ``out_dir``:
   run owned and this one does not write (files of an earlier, different study) are removed by the swap;
   entries nobody recorded (a user's own files, another study's sub-folder) are left alone.
 * A lock (``.<name>.lock`` beside ``out_dir``, ``fcntl.flock``) refuses a second concurrent run into the
-  same ``out_dir`` with :class:`OutputBusy`; it is released when the process ends, however it ends.
+  same ``out_dir`` with :class:`OutputBusy`; it is released when the process ends, however it ends. A run
+  takes it before its first rollout (:func:`sts_jax.job.run` holds it over the computation and the write,
+  and passes ``lock=False``), so the second run is refused at once, not after computing everything.
 """
 
 from __future__ import annotations
@@ -180,7 +182,7 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
-def write_run(out_dir: Path, summary: Mapping[str, Any], files: Mapping[str, Renderer]) -> None:
+def write_run(out_dir: Path, summary: Mapping[str, Any], files: Mapping[str, Renderer], lock: bool = True) -> None:
     """Render ``files`` and ``summary.json`` into a staging folder, then swap them into ``out_dir`` at once.
 
     Args:
@@ -188,11 +190,12 @@ def write_run(out_dir: Path, summary: Mapping[str, Any], files: Mapping[str, Ren
         summary: The run's complete summary, written as ``summary.json`` (the last file staged).
         files: ``{relative path: renderer}``; a path may name a sub-folder (``"paper/fig4_tracking.png"``):
             the sub-folder is then one entry of ``out_dir``, replaced as a whole.
+        lock: Take the folder's lock (:func:`locked`) for the write; ``False`` where the caller holds it.
 
     A failure or a signal before the swap leaves ``out_dir`` exactly as it was; see the module docstring.
     """
     out_dir = Path(out_dir)
-    with locked(out_dir):
+    with locked(out_dir) if lock else contextlib.nullcontext():
         recover(out_dir)
         stage = _sibling(out_dir, f"staging-{os.getpid()}")
         if stage.exists():
