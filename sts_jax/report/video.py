@@ -205,7 +205,8 @@ class TileRenderer:
         mj_model: The model (not modified: a copy is rendered).
         joints: Where the canonical joints live in ``qpos`` (``qpos`` indices and ``sign``).
         tiles: Number of tiles side by side.
-        width, height: Tile size, px.
+        width: Tile width, px.
+        height: Tile height, px.
         camera_name: The model's camera (:func:`camera`).
     """
 
