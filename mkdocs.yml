@@ -15,6 +15,7 @@ nav:
       - Running studies: guide/running.md
       - Your own data and models: guide/own-data.md
       - Use it as a library: guide/library.md
+      - Quickstart notebook: guide/quickstart.md
   - API reference:
       - sts_jax: api/top-level.md
       - plant: api/plant.md
