@@ -25,6 +25,7 @@ nav:
       - tuning: api/tuning.md
       - studies: api/studies.md
       - report: api/report.md
+      - export: api/export.md
       - config: api/config.md
       - bench: api/bench.md
 validation:
