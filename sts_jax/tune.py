@@ -184,7 +184,12 @@ def _resolve_config(path: Path) -> Path:
     if _exists(path) or path.parent != Path("."):
         return path
     shipped = config_mod.config_dir() / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
-    return shipped if _exists(shipped, "file") else path
+    if not _exists(shipped, "file"):
+        return path
+    try:  # run from the checkout, a shipped config is recorded as tuning/<name>.toml, not this machine's path
+        return shipped.relative_to(Path.cwd())
+    except ValueError:
+        return shipped
 
 
 def _error(message: object) -> int:

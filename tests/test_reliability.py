@@ -200,6 +200,8 @@ def test_shipped_configs_can_be_named():
     assert tune._resolve_config(Path("robust")).name == "robust.toml"
     assert tune._resolve_config(Path("robust")).is_file()
     assert tune._resolve_config(Path("nothing_like_it")) == Path("nothing_like_it")
+    # from the checkout, a shipped config is recorded as the repo path a summary can be compared with
+    assert tune._resolve_config(Path("tvlqr")) == Path("tuning/tvlqr.toml")
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
