@@ -200,9 +200,11 @@ def test_higher_pid_gains_track_better(run):
 
 def test_divergent_lane_is_flagged_and_does_not_poison_the_batch(sim, params, ref):
     good = presets.paper_pid("pid")
-    gains = jax.tree.map(lambda g: jnp.stack([g * 8.0, -g * 8.0]), good)  # second lane: positive feedback
+    # Second lane: no feedback at all, so the passive wearer falls (negative gains would be an invalid lane,
+    # not a divergent one: tests/test_reliability.py).
+    gains = jax.tree.map(lambda g: jnp.stack([g * 8.0, g * 0.0]), good)
     out = jax.jit(jax.vmap(lambda cp: rollout_closed_loop(sim, C.pid(), cp, params, ref)))(gains)
-    assert not bool(out.diverged[0]) and bool(out.diverged[1])
+    assert not bool(out.diverged[0]) and bool(out.diverged[1]) and not bool(out.invalid.any())
     assert np.all(np.isfinite(np.asarray(out.q))) and np.isfinite(np.asarray(out.effort)).all()
     first = jax.tree.map(lambda g: g[0], gains)
     single = jax.jit(lambda cp: rollout_closed_loop(sim, C.pid(), cp, params, ref))(first)
