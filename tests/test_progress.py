@@ -42,6 +42,7 @@ class _Costs(NamedTuple):
     rmse_total: Any
     effort: Any
     diverged: Any
+    invalid: Any
 
 
 class _FakeEvaluator(tuning.Evaluator):
@@ -49,7 +50,7 @@ class _FakeEvaluator(tuning.Evaluator):
 
     def _batch(self, batch: Any) -> Any:
         x = np.asarray(batch)
-        return _Costs(x, np.zeros_like(x), x < 0)
+        return _Costs(x, np.zeros_like(x), x < 0, np.zeros_like(x, dtype=bool))
 
 
 def test_a_grid_reports_its_lowest_J_so_far_per_chunk():
