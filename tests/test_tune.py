@@ -355,7 +355,8 @@ def test_cli_set_overrides_reach_the_run(tmp_path, monkeypatch):
         tune.main(["--config", "paper", *sets, "--seed", "9", "--out", str(tmp_path / "r")])
     cfg = seen["cfg"]
     assert cfg.scenario.name == "paper" and cfg.alpha_grid.step == 0.05 and cfg.gradient.starts == (0.3, 0.7)
-    assert cfg.run.seed == 9 and seen["plan"] == [(config.config_dir() / "paper.toml", cfg)]
+    ((path, planned),) = seen["plan"]
+    assert cfg.run.seed == 9 and planned == cfg and path.resolve() == (config.config_dir() / "paper.toml").resolve()
     with pytest.raises(_Stop):
         tune.main(["--set", "weights.w2_per_N2m2s=2e-6", "--quick", "--out", str(tmp_path / "r")])
     assert seen["cfg"] is None and [c.scenario.name for _, c in seen["plan"]] == ["paper", "retuned"]
