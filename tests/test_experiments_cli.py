@@ -111,15 +111,19 @@ def test_wearer_effort_experiment_sweeps_the_fraction(tmp_path):
     _check_margins(s, {"PID", "LQR", "Hybrid"})
 
 
-def test_full_gain_experiment_scores_its_gains_on_the_test_ensemble(tmp_path):
-    s = _run(tmp_path, "full_gain")
-    names = {"paper presets (alpha 0.65)", "alpha-only (gradient)", "full-gain gradient"}
-    tuned = "full-gain gradient (ensemble-tuned)"
-    ens = _check_ensemble(s, names | {tuned})
+def test_full_gain_experiment_tunes_both_methods_on_the_training_ensemble_and_scores_them(tmp_path):
+    s = _run(tmp_path, "cmaes")  # the full_gain kind with both methods
+    names = {"paper presets (alpha 0.65)", "alpha-only (gradient)", "full-gain gradient", "full-gain CMA-ES"}
+    tuned = {"full-gain gradient (ensemble-tuned)", "full-gain CMA-ES (ensemble-tuned)"}
+    ens = _check_ensemble(s, names | tuned)
     _check_part(ens["realistic_loop"], names)
     _check_margins(s, names)
-    et = s["ensemble_tuning"]  # the robust descent keeps its best iterate: never worse on the training risk
-    assert et["training_risk_best"] <= et["training_risk_start"] and et["steps"] == 2
+    et = s["ensemble_tuning"]  # each keeps its best point: never worse on the training risk than its start
+    assert set(et) == {"gradient", "cmaes"} and et["gradient"]["steps"] == 2 and et["cmaes"]["generations"] == 1
+    for t in et.values():
+        assert t["training_risk_best"] <= t["training_risk_start"]
+        assert t["training_fall_rate_best"] <= t["training_fall_rate_start"]
+    assert et["cmaes"]["candidates"] == 4  # one generation of the quick population
 
 
 def test_robust_experiment_keeps_its_population_and_adds_the_test_ensemble(tmp_path):

@@ -17,6 +17,7 @@ from sts_jax.controllers.pid_lqr import hybrid
 from sts_jax.loop import sensing
 from sts_jax.loop.rollout import Trajectory
 from sts_jax.studies import full_gain as experiment
+from sts_jax.tuning import ensemble
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning import gain_space
 from sts_jax.tuning import search as fg
@@ -149,6 +150,27 @@ def test_tuned_J_is_below_the_presets_on_the_same_plant(short):
 
 
 # ---- configs --------------------------------------------------------------------------------------------
+
+
+def test_ensemble_fitness_is_each_points_training_risk_and_never_picks_more_falls(short):
+    scn, base = short
+    ens = ensemble.sample(scn, dataclasses.replace(scn.config.ensemble, size=3), 1)
+    ev = tuning.Evaluator(scn, hybrid(), chunk=4)
+    w1, w2 = scn.weights
+    fit = fg.EnsembleFitness(ev, base, ens, w1, w2, 0.5, 1.0)
+    theta0 = gain_space.initial_theta(("pid", "alpha"), base, True)
+    pts = jax.tree.map(lambda v: jnp.stack([v, v + 0.3]), theta0)
+    risks = fit(pts)
+    for i in range(2):
+        point = jax.tree.map(lambda x, i=i: x[i], pts)
+        c = ensemble.evaluate(ev, ens, gain_space.to_params(point, base))
+        assert risks[i] == ensemble.training_risk(c, w1, w2, 0.5, 1.0)
+    assert [s[1] for s in fit.seen] == list(risks) and risks[0] != risks[1]
+    # The answer is the lowest risk among the points that fell no more members than the start.
+    fit.seen = [({"x": 0}, 0.5, 1), ({"x": 1}, 0.1, 2), ({"x": 2}, 0.3, 0), ({"x": 3}, 0.4, 1)]
+    assert fit.best(start_falls=1)[0] == {"x": 2} and fit.best(start_falls=2)[0] == {"x": 1}
+    with pytest.raises(ValueError, match="evaluate the start"):
+        fit.best(start_falls=-1)
 
 
 @pytest.mark.parametrize("name", ["full_gain.toml", "cmaes.toml"])

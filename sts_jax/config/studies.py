@@ -59,6 +59,7 @@ class FullGain(Section):
     population_size: int = 16
     sigma_init: float = 0.5  # CMA-ES initial std (log-multiplier units)
     ensemble_steps: int = 12  # descent steps of the ensemble-tuned gradient (training ensemble; 0: none)
+    ensemble_generations: int = 4  # generations of the ensemble-tuned CMA-ES (training ensemble; 0: none)
 
     CHOICES = {"optimizer": ("adam", "rprop")}
     QUICK = {
@@ -67,6 +68,7 @@ class FullGain(Section):
         "population_size": 4,
         "gradient_starts": 1,
         "ensemble_steps": 2,
+        "ensemble_generations": 1,
     }
 
     def check(self) -> None:
@@ -76,6 +78,7 @@ class FullGain(Section):
             check_positive(f"full_gain.{key}", getattr(self, key))
         check_at_least_one("full_gain.gradient_starts", self.gradient_starts)
         check_positive("full_gain.ensemble_steps", self.ensemble_steps, strict=False)
+        check_positive("full_gain.ensemble_generations", self.ensemble_generations, strict=False)
         if self.population_size < 4:
             raise ConfigError(
                 f"full_gain.population_size must be >= 4 (CMA-ES recombines the better half), got "

@@ -28,6 +28,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -49,7 +50,10 @@ LABELS = {
     "gradient": "full-gain gradient",
     "cmaes": "full-gain CMA-ES",
     "ensemble": "full-gain gradient (ensemble-tuned)",
+    "ensemble_cmaes": "full-gain CMA-ES (ensemble-tuned)",
 }
+ENSEMBLE_POINTS = {"gradient": "ensemble", "cmaes": "ensemble_cmaes"}
+"""The point (row) name of each method's ensemble-tuned answer."""
 COLORS = {"gradient": "tab:blue", "cmaes": "tab:orange", "alpha": "0.45"}
 
 
@@ -63,7 +67,7 @@ class LoopResult:
     budget: int
     searches: dict[str, search.Search]
     rows: list[dict[str, Any]]
-    ensemble_tuned: dict[str, Any] | None = None
+    ensemble_tuned: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 
 
 def base_design(scn: Scenario, log_bound: float) -> GainBase:
@@ -146,48 +150,88 @@ def _tune_loop(cfg: Config, label: str, budget: int, progress: tuning.ProgressFn
     return LoopResult(scn, base, ev, budget, searches, rows)
 
 
-def ensemble_tune(cfg: Config, lr: LoopResult, progress: tuning.ProgressFn) -> dict[str, Any] | None:
-    """The full-gain gradient's answer tuned further on the training ensemble's risk (CVaR of J + P x fell over
-    its members, :func:`sts_jax.tuning.ensemble.descend`; a step that fells more training members is rolled
-    back), ``[full_gain] ensemble_steps`` steps of the same optimizer and rate; the held-out test members are
-    never seen. None without a gradient search or with no steps."""
+def ensemble_tune(cfg: Config, lr: LoopResult, progress: tuning.ProgressFn) -> dict[str, dict[str, Any]]:
+    """Each full-gain search's answer tuned further on the training ensemble's risk (CVaR of J + P x fell over
+    its members; a step or a candidate that fells more training members than the start is never the answer),
+    by the same method: the gradient by :func:`sts_jax.tuning.ensemble.descend` (``[full_gain]
+    ensemble_steps`` steps of the same optimizer and rate), CMA-ES by ``ensemble_generations`` generations of
+    ``population_size`` from its nominal answer with the initial std ``sigma_init`` / 2 (a local search; the
+    answer is the lowest-risk candidate evaluated, the start included)
+    (:class:`sts_jax.tuning.search.EnsembleFitness`). The held-out test members are never seen. Keyed by
+    method; a method not searched or with no steps is left out."""
     fc = cfg.full_gain
-    if "gradient" not in lr.searches or fc.ensemble_steps < 1:
-        return None
+    out: dict[str, dict[str, Any]] = {}
+    todo = {"gradient": fc.ensemble_steps, "cmaes": fc.ensemble_generations}
+    if not any(m in lr.searches and n > 0 for m, n in todo.items()):
+        return out
     train = common.training(lr.scn)
     spec = lr.scn.config.ensemble
-    ev = dataclasses.replace(lr.ev, checkpoint=True)
-    path = ensemble.descend(
-        ev,
-        gain_space.to_params,
-        lr.searches["gradient"].theta,
-        lr.base,
-        train,
-        spec,
-        *lr.scn.weights,
-        fc.learning_rate,
-        fc.ensemble_steps,
-        fc.optimizer,
-        progress,
-        "full-gain gradient on the training ensemble",
+    objective = (
+        f"CVaR_{spec.cvar_level:g} of J + {spec.fall_penalty:g} x fell over the {train.size} training members "
+        f"(seed {spec.train_seed}), from the nominal {{}}'s answer"
     )
-    return {
-        "theta": path.best_theta,
-        "objective": f"CVaR_{spec.cvar_level:g} of J + {spec.fall_penalty:g} x fell over the {train.size} "
-        f"training members (seed {spec.train_seed}), from the nominal full-gain gradient's answer",
-        "training_risk_start": float(path.objective[0]),
-        "training_risk_best": float(path.objective[path.best_index]),
-        "training_fall_rate_start": float(path.fall_rate[0]),
-        "training_fall_rate_best": float(path.fall_rate[path.best_index]),
-        "steps": int(fc.ensemble_steps),
-        "rejected_steps": int(np.sum(~np.asarray(path.accepted))),
-    }
+    if "gradient" in lr.searches and fc.ensemble_steps > 0:
+        path = ensemble.descend(
+            dataclasses.replace(lr.ev, checkpoint=True),
+            gain_space.to_params,
+            lr.searches["gradient"].theta,
+            lr.base,
+            train,
+            spec,
+            *lr.scn.weights,
+            fc.learning_rate,
+            fc.ensemble_steps,
+            fc.optimizer,
+            progress,
+            "full-gain gradient on the training ensemble",
+        )
+        out["gradient"] = {
+            "theta": path.best_theta,
+            "objective": objective.format("full-gain gradient"),
+            "training_risk_start": float(path.objective[0]),
+            "training_risk_best": float(path.objective[path.best_index]),
+            "training_fall_rate_start": float(path.fall_rate[0]),
+            "training_fall_rate_best": float(path.fall_rate[path.best_index]),
+            "steps": int(fc.ensemble_steps),
+            "rejected_steps": int(np.sum(~np.asarray(path.accepted))),
+        }
+    if "cmaes" in lr.searches and fc.ensemble_generations > 0:
+        fitness = search.EnsembleFitness(lr.ev, lr.base, train, *lr.scn.weights, spec.cvar_level, spec.fall_penalty)
+        start = lr.searches["cmaes"].theta
+        fitness(jax.tree.map(lambda x: np.asarray(x)[None], start))  # the start: it always qualifies
+        _, risk0, falls0 = fitness.seen[0]
+        found = search.cmaes_minimize(
+            fitness,
+            start,
+            fc.ensemble_generations * fc.population_size,
+            fc.population_size,
+            fc.sigma_init / 2,
+            cfg.run.seed + 1,
+            lambda stage, done, total, best_J=None: progress(
+                "full-gain CMA-ES on the training ensemble", done, total, best_J=best_J
+            ),
+            warmup=0,
+        )
+        theta, risk_best, falls_best = fitness.best(falls0)
+        out["cmaes"] = {
+            "theta": theta,
+            "objective": objective.format("full-gain CMA-ES"),
+            "training_risk_start": risk0,
+            "training_risk_best": risk_best,
+            "training_fall_rate_start": falls0 / train.size,
+            "training_fall_rate_best": falls_best / train.size,
+            "generations": int(fc.ensemble_generations),
+            "candidates": len(fitness.seen) - 1,
+            "wall_s": float(found.wall_s[-1]),
+            "compile_s": found.compile_s,
+        }
+    return out
 
 
 def _points(lr: LoopResult) -> dict[str, Any]:
     points: dict[str, Any] = {"preset": {}, **{m: s.theta for m, s in lr.searches.items()}}
-    if lr.ensemble_tuned is not None:
-        points["ensemble"] = lr.ensemble_tuned["theta"]
+    for method, tuned in lr.ensemble_tuned.items():
+        points[ENSEMBLE_POINTS[method]] = tuned["theta"]
     return points
 
 
@@ -299,7 +343,7 @@ def _headline(loops: dict[str, LoopResult], transfer: list[dict[str, Any]], ens:
         parts = []
         for r in lr.rows:
             if r["tuned_on"] == "training ensemble":
-                parts.append(f"gradient, ensemble-tuned {r['J']:.4f}")
+                parts.append(f"{r['method']}, ensemble-tuned {r['J']:.4f}")
                 continue
             extra = "" if r["method"] == "preset" else f" ({r['rollouts']} rollouts, {r['wall_s']:.1f} s)"
             parts.append(f"{r['method']} {r['J']:.4f}{extra}")
@@ -342,14 +386,15 @@ def run(
     clock.mark("ideal_s")
     ideal = loops["ideal"]
     ideal.ensemble_tuned = ensemble_tune(cfg, ideal, progress)
-    if ideal.ensemble_tuned is not None:
-        ev = _evaluate(ideal.ev, ideal.base, {"ensemble": ideal.ensemble_tuned["theta"]})["ensemble"]
-        theta = ideal.ensemble_tuned["theta"]
+    for method, tuned in ideal.ensemble_tuned.items():
+        name = ENSEMBLE_POINTS[method]
+        theta = tuned["theta"]
+        ev = _evaluate(ideal.ev, ideal.base, {name: theta})[name]
         ideal.rows.append(
             {
                 "loop": "ideal",
-                "controller": LABELS["ensemble"],
-                "method": "gradient",
+                "controller": LABELS[name],
+                "method": method,
                 "tuned_on": "training ensemble",
                 **ev,
                 "alpha": float(gain_space.to_params(theta, ideal.base).alpha),
@@ -388,11 +433,12 @@ def run(
             for label, lr in loops.items()
         },
         "theta": {label: {m: s.theta for m, s in lr.searches.items()} for label, lr in loops.items()},
-        "ensemble_tuning": None
-        if ideal.ensemble_tuned is None
-        else {
-            **{k: v for k, v in ideal.ensemble_tuned.items() if k != "theta"},
-            "gains": gain_space.describe(ideal.ensemble_tuned["theta"], ideal.base),
+        "ensemble_tuning": {
+            method: {
+                **{k: v for k, v in tuned.items() if k != "theta"},
+                "gains": gain_space.describe(tuned["theta"], ideal.base),
+            }
+            for method, tuned in ideal.ensemble_tuned.items()
         },
         "traces": {label: {m: s.trace() for m, s in lr.searches.items()} for label, lr in loops.items()},
         "budgets": {label: lr.budget for label, lr in loops.items()},

@@ -33,7 +33,7 @@ from jax import Array
 
 from sts_jax.conventions import JOINT_TYPES, JOINTS
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import gain_space
+from sts_jax.tuning import ensemble, gain_space
 from sts_jax.tuning.gain_space import GainBase
 
 Theta = dict[str, Array]
@@ -92,6 +92,57 @@ def batch_objective(ev: tuning.Evaluator, base: GainBase, w1: float, w2: float) 
     return fitness
 
 
+class EnsembleFitness:
+    """The training risk of a batch of points of the gain space, for CMA-ES on an ensemble.
+
+    Each point's Hybrid parameters are scored on every member of ``ens`` (one vmapped batch per point, one
+    compile for all: :func:`sts_jax.tuning.ensemble.grid`) by :func:`sts_jax.tuning.ensemble.training_risk`,
+    CVaR_level of J + P x fell, the objective of every ensemble tuner. Every evaluated point is kept with its
+    risk and its count of fallen (or invalid) members, so the answer can be chosen under the rule every
+    ensemble tuner follows: never one that fells more training members than the start (:meth:`best`).
+
+    Attributes:
+        ev: The evaluator (its controller must be :func:`sts_jax.controllers.pid_lqr.hybrid`).
+        base: The gain space's base design.
+        ens: The training ensemble (the held-out test ensemble is never passed here).
+        w1, w2: The weights of J (per rad, per N^2 m^2 s).
+        level: CVaR level beta.
+        penalty: Fall penalty P, units of J.
+        seen: ``(point, risk, falls)`` of every point evaluated, in order.
+    """
+
+    def __init__(
+        self,
+        ev: tuning.Evaluator,
+        base: GainBase,
+        ens: ensemble.Ensemble,
+        w1: float,
+        w2: float,
+        level: float,
+        penalty: float,
+    ) -> None:
+        self.ev, self.base, self.ens = ev, base, ens
+        self.w1, self.w2, self.level, self.penalty = w1, w2, level, penalty
+        self.seen: list[tuple[Theta, float, int]] = []
+
+    def __call__(self, theta: Theta) -> np.ndarray:
+        costs = ensemble.grid(self.ev, self.ens, _params_batch(theta, self.base))
+        out = []
+        for i, c in enumerate(costs):
+            r = ensemble.training_risk(c, self.w1, self.w2, self.level, self.penalty)
+            self.seen.append((_point(theta, i), r, int(np.sum(c.diverged | c.invalid))))
+            out.append(r)
+        return np.asarray(out, float)
+
+    def best(self, start_falls: int) -> tuple[Theta, float, int]:
+        """The lowest-risk point seen that fells no more training members than ``start_falls``: ``(point,
+        risk, falls)``; ``ValueError`` if none does (evaluate the start first: it always qualifies)."""
+        ok = [s for s in self.seen if s[2] <= start_falls]
+        if not ok:
+            raise ValueError("no evaluated point fells at most the start's training members: evaluate the start")
+        return min(ok, key=lambda s: s[1])
+
+
 def ranking_fitness(J: np.ndarray, flat: np.ndarray, mean: np.ndarray) -> np.ndarray:
     """The fitness CMA-ES ranks: J where finite; a diverged member (+inf) gets the largest finite J of the
     generation + 1 + its squared distance from the distribution mean.
@@ -126,13 +177,15 @@ def cmaes_minimize(
     seed: int,
     progress: tuning.ProgressFn = tuning.no_progress,
     method: str = "cmaes",
+    warmup: int = 2,
 ) -> Search:
     """Minimise ``fitness`` by CMA-ES (evosax ``CMA_ES``) from the mean ``theta0`` with initial std
     ``sigma_init``; ``budget // population_size`` generations (at least one).
 
     The answer is the best member evaluated (the mean itself is never evaluated). ``ask``, ``tell`` and the
-    fitness are compiled before the clock starts, by two throw-away generations from another key (not counted
-    in the budget, not used).
+    fitness are compiled before the clock starts, by ``warmup`` throw-away generations from another key (not
+    counted in the budget, not used; two, because the state's types settle after the first tell; 0 where the
+    fitness is costly and already compiled, e.g. :class:`EnsembleFitness` after scoring the start).
     """
     es = CMA_ES(population_size=population_size, solution=theta0)
     dtype = jnp.result_type(*jax.tree.leaves(theta0))
@@ -142,7 +195,7 @@ def cmaes_minimize(
 
     t0 = time.perf_counter()
     state = es.init(key_warm, theta0, params)
-    for _ in range(2):  # the state's types settle after the first tell: the second ask compiles again
+    for _ in range(warmup):  # the state's types settle after the first tell: the second ask compiles again
         pop, state = es.ask(key_warm, state, params)
         fit = ranking_fitness(fitness(pop), _flat(pop), state.mean)
         state, _ = jax.block_until_ready(es.tell(key_warm, pop, jnp.asarray(fit, dtype), state, params))
