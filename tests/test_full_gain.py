@@ -17,9 +17,8 @@ from sts_jax.controllers.pid_lqr import hybrid
 from sts_jax.loop import sensing
 from sts_jax.loop.rollout import Trajectory
 from sts_jax.studies import full_gain as experiment
-from sts_jax.tuning import ensemble
+from sts_jax.tuning import ensemble, gain_space
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import gain_space
 from sts_jax.tuning import search as fg
 
 TUNING = Path(__file__).resolve().parents[1] / "tuning"

@@ -32,8 +32,8 @@ from evosax.algorithms import CMA_ES
 from jax import Array
 
 from sts_jax.conventions import JOINT_TYPES, JOINTS
-from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning import ensemble, gain_space
+from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning.gain_space import GainBase
 
 Theta = dict[str, Array]
