@@ -115,7 +115,8 @@ def test_quick_job_end_to_end(tmp_path):
     out.mkdir()
     (out / "keep.txt").write_text("previous")
     (tmp_path / ".results.staging-999999999").mkdir()  # left by a killed run: cleaned
-    assert tune.main(["--quick", "--out", str(out)]) == 0
+    # The retuned study also searches its PID gains on the training ensemble (paper.toml has no PID search).
+    assert tune.main(["--quick", "--set", "pid_tuning.objective=ensemble", "--out", str(out)]) == 0
     for name in outputs.COMBINED_FILES:
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     for study in ("paper", "retuned"):
@@ -158,6 +159,11 @@ def test_quick_job_end_to_end(tmp_path):
         assert pid["diverged"] == (not ok)
         if ok:
             assert pid["J"] == pytest.approx(J_native, rel=1e-9)
+    tested = {study: json.loads((out / study / "summary.json").read_text())["ensemble"] for study in top["studies"]}
+    assert "PID (ensemble-tuned search)" in tested["retuned"]["test_results"]
+    assert "PID (ensemble-tuned search)" not in tested["paper"]["test_results"]
+    scales = json.loads((out / "retuned" / "summary.json").read_text())["gains"]["PID_ensemble_tuned_scale_vs_paper"]
+    assert set(scales) == {"kp_ki", "kd"} and len(scales["kd"]) == 3
     md = (out / "retuned" / "tables.md").read_text()
     assert "Paper vs sts_jax" in md and "--quick run" in md and "wearer 75 kg, 1.75 m" in md
 

@@ -176,13 +176,18 @@ class Actuation(Section):
 @dataclasses.dataclass(frozen=True)
 class PIDTuning(Section):
     """``[pid_tuning]``: per joint type, a grid on J over multipliers (dimensionless) of the paper's Kp and
-    Ki (ratio kept) and of its Kd, repeated ``passes`` times; ``enabled = false``: Table 3's gains as they are."""
+    Ki (ratio kept) and of its Kd, repeated ``passes`` times; ``enabled = false``: Table 3's gains as they are.
+    ``objective = "ensemble"`` runs the same search a second time on the training ensemble's risk (CVaR of J +
+    P x fell, ``[ensemble]``) and scores its answer on the held-out test ensemble beside the nominal-tuned PID
+    (``"PID (ensemble-tuned search)"``); the study's PID, and the Hybrid's PID part, stay the nominal-tuned."""
 
     enabled: bool = True
     kp_scale: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
     kd_scale: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0)
     passes: int = 2
+    objective: str = "nominal"  # "ensemble": also the same search on the training ensemble's risk, scored apart
 
+    CHOICES = {"objective": ("nominal", "ensemble")}
     QUICK = {"kp_scale": (2.0, 8.0, 32.0), "kd_scale": (2.0, 8.0), "passes": 1}
 
     def check(self) -> None:

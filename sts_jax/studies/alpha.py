@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -95,6 +96,8 @@ class StudyResult:
             standing operating pose and at the seated start, ``{pose: {controller: Margins}}``.
         pd_stability: Sampled-loop stability of the PID gains and of the Hybrid's PID part at the operating
             pose (:func:`~sts_jax.controllers.linearize.sampled_pd_stability`).
+        pid_ensemble_search: The same PID search on the training ensemble's risk (``[pid_tuning] objective =
+            "ensemble"``), scored on the test ensemble as :data:`ENSEMBLE_PID`; None otherwise.
     """
 
     scenario: Scenario
@@ -119,6 +122,7 @@ class StudyResult:
     ensemble: ensemble_mod.AlphaEnsemble | None = None
     discrete_lqr: DiscreteLQR | None = None
     margins: dict[str, dict[str, margins_mod.Margins]] = dataclasses.field(default_factory=dict)
+    pid_ensemble_search: tuning.PIDSearch | None = None
 
     @property
     def J_grid(self) -> np.ndarray:
@@ -157,6 +161,33 @@ def paper_presets(scn: Scenario, ev: tuning.Evaluator | None = None) -> PresetRe
     }
     diag = np.diag(np.asarray(lqr.K)[:, : scn.plant.joints.n])
     return PresetResult(scn, evaluate(ev, ctrls), diag)
+
+
+ENSEMBLE_PID = "PID (ensemble-tuned search)"
+"""The name, on the test ensemble, of the PID gains searched on the training ensemble's risk
+(``[pid_tuning] objective = "ensemble"``)."""
+
+
+def ensemble_score(
+    ev: tuning.Evaluator,
+    train: ensemble_mod.Ensemble,
+    spec: Any,
+    w1: float,
+    w2: float,
+    progress: tuning.ProgressFn = tuning.no_progress,
+) -> Callable[[Any, str], np.ndarray]:
+    """The objective of a search on the training ensemble: each row of a stacked batch of controller
+    parameters scored by :func:`sts_jax.tuning.ensemble.training_risk` (CVaR of J + P x fell over
+    ``train``'s members, the ``[ensemble]`` level and penalty); for ``tuning.tune_pid(score=...)``."""
+
+    def risk_of(c: ensemble_mod.MemberCosts) -> float:
+        return ensemble_mod.training_risk(c, w1, w2, spec.cvar_level, spec.fall_penalty)
+
+    def score(batch: Any, stage: str) -> np.ndarray:
+        costs = ensemble_mod.grid(ev, train, batch, progress, f"{stage} (training members)", risk_of)
+        return np.array([risk_of(c) for c in costs])
+
+    return score
 
 
 def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> StudyResult:
@@ -238,10 +269,25 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
         name: linearize.sampled_pd_stability(scn.sim, scn.plant_params, scn.q_op, g.kp, g.kd, dt_c)
         for name, g in (("PID", pid_search.gains), ("Hybrid PID part", pid_part))
     }
-    ens = None
+    ens, pid_ens = None, None
     if cfg.ensemble.size > 0:
         train, test = ensemble_mod.pair(scn)
-        ens = ensemble_mod.alpha_study(ev, train, test, tuned, base, cfg.ensemble, w1, w2, progress)
+        scored = dict(tuned)
+        if cfg.pid_tuning.enabled and cfg.pid_tuning.objective == "ensemble":
+            pid_ens = tuning.tune_pid(
+                ev,
+                lambda g: tuning.as_hybrid(0.0, g, lqr0),
+                cfg.pid_tuning.kp_scale,
+                cfg.pid_tuning.kd_scale,
+                cfg.pid_tuning.passes,
+                w1,
+                w2,
+                base=scn.presets.pid,
+                progress=progress,
+                score=ensemble_score(ev, train, cfg.ensemble, w1, w2, progress),
+            )
+            scored[ENSEMBLE_PID] = tuning.as_hybrid(0.0, pid_ens.gains, lqr_gains)
+        ens = ensemble_mod.alpha_study(ev, train, test, scored, base, cfg.ensemble, w1, w2, progress)
     mark("ensemble_s")
     lqr_d = discrete.design_dlqr(lin, q_scale * lqr_w[0], q_scale * lqr_w[1], lqr_w[2], dt_c)
     K_c, K_d = np.asarray(lqr_gains.K), np.asarray(lqr_d.K)
@@ -292,6 +338,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
         ens,
         dlqr,
         margin,
+        pid_ens,
     )
 
 

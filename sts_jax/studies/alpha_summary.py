@@ -181,6 +181,17 @@ def build(
             "note": "per joint type hip/knee/ankle, both sides equal; SI (N m/rad, N m/(rad s), N m s/rad)",
             "PID": gains_dict(res.pid_search.gains),
             "PID_scale_vs_paper": {"kp_ki": res.pid_search.kp_scale.tolist(), "kd": res.pid_search.kd_scale.tolist()},
+            **(
+                {}
+                if res.pid_ensemble_search is None
+                else {
+                    "PID_ensemble_tuned": gains_dict(res.pid_ensemble_search.gains),
+                    "PID_ensemble_tuned_scale_vs_paper": {
+                        "kp_ki": res.pid_ensemble_search.kp_scale.tolist(),
+                        "kd": res.pid_ensemble_search.kd_scale.tolist(),
+                    },
+                }
+            ),
             "Hybrid_PID_part": gains_dict(res.hybrid_pid),
             "LQR": {
                 "rule": cfg.lqr.rule,

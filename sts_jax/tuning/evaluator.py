@@ -348,8 +348,13 @@ def tune_pid(
     w2: float,
     base: PIDParams | None = None,
     progress: ProgressFn = no_progress,
+    score: Callable[[Any, str], np.ndarray] | None = None,
 ) -> PIDSearch:
     """Tune PID gains per joint type on J, starting from the paper's gains (``base``).
+
+    ``score(batch, stage)``: the objective of a stacked batch of controller parameters, one value per row,
+    lower is better, +inf never wins (default: each row's nominal J on ``ev``'s scenario; e.g. a training
+    ensemble's risk for the ensemble-tuned search, :func:`sts_jax.studies.alpha.ensemble_score`).
 
     ``as_params`` turns PID gains into the evaluator's controller parameters (``lambda g: g`` for a
     :func:`~sts_jax.controllers.pid_lqr.pid` evaluator; the main job runs PID as the Hybrid at alpha = 0).
@@ -361,13 +366,18 @@ def tune_pid(
     current best, keeps that joint's best pair. Diverged rollouts never win.
     """
     base = presets.paper_pid("pid") if base is None else base
+    if score is None:
+
+        def score(batch: Any, stage: str) -> np.ndarray:
+            return ev.costs(batch, progress, stage, weights=(w1, w2)).J(w1, w2)
+
     kp_scales, kd_scales = np.asarray(kp_scales, float), np.asarray(kd_scales, float)
     s_p, s_d = np.ones(len(JOINT_TYPES)), np.ones(len(JOINT_TYPES))
     history = []
     grid = [(a, b) for a in kp_scales for b in kd_scales]
     n_types = len(JOINT_TYPES)
     batch = [as_params(_scaled_pid(base, np.full(n_types, a), np.full(n_types, b))) for a, b in grid]
-    J = ev.costs(stack(batch), progress, "PID common scale", weights=(w1, w2)).J(w1, w2)
+    J = np.asarray(score(stack(batch), "PID common scale"), float)
     best = int(np.argmin(J))
     if np.isfinite(J[best]):
         s_p[:], s_d[:] = grid[best]
@@ -381,7 +391,7 @@ def tune_pid(
                 sp, sd = s_p.copy(), s_d.copy()
                 sp[j], sd[j] = a, b
                 batch.append(as_params(_scaled_pid(base, sp, sd)))
-            J = ev.costs(stack(batch), progress, f"PID pass {p + 1} {joint}", weights=(w1, w2)).J(w1, w2)
+            J = np.asarray(score(stack(batch), f"PID pass {p + 1} {joint}"), float)
             best = int(np.argmin(J))
             if np.isfinite(J[best]):
                 s_p[j], s_d[j] = grid[best]
