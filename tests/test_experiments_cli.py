@@ -137,11 +137,16 @@ def test_robust_experiment_keeps_its_population_and_adds_the_test_ensemble(tmp_p
 
 def test_tvlqr_experiment_scores_every_law_on_the_test_ensemble(tmp_path):
     s = _run(tmp_path, "tvlqr")
-    names = {
-        f"{n} ({rule} Q,R)"
-        for n in ("LQR", "LQR+u_ff", "TVLQR", "LQR+u_ff+I", "TVLQR+I", "Hybrid", "TVLQR-Hybrid")
-        for rule in ("paper", "inertia_scaled")
-    }
-    ens = _check_ensemble(s, names)
+    laws = ("LQR", "LQR+u_ff", "TVLQR", "TVLQR (discrete)", "LQR+u_ff+I", "TVLQR+I", "Hybrid", "TVLQR-Hybrid")
+    searched = ("TVLQR (Q searched on J)", "TVLQR (Q searched on the training ensemble)")  # ideal loop only
+    rules = ("paper", "inertia_scaled")
+    names = {f"{n} ({rule} Q,R)" for n in laws for rule in rules}
+    ens = _check_ensemble(s, names | {f"{n} ({rule} Q,R)" for n in searched for rule in rules})
     _check_part(ens["realistic_loop"], names)
-    _check_margins(s, {n for n in names if "u_ff" not in n and "+I" not in n})
+    _check_margins(s, {n for n in names if "u_ff" not in n and "+I" not in n and "discrete" not in n})
+    for rule in rules:  # the quick search: s = 1 (the rule's own weights) and 10
+        ws = s["studies"][rule]["weight_search"]
+        assert ws["q_scales"] == [1.0, 10.0] and len(ws["training_risk"]) == 2
+        assert ws["q_scale_nominal_tuned"] == ws["q_scales"][int(np.argmin(ws["J_nominal"]))]
+        falls = np.asarray(ws["training_fall_rate"])
+        assert falls[ws["q_scales"].index(ws["q_scale_ensemble_tuned"])] <= falls[0]

@@ -180,13 +180,16 @@ class TVLQR(Section):
     alpha_step: float = 0.02  # alpha grid of both Hybrids, [0, 1]
     mismatch_body_mass_kg: tuple[float, ...] = (60.0, 90.0)  # wearers the nominal designs are also run on, kg
     integral_weight: float = 4.0  # LQI variants: Q on int (q - q_ref) dt = this x Q's angle block, 1/s^2
+    weight_scales: tuple[float, ...] = (0.1, 0.3, 1.0, 3.0, 10.0)  # TVLQR's Q multipliers searched (1 added)
 
     CHOICES = {"final_cost": ("care",)}
-    QUICK = {"alpha_step": 0.25}
+    QUICK = {"alpha_step": 0.25, "weight_scales": (1.0, 10.0)}
 
     def check(self) -> None:
         for key in ("rtol", "atol", "inertia_q_scale", "integral_weight"):
             check_positive(f"tvlqr.{key}", getattr(self, key))
+        for v in self.weight_scales:
+            check_positive("tvlqr.weight_scales", v)
         check_at_least_one("tvlqr.max_steps", self.max_steps)
         check_members("tvlqr.lqr_rules", self.lqr_rules, LQR_RULES, "rule")
         _check_alpha_step("tvlqr.alpha_step", self.alpha_step)

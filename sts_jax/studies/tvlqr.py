@@ -13,17 +13,23 @@ retuned study's rule, times ``tvlqr.inertia_q_scale``), on the config's scenario
 Reported: RMSE per joint type (deg, mean of both sides), RMSE_total, effort, J, peak torque, whether the wearer
 fell; the design's wall time (linearisation + Riccati ODE, cold and warm) and its accuracy against a solve at a
 hundredth of the tolerances; an ablation, the fixed K with TVLQR's feed-forward (``LQR+u_ff``), and the two
-feed-forward laws with integral action (``LQR+u_ff+I``, ``TVLQR+I``: LQI, :mod:`sts_jax.controllers.integral`); the
+feed-forward laws with integral action (``LQR+u_ff+I``, ``TVLQR+I``: LQI, :mod:`sts_jax.controllers.integral`) and
+the discrete-time TVLQR (``TVLQR (discrete)``: ZOH per control interval, Riccati recursion from the DARE); the
 controllers designed for the nominal wearer run on wearers of ``tvlqr.mismatch_body_mass_kg`` (the
 feed-forward is then model-mismatched: an honest bound on what the exact-model feed-forward buys); and, when
 ``experiment.realistic_loop`` names a preset, the whole comparison again on that loop (designs redone, alpha
 re-tuned by the same grid).
 
-Beside the nominal numbers: every rule's five controllers (LQR, LQR+u_ff, TVLQR, Hybrid, TVLQR-Hybrid, as
-designed for the nominal wearer) on the held-out test ensemble of each loop's scenario (``[ensemble]``: other
-body masses, statures, segment masses, effort and loops, so TVLQR's inverse-dynamics feed-forward is the
-nominal model's, wrong for every member; ``"ensemble"``), and the sampled-loop margins at the standing pose,
-TVLQR's from its K at the end of the motion (``"margins"``, :data:`MARGINS_NOTE`).
+The TVLQR's weights are also searched (ideal loop; ``tvlqr.weight_scales``, multipliers of each rule's Q): on the
+nominal J and on the training ensemble's risk, both answers scored on the held-out test ensemble
+(:func:`weight_search`, ``"weight_search"`` per rule): nominal-tuned against ensemble-tuned.
+
+Beside the nominal numbers: every rule's eight controllers (LQR, LQR+u_ff, TVLQR, TVLQR (discrete),
+LQR+u_ff+I, TVLQR+I, Hybrid, TVLQR-Hybrid, as designed for the nominal wearer) on the held-out test ensemble
+of each loop's scenario (``[ensemble]``: other body masses, statures, segment masses, effort and loops, so
+TVLQR's inverse-dynamics feed-forward is the nominal model's, wrong for every member; ``"ensemble"``), and the
+sampled-loop margins at the standing pose, TVLQR's from its K at the end of the motion (``"margins"``,
+:data:`MARGINS_NOTE`).
 
 Each rule's TVLQR of the ideal loop is exported for an embedded loop as ``controllers/TVLQR_<rule>.json`` +
 ``.npz`` (:func:`export_files`, :mod:`sts_jax.export`).
@@ -43,7 +49,7 @@ from matplotlib.figure import Figure
 
 from sts_jax import scenario
 from sts_jax.config.loader import Config
-from sts_jax.controllers import integral, linearize, tvlqr
+from sts_jax.controllers import discrete, integral, linearize, tvlqr
 from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.conventions import JOINT_TYPES, joint_index
 from sts_jax.export import controller as export
@@ -55,12 +61,20 @@ from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_summary as summary
 from sts_jax.studies import common
 from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.tuning import ensemble
 from sts_jax.tuning import evaluator as tuning
 
 NAMES = ("LQR", "TVLQR", "Hybrid", "TVLQR-Hybrid")
 ABLATION = "LQR+u_ff"
 """The fixed LQR gain K with TVLQR's feed-forward u_ff(t): separates what the feed-forward buys from what the
 time-varying gain buys."""
+DISCRETE = "TVLQR (discrete)"
+"""The discrete-time TVLQR (:func:`sts_jax.controllers.discrete.design_dtvlqr_from`): the same linearisation
+along the reference, each control interval held by a zero-order hold and a backward Riccati recursion from the
+DARE, instead of the continuous Riccati ODE sampled; the same law and feed-forward."""
+WEIGHT_TUNED = ("TVLQR (Q searched on J)", "TVLQR (Q searched on the training ensemble)")
+"""TVLQR with its Q multiplied by the ``tvlqr.weight_scales`` value chosen on the nominal J, and by the one
+chosen on the training ensemble's risk (:func:`weight_search`; ideal loop only)."""
 INTEGRAL = ("LQR+u_ff+I", "TVLQR+I")
 """The feed-forward laws with integral action (:mod:`sts_jax.controllers.integral`): the LQI at the standing pose
 with u_ff(t), and the time-varying LQI along the reference; the same Q, R, plus ``tvlqr.integral_weight``."""
@@ -272,6 +286,8 @@ def study_rule(
     params[ABLATION] = tvlqr.TVLQRHybridParams(
         jnp.asarray(1.0, dtype), pid, tvlqr.TVLQRParams(tvlqr.constant(lqr, n_ctrl).K, design.params.u_ff)
     )
+    dparams, _, _ = discrete.design_dtvlqr_from(design.t, design.A, design.B, design.params.u_ff, *weights)
+    params[DISCRETE] = tvlqr.TVLQRHybridParams(jnp.asarray(1.0, dtype), pid, dparams)
     iw = tv.integral_weight
     params["LQR+u_ff+I"] = integral.design_fixed(scn.linearization(), *weights, design.params.u_ff, iw)
     params["TVLQR+I"] = integral.design_tv(design, *weights, iw, rtol=tv.rtol, atol=tv.atol, max_steps=tv.max_steps)
@@ -296,11 +312,79 @@ def study_rule(
 
 ON_EVALUATOR = {
     "Hybrid": ("LQR", "Hybrid"),
-    "TVLQR-Hybrid": ("TVLQR", "TVLQR-Hybrid", ABLATION),
+    "TVLQR-Hybrid": ("TVLQR", "TVLQR-Hybrid", ABLATION, DISCRETE, *WEIGHT_TUNED),
     "LQI": INTEGRAL,
 }
 """Which controllers run through which compiled law (the fixed-gain ablation is a TVLQR with K(t) = K; both
-integral-action laws are one LQI law)."""
+integral-action laws are one LQI law). A rule's result may lack some (the weight search runs on the ideal loop
+only): :func:`present` keeps those it has."""
+
+
+def present(res: dict[str, Any], names: tuple[str, ...]) -> tuple[str, ...]:
+    """The controllers of ``names`` that a rule's result ``res`` designed, in order."""
+    return tuple(n for n in names if n in res["params"])
+
+
+def weight_search(
+    scn: Scenario,
+    res: dict[str, Any],
+    cfg: Config,
+    ev: tuning.Evaluator,
+    train: Any,
+    progress: tuning.ProgressFn,
+) -> dict[str, Any]:
+    """TVLQR's weights searched two ways over ``tvlqr.weight_scales`` (multipliers s of the rule's Q; R kept):
+    on the nominal J (the nominal wearer's rollout) and on the training ensemble's risk (CVaR of J + P x fell
+    over ``train``'s members, :func:`sts_jax.tuning.ensemble.training_risk`; a scale that fells more training
+    members than s = 1, the rule's own weights, is never chosen). Each scale is a Riccati solve on the rule's
+    linearisation along the reference (the same A(t), B(t), u_ff(t); ``ev`` runs the TVLQR-Hybrid law at alpha
+    = 1). Adds both answers to ``res["params"]`` as :data:`WEIGHT_TUNED` and returns what was searched."""
+    tv, spec = cfg.tvlqr, cfg.ensemble
+    w1, w2 = scn.weights
+    q11, q22, r = res["weights"]
+    d = res["design"]
+    base = res["params"]["TVLQR"]
+    scales = tuple(float(x) for x in tv.weight_scales)
+    if 1.0 not in scales:
+        scales = (1.0, *scales)  # the rule's own weights: the start both searches compare with
+    cands = []
+    progress(f"{res['rule']} Q,R: TVLQR weight designs", 0, len(scales))
+    for i, sc in enumerate(scales):
+        params, _, _ = tvlqr.design_from(
+            d.t,
+            d.A,
+            d.B,
+            d.params.u_ff,
+            sc * q11,
+            sc * q22,
+            r,
+            final=tv.final_cost,
+            rtol=tv.rtol,
+            atol=tv.atol,
+            max_steps=tv.max_steps,
+        )
+        cands.append(base._replace(tvlqr=params))
+        progress(f"{res['rule']} Q,R: TVLQR weight designs", i + 1, len(scales))
+    J = ev.costs(tuning.stack(cands)).J(w1, w2)
+    costs = ensemble.grid(ev, train, tuning.stack(cands), progress, f"{res['rule']} Q,R: TVLQR weights (training)")
+    risk = np.array([ensemble.training_risk(c, w1, w2, spec.cvar_level, spec.fall_penalty) for c in costs])
+    falls = np.array([int(np.sum(c.diverged | c.invalid)) for c in costs])
+    start = scales.index(1.0)
+    i_nom = int(np.argmin(J)) if np.isfinite(J).any() else start
+    ok = falls <= falls[start]
+    i_ens = int(np.argmin(np.where(ok, risk, np.inf)))
+    res["params"][WEIGHT_TUNED[0]] = cands[i_nom]
+    res["params"][WEIGHT_TUNED[1]] = cands[i_ens]
+    return {
+        "q_scales": scales,
+        "J_nominal": J,
+        "training_risk": risk,
+        "training_fall_rate": falls / train.size,
+        "q_scale_nominal_tuned": scales[i_nom],
+        "q_scale_ensemble_tuned": scales[i_ens],
+        "objective": f"CVaR_{spec.cvar_level:g} of J + {spec.fall_penalty:g} x fell over the {train.size} training "
+        f"members (seed {spec.train_seed}); a scale that fells more of them than s = 1 is never chosen",
+    }
 
 
 def wearer_cases(
@@ -314,7 +398,8 @@ def wearer_cases(
         scenario.wearer_params(scn.plant, dataclasses.replace(scn.config.wearer, body_mass_kg=float(m))) for m in masses
     ]
     rows: list[dict[str, Any]] = [{"rule": res["rule"], "body_mass_kg": float(m)} for m in masses]
-    for ev_name, names in ON_EVALUATOR.items():
+    for ev_name, all_names in ON_EVALUATOR.items():
+        names = present(res, all_names)
         cases = [tuning.Case(ctrl=res["params"][n], plant=p) for n in names for p in wearers]
         c = evs[ev_name].costs(tuning.stack(cases))
         J = c.J(w1, w2)
@@ -325,17 +410,17 @@ def wearer_cases(
     return rows
 
 
-ENSEMBLE_ORDER = ("LQR", ABLATION, "TVLQR", *INTEGRAL, "Hybrid", "TVLQR-Hybrid")
-"""The order of each rule's controllers in the ensemble tables (fixed gain, its feed-forward ablation, TVLQR,
-the two with integral action, then the two Hybrids)."""
+ENSEMBLE_ORDER = ("LQR", ABLATION, "TVLQR", DISCRETE, *WEIGHT_TUNED, *INTEGRAL, "Hybrid", "TVLQR-Hybrid")
+"""The order of each rule's controllers in the ensemble tables (fixed gain, its feed-forward ablation, TVLQR
+and its discrete-time design, the two with integral action, then the two Hybrids)."""
 
 
 def ensemble_part(
     scn: Scenario, results: dict[str, dict[str, Any]], evs: dict[str, tuning.Evaluator], progress: tuning.ProgressFn
 ) -> dict[str, Any]:
-    """Every rule's five controllers, designed for the nominal wearer, on ``scn``'s held-out test ensemble (each
-    through its own law: ``evs`` by :data:`ON_EVALUATOR`). The members' masses differ from the design's, so
-    TVLQR's inverse-dynamics feed-forward is the nominal model's, wrong for them."""
+    """Every rule's controllers (:data:`ENSEMBLE_ORDER`), designed for the nominal wearer, on ``scn``'s held-out
+    test ensemble (each through its own law: ``evs`` by :data:`ON_EVALUATOR`). The members' masses differ from
+    the design's, so TVLQR's inverse-dynamics feed-forward is the nominal model's, wrong for them."""
     test = common.held_out(scn)
     costs = {}
     for rule, res in results.items():
@@ -345,12 +430,12 @@ def ensemble_part(
                 common.ensemble_costs(
                     evs[ev_name],
                     test,
-                    {n: res["params"][n] for n in names},
+                    {n: res["params"][n] for n in present(res, names)},
                     progress,
                     f"{rule} Q,R: ensemble test members ({ev_name} law)",
                 )
             )
-        costs.update({f"{n} ({rule} Q,R)": per[n] for n in ENSEMBLE_ORDER})
+        costs.update({f"{n} ({rule} Q,R)": per[n] for n in present(res, ENSEMBLE_ORDER)})
     return common.ensemble_part(test, costs, *scn.weights, scn.config.ensemble)
 
 
@@ -389,6 +474,7 @@ def ensemble_headline(ens: dict[str, Any], rules: list[str]) -> list[str]:
             + "; ".join(
                 f"{n} {100 * r[f'{n} ({rule} Q,R)']['stand_rate']:.0f}%, {r[f'{n} ({rule} Q,R)'][key]:.4g}"
                 for n in ENSEMBLE_ORDER
+                if f"{n} ({rule} Q,R)" in r  # the weight search's answers: ideal loop only
             )
             for rule in rules
         ]
@@ -430,7 +516,7 @@ def ablation_row(label: str, nominal: dict[str, Any]) -> dict[str, Any]:
         "rule": label,
         **{
             f"{n} {k}": nominal[f"{n} {k}"]
-            for n in ("LQR", ABLATION, "TVLQR", *INTEGRAL)
+            for n in ("LQR", ABLATION, "TVLQR", DISCRETE, *INTEGRAL)
             for k in ("RMSE_total (deg)", "falls")
         },
     }
@@ -459,9 +545,13 @@ def run(
     clock.mark("setup_s")
     results: dict[str, dict[str, Any]] = {}
     ablation, mism = [], []
+    train = common.training(scn)
+    searches: dict[str, dict[str, Any]] = {}
     for rule in cfg.tvlqr.lqr_rules:
         results[rule] = study_rule(scn, rule, cfg, evs, progress)
         clock.mark(f"{rule}_s")
+        searches[rule] = weight_search(scn, results[rule], cfg, evs["TVLQR-Hybrid"], train, progress)
+        clock.mark(f"{rule}_weight_search_s")
         nominal, *others = wearer_cases(scn, results[rule], case_evs, masses)
         ablation.append(ablation_row(rule, nominal))
         mism += others
@@ -534,6 +624,7 @@ def run(
                 "TVLQR_end": np.diag(np.asarray(d.params.K[-1])[:, :6]),
             },
             "u_op_Nm": res["lqr"].u_op,
+            "weight_search": searches[rule],
             "u_ff_peak_abs_Nm": np.abs(np.asarray(d.params.u_ff)).max(0),
             "controllers": res["summaries"],
         }
@@ -586,6 +677,11 @@ def run(
             f"(linearisation {tm['linearisation_warm_s']:.3f} s, Riccati ODE {tm['riccati_warm_s']:.3f} s, "
             f"{tm['ode_steps']} steps), {tm['design_first_call_s']:.1f} s first call"
         )
+        ws = searches[rule]
+        headline.append(
+            f"[{rule} Q,R] TVLQR's Q x s searched over {list(ws['q_scales'])}: s = {ws['q_scale_nominal_tuned']:g} "
+            f"on the nominal J, s = {ws['q_scale_ensemble_tuned']:g} on the training ensemble's risk"
+        )
         failures += [f"[{rule}] {n} diverged on the nominal wearer" for n in NAMES if s[n]["diverged"]]
         if not tm["K_finite"]:
             failures.append(f"[{rule}] the TVLQR design is not finite")
@@ -601,7 +697,8 @@ def run(
 
         headline.append(
             f"[{row['rule']} Q,R] fixed K with u_ff(t): RMSE_total {cell(ABLATION)} (LQR {cell('LQR')}, "
-            f"TVLQR {cell('TVLQR')}); with integral action: {INTEGRAL[0]} {cell(INTEGRAL[0])}, "
+            f"TVLQR {cell('TVLQR')}, {DISCRETE} {cell(DISCRETE)}); with integral action: "
+            f"{INTEGRAL[0]} {cell(INTEGRAL[0])}, "
             f"{INTEGRAL[1]} {cell(INTEGRAL[1])}"
         )
     for rule, res in realistic.items():
