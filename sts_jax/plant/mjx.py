@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import io
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -23,6 +24,16 @@ from sts_jax.plant.backend import PlantBackend
 from sts_jax.plant.model import Plant, PlantParams, body_properties
 
 
+def _put_model(plant: Plant) -> mjx.Model:
+    """The plant's fused model as an ``mjx.Model`` on this process's default device.
+
+    ``mjx.put_model`` alone puts it on ``jax.devices()[0]``, which in a multi-process run (``jax.distributed``)
+    is process 0's: every other process would then hold, and close its jitted rollouts over, an array it cannot
+    address ("Closing over jax.Array that spans non-addressable devices"). One process: the same device.
+    """
+    return mjx.put_model(plant.sim_model, device=jax.local_devices()[0])
+
+
 def apply_params(plant: Plant, params: PlantParams, nominal: mjx.Model | None = None) -> mjx.Model:
     """The plant's ``mjx.Model`` with ``params`` written in (traceable; use inside jit/vmap/grad).
 
@@ -30,7 +41,7 @@ def apply_params(plant: Plant, params: PlantParams, nominal: mjx.Model | None = 
     limits and armature per joint from ``params``. Only the diagonal of the inertia is kept (``body_iquat`` = identity):
     with every hinge along y, products of inertia produce no torque about any joint axis.
     """
-    mx = mjx.put_model(plant.sim_model) if nominal is None else nominal
+    mx = _put_model(plant) if nominal is None else nominal
     j, mv = plant.joints, plant.parts.moving
     b = body_properties(plant, params)
     updates = {
@@ -72,7 +83,7 @@ class MjxSimulator(PlantBackend):
     @classmethod
     def from_plant(cls, plant: Plant, timestep: float | None = None) -> MjxSimulator:
         """The simulator of ``plant``; ``timestep`` (s) replaces the MJCF's time step."""
-        mx = mjx.put_model(plant.sim_model)
+        mx = _put_model(plant)
         if timestep is not None and timestep != plant.dt:
             mx = mx.replace(opt=mx.opt.replace(timestep=jnp.asarray(timestep, dtype=mx.opt.timestep.dtype)))
         return cls(plant, mx)
