@@ -41,8 +41,8 @@ from sts_jax.loop import actuation, metrics, sensing
 from sts_jax.loop.rollout import Loop, LoopParams
 from sts_jax.plant import model
 from sts_jax.scenario import Scenario
+from sts_jax.tuning import distributed, population, risk
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import population, risk
 from sts_jax.tuning import robust_descent as robust_tuning
 
 
@@ -265,19 +265,19 @@ def _member_costs(
 def evaluate(ev: tuning.Evaluator, ens: Ensemble, ctrl: Any, per_member: bool = False) -> MemberCosts:
     """Every member's outcome with controller parameters ``ctrl`` (one set for all, or with ``per_member`` one
     row per member; ``ev``'s simulator and controller, the ensemble's loop), in one vmapped batch sharded over
-    the devices."""
+    the devices (of every process in a multi-process run: :mod:`sts_jax.tuning.distributed`)."""
     sc = ev.scenario
     static = tuning.Static(sc.sim, ev.controller, ens.loop, ev.checkpoint)
     batch = cases(ens, ctrl, per_member)
-    n_dev = tuning.batch_sharding().mesh.size
+    sharding = tuning.batch_sharding()
+    n_dev = sharding.mesh.size
     n = ens.size
     padded = -(-n // n_dev) * n_dev
     idx = np.minimum(np.arange(padded), n - 1)
-    part = jax.tree.map(lambda x: x[idx], batch)
-    if n_dev > 1:
-        part = jax.device_put(part, tuning.batch_sharding())
-    out = _member_costs(part, sc.plant_params, sc.trajectory, sc.key, jnp.asarray(sc.t_motion_end), static=static)
-    return MemberCosts(*(np.asarray(x)[:n] for x in out))
+    scene = (sc.plant_params, sc.trajectory, sc.key, jnp.asarray(sc.t_motion_end))
+    part, args = distributed.place(jax.tree.map(lambda x: x[idx], batch), scene, sharding)
+    out = distributed.fetch(_member_costs(part, *args, static=static))
+    return MemberCosts(*(x[:n] for x in out))
 
 
 def grid(

@@ -39,6 +39,7 @@ from sts_jax.conventions import JOINT_TYPES, SIDES
 from sts_jax.loop import metrics
 from sts_jax.loop.rollout import Rollout, composite_cost, rollout_closed_loop
 from sts_jax.scenario import Scenario
+from sts_jax.tuning import distributed
 
 
 class ProgressFn(Protocol):
@@ -97,14 +98,15 @@ class Costs(NamedTuple):
 
 @functools.lru_cache(maxsize=1)
 def batch_sharding() -> jax.sharding.NamedSharding:
-    """How batches are laid out: their leading axis split over every device of the process's JAX runtime.
+    """How batches are laid out: their leading axis split over every device of the run.
 
     One CPU, a machine with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``, one GPU or eight: the same
     code; ``jax.jit`` partitions the vmapped rollouts along the batch axis and results come back in order.
-    Multi-process runs (``jax.distributed.initialize``) are not supported yet: the mesh is this process's
-    own devices (README, "Scale-out", says what failed).
+    In a multi-process run (``jax.distributed``, :func:`sts_jax.tuning.distributed.initialize`) the mesh is
+    every process's devices (``jax.devices()``), else this process's own (``jax.local_devices()``). Built once,
+    at the first batch: start ``jax.distributed`` before it.
     """
-    mesh = jax.sharding.Mesh(np.asarray(jax.local_devices()), ("batch",))
+    mesh = jax.sharding.Mesh(np.asarray(distributed.batch_devices()), ("batch",))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
@@ -219,12 +221,6 @@ class Evaluator:
         """What the compiled functions specialise on (hashable)."""
         return Static(self.scenario.sim, self.controller, self.scenario.loop, self.checkpoint)
 
-    def _batch(self, batch: Any) -> Rollout:
-        sc = self.scenario
-        return _batch_rollouts(
-            batch, sc.loop_params, sc.plant_params, sc.trajectory, sc.key, static=self.static, vary_loop=self.vary_loop
-        )
-
     @property
     def padded_chunk(self) -> int:
         """The chunk rounded up to a multiple of the devices it is sharded over."""
@@ -232,27 +228,35 @@ class Evaluator:
         return -(-self.chunk // n_dev) * n_dev
 
     def _chunks(
-        self, batch: Any, progress: ProgressFn, stage: str, weights: tuple[float, float] | None = None
-    ) -> Iterator[tuple[Rollout, int]]:
+        self,
+        batch: Any,
+        fetch: Callable[[Rollout, int], Any],
+        progress: ProgressFn,
+        stage: str,
+        weights: tuple[float, float] | None = None,
+    ) -> Iterator[Any]:
+        """``fetch(rollouts, m)`` of each padded chunk of the batch, in order (``m``: its rows that are not
+        padding); with ``weights``, what ``fetch`` returns is a :class:`Costs`, whose J ``progress`` reports."""
         n = jax.tree.leaves(batch)[0].shape[0]
         chunk, sharding = self.padded_chunk, batch_sharding()
+        sc = self.scenario
+        scene = (sc.loop_params, sc.plant_params, sc.trajectory, sc.key)
         progress(stage, 0, n)  # the clock starts here, so the first chunk's rate includes its compile
         best = math.inf
         for start in range(0, n, chunk):
             idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad by repeating the last row
-            part = jax.tree.map(lambda x, i=idx: x[i], batch)
-            if sharding.mesh.size > 1:
-                part = jax.device_put(part, sharding)
+            part, args = distributed.place(jax.tree.map(lambda x, i=idx: x[i], batch), scene, sharding)
             # Wait for the chunk before reporting it: JAX dispatches asynchronously, and a bar that advances
             # at dispatch shows nothing but the compile of the first chunk.
-            out = jax.block_until_ready(self._batch(part))
+            out = jax.block_until_ready(_batch_rollouts(part, *args, static=self.static, vary_loop=self.vary_loop))
             m = min(chunk, n - start)
+            got = fetch(out, m)
             if weights is None:
                 progress(stage, min(start + chunk, n), n)
             else:
-                best = lowest(_costs_of(out, m).J(*weights), best)
+                best = lowest(got.J(*weights), best)
                 progress(stage, min(start + chunk, n), n, best_J=best)
-            yield out, m
+            yield got
 
     def costs(
         self,
@@ -268,20 +272,25 @@ class Evaluator:
         """
         if _batch_size(batch) == 0:  # an empty sweep has empty costs (no compile, no rollout)
             return Costs(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0, dtype=bool))
-        outs = [_costs_of(o, m) for o, m in self._chunks(batch, progress, stage, weights)]
+        outs = list(self._chunks(batch, _costs_of, progress, stage, weights))
         return Costs(*(np.concatenate(c) for c in zip(*outs)))
 
     def trajectories(self, batch: Any) -> Rollout:
         """Full rollouts (records of every step, numpy) of a batch of any size (at least one)."""
         if _batch_size(batch) == 0:
             raise ValueError("Evaluator.trajectories: the batch is empty (0 parameter sets); pass at least one")
-        outs = [jax.tree.map(lambda x, m=m: np.asarray(x)[:m], o) for o, m in self._chunks(batch, no_progress, "")]
+        outs = list(self._chunks(batch, _rollouts_of, no_progress, ""))
         return jax.tree.map(lambda *xs: np.concatenate(xs), *outs)
 
 
 def _costs_of(out: Rollout, m: int) -> Costs:
-    """The costs of the first ``m`` rollouts of a chunk (the rest is padding), numpy."""
-    return Costs(*(np.asarray(x)[:m] for x in rollout_costs(out)))
+    """The costs of the first ``m`` rollouts of a chunk (the rest is padding), numpy, on every process."""
+    return Costs(*(x[:m] for x in distributed.fetch(rollout_costs(out))))
+
+
+def _rollouts_of(out: Rollout, m: int) -> Rollout:
+    """The first ``m`` full rollouts of a chunk (the rest is padding), numpy, on every process."""
+    return jax.tree.map(lambda x: x[:m], distributed.fetch(out))
 
 
 def _batch_size(batch: Any) -> int:

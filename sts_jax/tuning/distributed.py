@@ -1,0 +1,162 @@
+"""Multi-process runs on ``jax.distributed``: start-up from the environment, and the moves between host data and
+the global arrays a batch is split into.
+
+Every process of a run holds the same host inputs (configs, scenario, ensembles: all deterministic and seeded)
+and runs the same code. A batch (:meth:`~sts_jax.tuning.evaluator.Evaluator.costs`,
+:func:`~sts_jax.tuning.ensemble.evaluate`) is laid out over every process's devices
+(:func:`~sts_jax.tuning.evaluator.batch_sharding`): :func:`place` builds its global arrays from the host data
+(each process fills its own devices' rows) and the rest of what the jitted function takes replicated; after the
+call :func:`fetch` brings the results back to every process, in batch order. Everything else (a gradient descent,
+a linearisation, a single rollout) runs whole on each process. With one process nothing here changes a run:
+:func:`place` and :func:`fetch` do what the evaluator always did.
+
+:func:`initialize` starts a run: ``STS_JAX_COORDINATOR`` (``host:port`` of process 0),
+``STS_JAX_NUM_PROCESSES`` and ``STS_JAX_PROCESS_ID``; or ``STS_JAX_DISTRIBUTED=1`` to let JAX detect the
+cluster (SLURM's ``srun``, Open MPI, ...; JAX's own ``JAX_COORDINATOR_ADDRESS`` is read too). CPU collectives
+go through gloo.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import Any
+
+import jax
+import numpy as np
+
+COORDINATOR_ENV = "STS_JAX_COORDINATOR"
+"""``host:port`` of process 0's coordinator service (every process names the same)."""
+NUM_PROCESSES_ENV = "STS_JAX_NUM_PROCESSES"
+"""How many processes the run has."""
+PROCESS_ID_ENV = "STS_JAX_PROCESS_ID"
+"""This process's id, ``0`` to ``STS_JAX_NUM_PROCESSES - 1`` (0 writes the results)."""
+DETECT_ENV = "STS_JAX_DISTRIBUTED"
+"""``1``: start ``jax.distributed`` with whatever JAX detects (SLURM, Open MPI, ...) for the unset values;
+``0``: never start it, whatever else is set."""
+
+
+def requested(environ: Mapping[str, str] | None = None) -> bool:
+    """Whether the environment asks for a multi-process run (:data:`COORDINATOR_ENV` or :data:`DETECT_ENV`)."""
+    env = os.environ if environ is None else environ
+    switch = env.get(DETECT_ENV, "").strip().lower()
+    if switch in ("0", "false", "no", "off"):
+        return False
+    return switch in ("1", "true", "yes", "on") or bool(env.get(COORDINATOR_ENV, "").strip())
+
+
+def settings(environ: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The arguments of ``jax.distributed.initialize`` the environment gives (only those it sets).
+
+    With :data:`COORDINATOR_ENV` set, :data:`NUM_PROCESSES_ENV` and :data:`PROCESS_ID_ENV` must be set too
+    (JAX's cluster detection fills nothing in then); a value that is not a valid number raises ``ValueError``
+    naming the variable."""
+    env = os.environ if environ is None else environ
+    out: dict[str, Any] = {}
+    coordinator = env.get(COORDINATOR_ENV, "").strip()
+    if coordinator:
+        if ":" not in coordinator:
+            raise ValueError(f"{COORDINATOR_ENV}={coordinator!r}: give host:port of process 0")
+        out["coordinator_address"] = coordinator
+    for name, key in ((NUM_PROCESSES_ENV, "num_processes"), (PROCESS_ID_ENV, "process_id")):
+        text = env.get(name, "").strip()
+        if not text:
+            if coordinator:
+                raise ValueError(f"{COORDINATOR_ENV} is set but {name} is not: set both it and the other")
+            continue
+        try:
+            out[key] = int(text)
+        except ValueError:
+            raise ValueError(f"{name}={text!r}: not a whole number") from None
+    n, i = out.get("num_processes"), out.get("process_id")
+    if n is not None and n < 1:
+        raise ValueError(f"{NUM_PROCESSES_ENV}={n}: at least 1")
+    if i is not None and (i < 0 or (n is not None and i >= n)):
+        raise ValueError(f"{PROCESS_ID_ENV}={i}: must be 0 to {NUM_PROCESSES_ENV} - 1")
+    return out
+
+
+def initialize(environ: Mapping[str, str] | None = None, **kwargs: Any) -> bool:
+    """Start ``jax.distributed`` where the environment asks for it (:func:`requested`); return whether this run
+    spans several processes.
+
+    Call it before any JAX computation. ``kwargs`` go to ``jax.distributed.initialize`` over the environment's
+    values (:func:`settings`): e.g. ``local_device_ids`` or ``initialization_timeout``; passing any starts it
+    whatever the environment says. CPU collectives are set to gloo. A second call starts nothing and says
+    whether the first made a multi-process run."""
+    if jax.distributed.is_initialized():
+        return jax.process_count() > 1
+    if not kwargs and not requested(environ):
+        return False
+    args = {**settings(environ), **kwargs}
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(**args)
+    return jax.process_count() > 1
+
+
+def multi_process() -> bool:
+    """Whether this JAX runtime spans several processes (``jax.process_count() > 1``)."""
+    return jax.process_count() > 1
+
+
+def is_primary() -> bool:
+    """Whether this is process 0: the one that writes a run's results."""
+    return jax.process_index() == 0
+
+
+def any_process(flag: bool) -> bool:
+    """Whether ``flag`` holds on any process (every process must call it; one process: ``flag``)."""
+    if not multi_process():
+        return bool(flag)
+    from jax.experimental import multihost_utils
+
+    return bool(np.any(multihost_utils.process_allgather(np.asarray([bool(flag)], dtype=np.int32), tiled=True)))
+
+
+def batch_devices() -> list[Any]:
+    """The devices a batch is split over: every process's (``jax.devices()``) in a multi-process run, else this
+    process's own (``jax.local_devices()``)."""
+    return list(jax.devices() if multi_process() else jax.local_devices())
+
+
+def _is_key(x: Any) -> bool:
+    return isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _global(x: Any, sharding: jax.sharding.Sharding) -> jax.Array:
+    """One global array from host data every process holds equal (each process fills its own devices)."""
+    if _is_key(x):  # a typed PRNG key: its raw data laid out, then wrapped again
+        return jax.random.wrap_key_data(_global(jax.random.key_data(x), sharding), impl=jax.random.key_impl(x))
+    if getattr(x, "weak_type", False) and not x.committed:
+        # make_array_from_callback drops a weak type, which would change type promotion inside the function
+        # (and so the numbers): device_put keeps it (and checks that every process holds the same value).
+        return jax.device_put(x, sharding)
+    a = np.asarray(x)
+    return jax.make_array_from_callback(a.shape, sharding, lambda index: a[index])
+
+
+def place(batch: Any, args: Any, sharding: jax.sharding.NamedSharding) -> tuple[Any, Any]:
+    """The inputs of one sharded batch call: ``batch`` (leading axis a multiple of the mesh size) split along its
+    leading axis over ``sharding``, and ``args`` (everything else the jitted function takes).
+
+    One process: the batch ``device_put`` on ``sharding`` where it has more than one device, ``args`` as they
+    are (as the evaluator always did). Several: global arrays built from each process's (equal) host data,
+    ``args`` replicated on every device of the mesh, so that no process-local array is passed or closed over.
+    """
+    if not multi_process():
+        return (jax.device_put(batch, sharding) if sharding.mesh.size > 1 else batch), args
+    replicated = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec())
+    return (
+        jax.tree.map(lambda x: _global(x, sharding), batch),
+        jax.tree.map(lambda x: _global(x, replicated), args),
+    )
+
+
+def fetch(tree: Any) -> Any:
+    """Results of a sharded call as numpy arrays on every process, in batch order (one process: ``np.asarray``
+    of each leaf; several: gathered from every process, ``process_allgather``)."""
+    if not multi_process():
+        return jax.tree.map(np.asarray, tree)
+    from jax.experimental import multihost_utils
+
+    return multihost_utils.process_allgather(tree, tiled=True)
