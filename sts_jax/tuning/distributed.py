@@ -4,11 +4,12 @@ the global arrays a batch is split into.
 Every process of a run holds the same host inputs (configs, scenario, ensembles: all deterministic and seeded)
 and runs the same code. A batch (:meth:`~sts_jax.tuning.evaluator.Evaluator.costs`,
 :func:`~sts_jax.tuning.ensemble.evaluate`) is laid out over every process's devices
-(:func:`~sts_jax.tuning.evaluator.batch_sharding`): :func:`place` builds its global arrays from the host data
-(each process fills its own devices' rows) and the rest of what the jitted function takes replicated; after the
-call :func:`fetch` brings the results back to every process, in batch order. Everything else (a gradient descent,
-a linearisation, a single rollout) runs whole on each process. With one process nothing here changes a run:
-:func:`place` and :func:`fetch` do what the evaluator always did.
+(:func:`~sts_jax.tuning.evaluator.batch_sharding`): :func:`place_batch` builds its global arrays from the host
+data (each process fills its own devices' rows), :func:`place_args` replicates the rest of what the jitted
+function takes, and after the call :func:`fetch` brings the results back to every process, in batch order.
+Everything else (a gradient descent, a linearisation, a single rollout) runs whole on each process. With one
+process nothing here changes a run: :func:`place_batch`, :func:`place_args` and :func:`fetch` do what the
+evaluator always did.
 
 :func:`initialize` starts a run: ``STS_JAX_COORDINATOR`` (``host:port`` of process 0),
 ``STS_JAX_NUM_PROCESSES`` and ``STS_JAX_PROCESS_ID``; or ``STS_JAX_DISTRIBUTED=1`` to let JAX detect the
@@ -76,17 +77,22 @@ def settings(environ: Mapping[str, str] | None = None) -> dict[str, Any]:
     return out
 
 
+_WHO = ("coordinator_address", "num_processes", "process_id", "cluster_detection_method")
+"""Arguments of ``jax.distributed.initialize`` that say which run this process joins."""
+
+
 def initialize(environ: Mapping[str, str] | None = None, **kwargs: Any) -> bool:
-    """Start ``jax.distributed`` where the environment asks for it (:func:`requested`); return whether this run
-    spans several processes.
+    """Start ``jax.distributed`` where the environment asks for it (:func:`requested`) or ``kwargs`` say which
+    run to join; return whether this run spans several processes.
 
     Call it before any JAX computation. ``kwargs`` go to ``jax.distributed.initialize`` over the environment's
-    values (:func:`settings`): e.g. ``local_device_ids`` or ``initialization_timeout``; passing any starts it
-    whatever the environment says. CPU collectives are set to gloo. A second call starts nothing and says
-    whether the first made a multi-process run."""
+    values (:func:`settings`): ``coordinator_address``, ``num_processes``, ``process_id`` or
+    ``cluster_detection_method`` start it whatever the environment says; others (``local_device_ids``,
+    ``initialization_timeout``, ``shutdown_timeout_seconds``, ...) only apply where it starts. CPU collectives
+    are set to gloo. A second call starts nothing and says whether the first made a multi-process run."""
     if jax.distributed.is_initialized():
         return jax.process_count() > 1
-    if not kwargs and not requested(environ):
+    if not any(k in kwargs for k in _WHO) and not requested(environ):
         return False
     args = {**settings(environ), **kwargs}
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
@@ -135,21 +141,23 @@ def _global(x: Any, sharding: jax.sharding.Sharding) -> jax.Array:
     return jax.make_array_from_callback(a.shape, sharding, lambda index: a[index])
 
 
-def place(batch: Any, args: Any, sharding: jax.sharding.NamedSharding) -> tuple[Any, Any]:
-    """The inputs of one sharded batch call: ``batch`` (leading axis a multiple of the mesh size) split along its
-    leading axis over ``sharding``, and ``args`` (everything else the jitted function takes).
+def place_batch(batch: Any, sharding: jax.sharding.NamedSharding) -> Any:
+    """A batch (leading axis a multiple of the mesh size) split along its leading axis over ``sharding``.
 
-    One process: the batch ``device_put`` on ``sharding`` where it has more than one device, ``args`` as they
-    are (as the evaluator always did). Several: global arrays built from each process's (equal) host data,
-    ``args`` replicated on every device of the mesh, so that no process-local array is passed or closed over.
-    """
+    One process: ``device_put`` on ``sharding`` where it has more than one device, else as it is (as the
+    evaluator always did). Several: global arrays built from each process's (equal) host data."""
     if not multi_process():
-        return (jax.device_put(batch, sharding) if sharding.mesh.size > 1 else batch), args
+        return jax.device_put(batch, sharding) if sharding.mesh.size > 1 else batch
+    return jax.tree.map(lambda x: _global(x, sharding), batch)
+
+
+def place_args(args: Any, sharding: jax.sharding.NamedSharding) -> Any:
+    """Everything else a sharded batch call takes (scenario, trajectory, keys): as it is in one process;
+    replicated on every device of ``sharding``'s mesh in several, so that no process-local array is passed."""
+    if not multi_process():
+        return args
     replicated = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec())
-    return (
-        jax.tree.map(lambda x: _global(x, sharding), batch),
-        jax.tree.map(lambda x: _global(x, replicated), args),
-    )
+    return jax.tree.map(lambda x: _global(x, replicated), args)
 
 
 def fetch(tree: Any) -> Any:

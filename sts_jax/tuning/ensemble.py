@@ -274,9 +274,9 @@ def evaluate(ev: tuning.Evaluator, ens: Ensemble, ctrl: Any, per_member: bool = 
     n = ens.size
     padded = -(-n // n_dev) * n_dev
     idx = np.minimum(np.arange(padded), n - 1)
-    scene = (sc.plant_params, sc.trajectory, sc.key, jnp.asarray(sc.t_motion_end))
-    part, args = distributed.place(jax.tree.map(lambda x: x[idx], batch), scene, sharding)
-    out = distributed.fetch(_member_costs(part, *args, static=static))
+    part = distributed.place_batch(jax.tree.map(lambda x: x[idx], batch), sharding)
+    scene = distributed.place_args((sc.plant_params, sc.trajectory, sc.key, jnp.asarray(sc.t_motion_end)), sharding)
+    out = distributed.fetch(_member_costs(part, *scene, static=static))
     return MemberCosts(*(x[:n] for x in out))
 
 

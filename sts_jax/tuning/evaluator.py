@@ -240,15 +240,15 @@ class Evaluator:
         n = jax.tree.leaves(batch)[0].shape[0]
         chunk, sharding = self.padded_chunk, batch_sharding()
         sc = self.scenario
-        scene = (sc.loop_params, sc.plant_params, sc.trajectory, sc.key)
+        scene = distributed.place_args((sc.loop_params, sc.plant_params, sc.trajectory, sc.key), sharding)
         progress(stage, 0, n)  # the clock starts here, so the first chunk's rate includes its compile
         best = math.inf
         for start in range(0, n, chunk):
             idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad by repeating the last row
-            part, args = distributed.place(jax.tree.map(lambda x, i=idx: x[i], batch), scene, sharding)
+            part = distributed.place_batch(jax.tree.map(lambda x, i=idx: x[i], batch), sharding)
             # Wait for the chunk before reporting it: JAX dispatches asynchronously, and a bar that advances
             # at dispatch shows nothing but the compile of the first chunk.
-            out = jax.block_until_ready(_batch_rollouts(part, *args, static=self.static, vary_loop=self.vary_loop))
+            out = jax.block_until_ready(_batch_rollouts(part, *scene, static=self.static, vary_loop=self.vary_loop))
             m = min(chunk, n - start)
             got = fetch(out, m)
             if weights is None:
