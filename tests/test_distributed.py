@@ -9,6 +9,7 @@ hung collective fails the test instead of hanging it.
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -144,3 +145,24 @@ def test_two_processes_give_the_one_process_results_bit_for_bit(tmp_path):
     # Rows differ, and some stand, so an order or padding mix-up could not pass unseen.
     assert len(set(one["alpha_rmse_total"].tolist())) == 5 and len(set(one["grid0_rmse_total"].tolist())) == 3
     assert not one["alpha_diverged"].all() and not one["grid0_diverged"].all()
+
+
+def test_the_environment_says_which_run_a_process_joins():
+    from sts_jax.tuning import distributed
+
+    env = {"STS_JAX_COORDINATOR": "host0:1234", "STS_JAX_NUM_PROCESSES": "4", "STS_JAX_PROCESS_ID": "3"}
+    assert distributed.requested(env)
+    assert distributed.settings(env) == {"coordinator_address": "host0:1234", "num_processes": 4, "process_id": 3}
+    assert not distributed.requested({}) and distributed.settings({}) == {}
+    assert not distributed.requested({**env, "STS_JAX_DISTRIBUTED": "0"})  # switched off
+    assert distributed.requested({"STS_JAX_DISTRIBUTED": "1"})  # JAX detects the rest (SLURM, ...)
+    assert distributed.settings({"STS_JAX_DISTRIBUTED": "1", "STS_JAX_PROCESS_ID": "1"}) == {"process_id": 1}
+    for bad, says in [
+        ({"STS_JAX_COORDINATOR": "host0:1234", "STS_JAX_NUM_PROCESSES": "2"}, "STS_JAX_PROCESS_ID"),
+        ({**env, "STS_JAX_COORDINATOR": "host0"}, "host:port"),
+        ({**env, "STS_JAX_NUM_PROCESSES": "two"}, "STS_JAX_NUM_PROCESSES='two'"),
+        ({**env, "STS_JAX_PROCESS_ID": "4"}, "STS_JAX_PROCESS_ID=4"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(says)):
+            distributed.settings(bad)
+    assert not distributed.initialize({})  # nothing asked: nothing started (one process)
