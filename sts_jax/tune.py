@@ -24,6 +24,7 @@ came after the swap, the new ones are complete.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes.util
 import math
 import os
@@ -224,16 +225,25 @@ def _run(args: argparse.Namespace) -> int:
     import jax
 
     from sts_jax import compile_cache
+    from sts_jax.tuning import distributed
 
+    try:  # STS_JAX_COORDINATOR, ... (or STS_JAX_DISTRIBUTED=1): one of the processes of a multi-process run
+        multi = distributed.initialize(shutdown_timeout_seconds=_SHUTDOWN_TIMEOUT_S)
+    except ValueError as e:
+        return _error(e)
     jax.config.update("jax_enable_x64", (cfg.scenario.precision if cfg else "float64") == "float64")
     compile_cache.enable()
-    from sts_jax import job  # the heavy stages, after the argument checks
-    from sts_jax.controllers.registry import CONTROLLER_NAMES
+    from sts_jax import job, studies  # the heavy stages, after the argument checks
+    from sts_jax.report.write import OutputBusy
 
     if cfg is None:
         out_dir = args.out or Path("results")
     else:
         out_dir = args.out or Path("results") / cfg.scenario.name
+    kind = studies.kind_of(cfg)
+    label = None if args.config is None else (_label(args.config) if kind == "alpha" else args.config)
+    if multi:
+        return _run_processes(args, cfg, overrides, out_dir, kind, label)
     _OUT_DIR[:] = [out_dir]
     try:
         plan = job.preflight(
@@ -242,17 +252,78 @@ def _run(args: argparse.Namespace) -> int:
     except job.InputError as e:
         return _error(e)
 
-    from sts_jax import studies
-    from sts_jax.report.write import OutputBusy
-
     progress = _tqdm_progress()
     t0 = time.perf_counter()
-    kind = studies.kind_of(cfg)
-    label = None if args.config is None else (_label(args.config) if kind == "alpha" else args.config)
     try:
         out = job.run(cfg, label, out_dir, progress, quick=args.quick, plan=plan)
     except OutputBusy as e:
         return _error(e)
+    return _report(out, kind, out_dir, t0)
+
+
+_SHUTDOWN_TIMEOUT_S = 3600
+"""How long the processes of a multi-process run wait for each other at exit (JAX's shutdown barrier, 300 s by
+default): the others are done when the rollouts are, process 0 only once it has written the results."""
+
+
+def _run_processes(
+    args: argparse.Namespace, cfg: Any, overrides: list[Any], out_dir: Path, kind: str, label: Any
+) -> int:
+    """One process of a multi-process run (``jax.distributed``). Every process checks its input and computes the
+    whole run, its batches split over every process's devices; process 0 alone takes the output folder's lock,
+    writes the results and prints them; the others exit 0 once computed.
+
+    Every process must run the same computations, so where any one refuses its input (the preflight, or the
+    output folder busy for process 0) every one stops before the first rollout, with status 2.
+    """
+    import tempfile
+
+    import jax
+
+    from sts_jax import job, studies
+    from sts_jax.report import write
+    from sts_jax.tuning import distributed
+    from sts_jax.tuning.evaluator import no_progress
+
+    primary = distributed.is_primary()
+    with contextlib.ExitStack() as stack:
+        refused: Exception | None = None
+        try:
+            # The others never touch the output folder: their preflight checks a scratch one.
+            scratch = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="sts_jax-")))
+            plan = job.preflight(
+                cfg,
+                args.config,
+                out_dir if primary else scratch / "out",
+                quick=args.quick,
+                seed=args.seed,
+                backend=args.backend,
+                overrides=overrides,
+            )
+            if primary:
+                _OUT_DIR[:] = [out_dir]
+                stack.enter_context(write.locked(out_dir))  # held to the end of the write, as job.run holds it
+        except (job.InputError, write.OutputBusy) as e:
+            refused = e
+        if distributed.any_process(refused is not None):
+            if refused is not None:
+                return _error(f"process {jax.process_index()} of {jax.process_count()}: {refused}")
+            if primary:
+                return _error("another process of this run refused its input (its error says why); nothing ran")
+            return 2
+        t0 = time.perf_counter()
+        out = studies.run(cfg, label, _tqdm_progress() if primary else no_progress, args.quick, plan)
+        if not primary:
+            return 0
+        write.write_run(out_dir, out.summary, out.files, lock=False)
+    return _report(out, kind, out_dir, t0)
+
+
+def _report(out: Any, kind: str, out_dir: Path, t0: float) -> int:
+    """Print a finished run's headline numbers and what failed; the exit status (0, or 1 where a study failed)."""
+    from sts_jax import job
+    from sts_jax.controllers.registry import CONTROLLER_NAMES
+
     s = out.summary
     if kind == "default":
         for name, st in out.parts.items():
