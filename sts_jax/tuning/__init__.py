@@ -5,6 +5,7 @@ gradient descent, the full-gain space and its searches, wearer populations and r
 from sts_jax._exports import lazy
 
 _EXPORTS = {
+    "distributed": "",
     "evaluator": "",
     "gain_space": "",
     "population": "",
