@@ -33,6 +33,15 @@ N_JOINTS: int = len(JOINTS)
 MODELS: tuple[str, ...] = ("human_exo", "exo")
 """Plants shipped in ``mjcf/``; the first is the default."""
 
+CONTACT_MODELS: dict[str, str] = {"human_exo": "human_exo_contact"}
+"""The contact plant shipped beside a welded plant (``[scenario] contact = true`` simulates on it): the same
+wearer and exoskeleton on a sagittal floating base, on a floor and a seat. The welded plant stays the design
+model (linearisation, holding torques)."""
+
+BASE_JOINTS: tuple[str, ...] = ("base_x", "base_z", "base_pitch")
+"""A contact plant's floating base, in qpos order: slide forward (m), slide up (m), and the pelvis's pitch
+about +y (rad, positive leaning forward); zero: standing with the ankles at x = 0."""
+
 BACKENDS: tuple[str, ...] = ("mjx", "planar")
 """Simulator backends: MuJoCo MJX (the reference, the default) and the closed-form planar chain."""
 

@@ -47,6 +47,7 @@ under ``jit`` too.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -300,6 +301,87 @@ def rollout_closed_loop(
     Returns:
         A :class:`Rollout`.
     """
+    return _closed_loop(
+        sim,
+        controller,
+        ctrl_params,
+        plant_params,
+        ref,
+        loop,
+        loop_params,
+        key,
+        decimation,
+        checkpoint,
+        qd_bound,
+        None,
+    )[0]
+
+
+def rollout_observed(
+    sim: Simulator,
+    controller: Controller[Any, Any],
+    ctrl_params: Any,
+    plant_params: PlantParams,
+    ref: Trajectory,
+    *,
+    loop: Loop = IDEAL_LOOP,
+    loop_params: LoopParams | None = None,
+    key: Array | None = None,
+    decimation: int = 1,
+    checkpoint: bool = False,
+    qd_bound: float = 50.0,
+) -> tuple[Rollout, Any]:
+    """:func:`rollout_closed_loop` that also records the simulator's ``observe(model, state)`` per control sample.
+
+    For a simulator with an ``observe`` method (the contact plant's,
+    :meth:`sts_jax.plant.contact.ContactSimulator.observe`: contact forces, centre of pressure, CoM, base pitch).
+    The record of sample k is read off the state after the sample's first physics step, whose forward pass ran
+    at x_k, so it pairs with the :class:`Rollout`'s record k. The :class:`Rollout` is the one
+    :func:`rollout_closed_loop` returns for the same arguments (same loop, same numbers).
+
+    Returns:
+        ``(rollout, observations)``: the observations a pytree of the simulator's records, each with a leading
+        axis of the rollout's recorded samples.
+
+    Raises:
+        ValueError: the simulator has no ``observe`` (a welded plant: nothing to observe beyond the joints).
+    """
+    observe = getattr(sim, "observe", None)
+    if observe is None:
+        raise ValueError(f"simulator {type(sim).__name__} has no observe(); only the contact plant's has one")
+    roll, obs = _closed_loop(
+        sim,
+        controller,
+        ctrl_params,
+        plant_params,
+        ref,
+        loop,
+        loop_params,
+        key,
+        decimation,
+        checkpoint,
+        qd_bound,
+        observe,
+    )
+    return roll, obs
+
+
+def _closed_loop(
+    sim: Simulator,
+    controller: Controller[Any, Any],
+    ctrl_params: Any,
+    plant_params: PlantParams,
+    ref: Trajectory,
+    loop: Loop,
+    loop_params: LoopParams | None,
+    key: Array | None,
+    decimation: int,
+    checkpoint: bool,
+    qd_bound: float,
+    observe: Callable[[Any, Any], Any] | None,
+) -> tuple[Rollout, Any]:
+    # The loop of rollout_closed_loop; with ``observe`` the scan also records observe(model, state) after each
+    # control sample's first physics step. Without it, the traced program is the one it always was.
     lp = LoopParams() if loop_params is None else loop_params
     check_params(plant_params)  # concrete values: a clear error now; traced ones: params_valid flags the lane
     check_controller_params(ctrl_params)
@@ -346,7 +428,8 @@ def rollout_closed_loop(
         tau = jnp.where(ok, tau, 0.0)
         sq_err = sq_err + counts * jnp.sum((q_ref - q) ** 2)
         eff = eff + jnp.sum(tau**2) * dt
-        return (d_next, a_next, ok_next, sq_err, eff, tau_cmd), (q, qd, tau)
+        rec = (q, qd, tau) if observe is None else (q, qd, tau, observe(model, d_next))
+        return (d_next, a_next, ok_next, sq_err, eff, tau_cmd), rec
 
     def control_step(c: LoopCarry, inputs):
         k, t_k, q_ref, qd_ref, counts, tau_w = inputs  # q_ref, qd_ref, counts, tau_w: (n_sub, ...) blocks
@@ -361,14 +444,14 @@ def rollout_closed_loop(
             tau_cmd = buf[(k - lp.delay_steps) % ring]
         state = (c.sim, c.actuator, c.ok, c.sq_error, c.effort, tau_cmd)
         if n_sub == 1:
-            state, (q0, qd0, tau0) = physics_step(state, (q_ref[0], counts[0], tau_w[0] if wearer else None))
+            state, rec = physics_step(state, (q_ref[0], counts[0], tau_w[0] if wearer else None))
         else:
-            state, (qs, qds, taus) = jax.lax.scan(physics_step, state, (q_ref, counts, tau_w))
-            q0, qd0, tau0 = qs[0], qds[0], taus[0]
+            state, recs = jax.lax.scan(physics_step, state, (q_ref, counts, tau_w))
+            rec = jax.tree.map(lambda x: x[0], recs)
         d_next, a_next, ok_next, sq_err, eff, _ = state
         c_next = _where_tree(ok_next, c_next, c.controller)
         s_next = _where_tree(ok_next, s_next, c.sensor)
-        return LoopCarry(d_next, c_next, s_next, a_next, buf, key, ok_next, sq_err, eff), (q0, qd0, tau0)
+        return LoopCarry(d_next, c_next, s_next, a_next, buf, key, ok_next, sq_err, eff), rec
 
     if checkpoint:
         control_step = jax.checkpoint(control_step)
@@ -404,10 +487,12 @@ def rollout_closed_loop(
         in_motion.astype(dtype).reshape(n_ctrl, n_sub),
         None if ref.tau_wearer is None else ref.tau_wearer.reshape(n_ctrl, n_sub, n_joints),
     )
-    carry, (q, qd, tau) = jax.lax.scan(control_step, carry0, (jnp.arange(n_ctrl), t_ctrl, *blocks))
+    carry, recs = jax.lax.scan(control_step, carry0, (jnp.arange(n_ctrl), t_ctrl, *blocks))
+    q, qd, tau = recs[:3]
     n_err = jnp.sum(in_motion) * n_joints
     s = slice(None, None, decimation)
-    return Rollout(
+    observed = None if observe is None else jax.tree.map(lambda x: x[s], recs[3])
+    roll = Rollout(
         t_ctrl[s],
         q[s],
         qd[s],
@@ -419,6 +504,7 @@ def rollout_closed_loop(
         carry.effort,
         ~ctrl_ok,
     )
+    return roll, observed
 
 
 def composite_cost(rollout: Rollout, w1: ArrayLike, w2: ArrayLike) -> Array:

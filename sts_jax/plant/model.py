@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from sts_jax.conventions import JOINT_TYPES, JOINTS, MODELS, SIDES  # noqa: F401  (re-exported)
+from sts_jax.conventions import BASE_JOINTS, CONTACT_MODELS, JOINT_TYPES, JOINTS, MODELS, SIDES  # noqa: F401
 from sts_jax.plant import anthropometry as anth
 
 SEGMENTS: tuple[str, ...] = tuple(anth.DE_LEVA_MALE)
@@ -33,13 +33,14 @@ SEGMENTS: tuple[str, ...] = tuple(anth.DE_LEVA_MALE)
 
 
 def mjcf_path(name: str) -> Path:
-    """Path of a shipped MJCF model (``"human_exo"`` or ``"exo"``), or of a user's file given by path."""
+    """Path of a shipped MJCF model (``"human_exo"``, ``"exo"`` or the contact plant ``"human_exo_contact"``),
+    or of a user's file given by path."""
     if name.endswith(".xml"):
         path = Path(name)
         if not path.is_file():
             raise FileNotFoundError(f"MJCF file not found: {path}")
         return path
-    if name not in MODELS:
+    if name not in MODELS and name not in CONTACT_MODELS.values():
         raise ValueError(f"unknown model {name!r}; shipped models are {', '.join(MODELS)} (or pass a path to .xml)")
     repo = Path(__file__).resolve().parents[2] / "mjcf" / f"{name}.xml"
     if repo.is_file():
@@ -85,7 +86,8 @@ class JointMap(NamedTuple):
 
 
 MJCF_REQUIREMENTS = (
-    f"a model needs hinge joints named {', '.join(JOINTS)} (no other degree of freedom), a motor driving each "
+    f"a model needs hinge joints named {', '.join(JOINTS)} (no other degree of freedom but a contact plant's "
+    f"floating base {', '.join(BASE_JOINTS)}: slide, slide, hinge), a motor driving each "
     '(<motor joint="knee_r"/>; the shipped models name each motor after its joint), for the studies a body per '
     'foot whose name contains "foot" (the base of support), and wearer bodies, if any, named '
     f"human_<segment>_<side> (segment: {', '.join(SEGMENTS)}; side: {', '.join(SIDES)}), as mjcf/human_exo.xml does"
@@ -121,11 +123,35 @@ def joint_map(m: mujoco.MjModel) -> JointMap:
         qpos.append(m.jnt_qposadr[jid])
         qvel.append(m.jnt_dofadr[jid])
         act.append(aid)
-    if m.nv != len(JOINTS):
-        raise MJCFError(f"expected {len(JOINTS)} degrees of freedom, model has {m.nv}")
+    n_base = 0 if base_qpos(m) is None else len(BASE_JOINTS)
+    if m.nv != len(JOINTS) + n_base:
+        base = f" + {n_base} of the floating base" if n_base else ""
+        raise MJCFError(f"expected {len(JOINTS)}{base} degrees of freedom, model has {m.nv}")
     # The shipped MJCF axes make qpos flexion-positive; a user model states its own signs by building a
     # JointMap by hand.
     return JointMap(JOINTS, np.array(qpos), np.array(qvel), np.array(act), np.ones(len(JOINTS)))
+
+
+_BASE_TYPES = (mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE)
+
+
+def base_qpos(m: mujoco.MjModel) -> np.ndarray | None:
+    """qpos indices of a contact plant's floating base (:data:`~sts_jax.conventions.BASE_JOINTS`: slide x, slide
+    z, pitch hinge), which are also its qvel (dof) indices, or ``None`` for a model without one (a welded plant).
+
+    Raises:
+        MJCFError: some but not all base joints, one of the wrong type, or qpos and dof indices that differ.
+    """
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in BASE_JOINTS]
+    if all(i < 0 for i in ids):
+        return None
+    for name, jid, kind in zip(BASE_JOINTS, ids, _BASE_TYPES):
+        if jid < 0 or m.jnt_type[jid] != kind:
+            raise MJCFError(f"floating base joint {name!r} missing or not a {kind.name.removeprefix('mjJNT_').lower()}")
+    qpos, dof = np.array([m.jnt_qposadr[i] for i in ids]), np.array([m.jnt_dofadr[i] for i in ids])
+    if not np.array_equal(qpos, dof):
+        raise MJCFError(f"floating base joints at qpos {qpos.tolist()} but dofs {dof.tolist()}: put them first")
+    return qpos
 
 
 class PlantParams(NamedTuple):
@@ -274,6 +300,11 @@ class Plant:
     @property
     def has_wearer(self) -> bool:
         return bool(self.parts.wearer.any())
+
+    @property
+    def floating_base(self) -> bool:
+        """True for a contact plant (a floating base, :func:`base_qpos`); False for a welded one."""
+        return base_qpos(self.mj_model) is not None
 
     @property
     def dt(self) -> float:
@@ -501,6 +532,12 @@ def body_properties(plant: Plant, params: PlantParams) -> BodyProperties:
         h = jnp.where(p.wearer > 0, params.height_scale * length * params.segment_com_scale[p.segment], 1.0)
         hp = params.height_scale * length
         inertia_length = jnp.where(p.wearer > 0, params.height_scale * length, 1.0)
+        # A moving foot (the contact plant's) keeps its geometry, as a welded one does: its contact spheres do
+        # not scale, so neither do its parts' places (its mass still scales). Welded plants have no moving foot
+        # and skip this (their trace is unchanged).
+        on_foot = p.body_segment[p.fused_body] == SEGMENTS.index("foot")
+        if on_foot.any():
+            h, hp, inertia_length = (jnp.where(on_foot, 1.0, x) for x in (h, hp, inertia_length))
     else:
         h = hp = inertia_length = jnp.ones(len(p.mass))
     mass_scale = jnp.where(

@@ -77,12 +77,22 @@ class Simulator(Protocol):
 @functools.lru_cache(maxsize=32)
 def make(plant: Plant, backend: str = "mjx", timestep: float | None = None) -> Simulator:
     """The simulator of ``plant`` on a backend (``"mjx"`` or ``"planar"``), stepping ``timestep`` s (default: the
-    MJCF's). ``"planar"`` (:mod:`sts_jax.plant.planar`) raises ``ValueError`` for a model it cannot represent.
+    MJCF's). ``"planar"`` (:mod:`sts_jax.plant.planar`) raises ``ValueError`` for a model it cannot represent; a
+    contact plant (``plant.floating_base``) gets :class:`~sts_jax.plant.contact.ContactSimulator` on ``"mjx"``.
 
     Cached: the same plant, backend and step give the same simulator, so jitted functions that take it as a
     static argument compile once per process."""
     if timestep is not None and not timestep > 0:
         raise ValueError(f"timestep must be > 0 s, got {timestep}")
+    if plant.floating_base:  # a contact plant (seat and floor contacts on a floating base): MJX only
+        if backend != "mjx":
+            raise ValueError(
+                f"the {backend!r} backend cannot simulate the contact plant {plant.name!r} (a floating base with "
+                "seat and floor contacts); use backend 'mjx'"
+            )
+        from sts_jax.plant.contact import ContactSimulator
+
+        return ContactSimulator.from_plant(plant, timestep)
     if backend == "mjx":
         from sts_jax.plant.mjx import MjxSimulator
 
