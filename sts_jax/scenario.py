@@ -27,7 +27,7 @@ from sts_jax import reference
 from sts_jax.config.loader import Config, Wearer
 from sts_jax.controllers import linearize, presets
 from sts_jax.controllers.pid_lqr import PIDParams
-from sts_jax.conventions import MOTION_DURATION_S
+from sts_jax.conventions import CONTACT_MODELS, MOTION_DURATION_S
 from sts_jax.loop import actuation, sensing
 from sts_jax.loop import wearer as wearer_effort
 from sts_jax.loop.rollout import Loop, LoopParams, Trajectory
@@ -89,6 +89,10 @@ class Scenario:
         loop_params: Traced parameters of the loop's stages.
         key: PRNG key of the run (seeded by ``run.seed``): the sensing noise draws from it.
         presets: The paper's gains.
+        contact_sim: With ``[scenario] contact = true``, the simulator of the plant's contact model (floating
+            base, seat and floor: :class:`~sts_jax.plant.contact.ContactSimulator`), on which the rollouts run;
+            ``None`` (the default) rolls out on ``sim``. ``plant`` and ``sim`` stay the welded design model
+            either way: linearisation, holding torques and the wearer's torque come from them.
     """
 
     config: Config
@@ -103,6 +107,12 @@ class Scenario:
     loop_params: LoopParams
     key: Array
     presets: Presets
+    contact_sim: Simulator | None = None
+
+    @property
+    def rollout_sim(self) -> Simulator:
+        """The simulator the closed loop runs on: the contact plant's where configured, else ``sim``."""
+        return self.sim if self.contact_sim is None else self.contact_sim
 
     @property
     def name(self) -> str:
@@ -265,6 +275,10 @@ def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
     physics_hz = lc.control_hz * lc.physics_substeps
     dt = 1.0 / physics_hz
     sim = simulator.make(plant, sc.backend, timestep=None if abs(dt - plant.dt) <= 1e-12 else dt)
+    contact_sim = None
+    if sc.contact:  # the world the controller meets; the welded plant above stays its design model
+        world = model.load(CONTACT_MODELS[sc.model])
+        contact_sim = simulator.make(world, "mjx", timestep=None if abs(dt - world.dt) <= 1e-12 else dt)
     params = wearer_params(plant, cfg.wearer)
     loaded = load_reference(cfg)
     reference.check_ranges(loaded, plant.joint_range)
@@ -291,5 +305,6 @@ def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
         loop_params=loop_params,
         key=jax.random.key(cfg.run.seed),
         presets=paper_presets(),
+        contact_sim=contact_sim,
     )
     return dataclasses.replace(scn, **overrides) if overrides else scn

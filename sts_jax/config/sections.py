@@ -13,7 +13,7 @@ from typing import Self
 
 from sts_jax.config.base import Section, check_at_least_one, check_members, check_positive, check_seed, divides_unit
 from sts_jax.config.errors import ConfigError
-from sts_jax.conventions import BACKENDS, MODELS
+from sts_jax.conventions import BACKENDS, CONTACT_MODELS, MODELS
 
 LQR_RULES: tuple[str, ...] = ("inertia_scaled", "paper")
 """Rules that choose the LQR's Q and R (``tuning.lqr_weights_by_rule``)."""
@@ -40,6 +40,9 @@ class Scenario(Section):
     file: ``reference_units`` ("auto" reads the unit from the column names, else "deg" or "rad"),
     ``reference_flip`` the joints (of "hip", "knee", "ankle") whose file sign is opposite to flexion-positive
     (e.g. ``["knee"]`` for a gait2392-style knee), ``reference_cutoff_hz`` the zero-lag Butterworth cut-off.
+    ``contact``: true simulates the rollouts on the plant's contact model (``conventions.CONTACT_MODELS``: a
+    floating base on a floor and a seat, so the wearer can fall; MJX only) while the controllers are still
+    designed on the welded plant; false (the default) keeps the feet welded.
     """
 
     name: str = "retuned"
@@ -53,6 +56,7 @@ class Scenario(Section):
     reference_units: str = "auto"
     reference_flip: tuple[str, ...] = ()
     reference_cutoff_hz: float = 6.0
+    contact: bool = False
 
     CHOICES = {
         "backend": BACKENDS,
@@ -69,6 +73,15 @@ class Scenario(Section):
             raise ConfigError("scenario.name must not be empty")
         check_members("scenario.reference_flip", self.reference_flip, ("hip", "knee", "ankle"), "joint")
         check_positive("scenario.reference_cutoff_hz", self.reference_cutoff_hz)
+        if self.contact and self.model not in CONTACT_MODELS:
+            raise ConfigError(
+                f"scenario.contact = true needs a plant with a contact model ({', '.join(CONTACT_MODELS)}); "
+                f"{self.model!r} has none"
+            )
+        if self.contact and self.backend != "mjx":
+            raise ConfigError(
+                f"scenario.contact = true runs on backend 'mjx' (backend {self.backend!r} has no contacts)"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

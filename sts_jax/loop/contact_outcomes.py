@@ -33,8 +33,11 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from sts_jax.loop.rollout import Rollout, composite_cost
+from sts_jax.loop.rollout import Rollout, composite_cost, rollout_observed
+from sts_jax.plant import anthropometry as anth
 from sts_jax.plant.contact import ContactObservation
+from sts_jax.plant.model import PlantParams, plant_mass
+from sts_jax.plant.simulator import Simulator
 
 SEAT_OFF_FRACTION = 0.01
 """Seat-off: the seat's normal force below this fraction of body weight."""
@@ -168,3 +171,20 @@ def summary(t: Any, obs: ContactObservation, weight_N: float, diverged: bool = F
     seat0, feet0 = float(np.asarray(obs.seat_normal_N)[0]), float(np.sum(np.asarray(obs.foot_normal_N)[0]))
     out.update(seat_N=seat0, feet_N=feet0, support_over_weight=(seat0 + feet0) / float(weight_N))
     return out
+
+
+def weight(sim: Simulator, params: PlantParams) -> Array:
+    """Body weight of the plant for these parameters, N (wearer + exoskeleton, g = 9.81 m/s^2)."""
+    return plant_mass(sim.plant, params) * anth.G
+
+
+def rollout_with_falls(
+    sim: Simulator, controller: Any, ctrl_params: Any, plant_params: PlantParams, ref: Any, **kwargs: Any
+) -> Rollout:
+    """The closed loop on the contact plant (:func:`~sts_jax.loop.rollout.rollout_observed`, same keyword
+    arguments) with a fall (:func:`outcome`) marked ``diverged``, so every tuner's J is +inf for it and every
+    stand rate counts it; an ``invalid`` lane stays only invalid. Unlike a diverged welded rollout, a fallen
+    one's records run on past the fall (its state is not frozen)."""
+    roll, obs = rollout_observed(sim, controller, ctrl_params, plant_params, ref, **kwargs)
+    fell = outcome(roll.t, obs, weight(sim, plant_params), roll.diverged).fell
+    return roll._replace(diverged=roll.diverged | (fell & ~roll.invalid))

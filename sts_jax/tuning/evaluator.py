@@ -36,7 +36,7 @@ from sts_jax.controllers import linearize, presets
 from sts_jax.controllers.base import Controller
 from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, PIDParams
 from sts_jax.conventions import JOINT_TYPES, SIDES
-from sts_jax.loop import metrics
+from sts_jax.loop import contact_outcomes, metrics
 from sts_jax.loop.rollout import Rollout, composite_cost, rollout_closed_loop
 from sts_jax.scenario import Scenario
 from sts_jax.tuning import distributed
@@ -155,6 +155,18 @@ def rollout_costs(rollout: Rollout) -> tuple[Array, Array, Array, Array]:
 def _rollout(
     static: Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any
 ) -> Rollout:
+    if getattr(static.sim, "observe", None) is not None:  # the contact plant: a fall counts as diverged
+        return contact_outcomes.rollout_with_falls(
+            static.sim,
+            static.controller,
+            ctrl_params,
+            plant_params,
+            trajectory,
+            loop=static.loop,
+            loop_params=loop_params,
+            key=key,
+            checkpoint=static.checkpoint,
+        )
     return rollout_closed_loop(
         static.sim,
         static.controller,
@@ -219,7 +231,7 @@ class Evaluator:
     @property
     def static(self) -> Static:
         """What the compiled functions specialise on (hashable)."""
-        return Static(self.scenario.sim, self.controller, self.scenario.loop, self.checkpoint)
+        return Static(self.scenario.rollout_sim, self.controller, self.scenario.loop, self.checkpoint)
 
     @property
     def padded_chunk(self) -> int:
