@@ -1,0 +1,386 @@
+"""The contact plant (mjcf/human_exo_contact.xml): same bodies as the welded plant, feet on a floor and pelvis on
+a seat, seat-off and falls from its forces, MJX against native MuJoCo, and gradients through contact.
+
+Every rollout here is 1.5 s at 1 kHz through ONE compiled function (``RUN``: same shapes, same statics), and
+every gradient through one more (``GRAD``), so the module compiles a handful of programs in all.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from sts_jax import reference, scenario
+from sts_jax.config import loader as config
+from sts_jax.config.errors import ConfigError
+from sts_jax.controllers.pid_lqr import PIDParams, pid
+from sts_jax.loop import contact_outcomes as co
+from sts_jax.loop import metrics, outcomes
+from sts_jax.loop.rollout import Trajectory, rollout_closed_loop, rollout_observed
+from sts_jax.plant import anthropometry as anth
+from sts_jax.plant import model, simulator
+from sts_jax.plant.contact import ContactSimulator
+from sts_jax.plant.model import MJCFError
+from sts_jax.tuning import evaluator as tuning
+from sts_jax.tuning.gradient_check import check_gradient
+
+N = 1500  # samples of every rollout (1 kHz)
+SEATED = np.deg2rad([88.0, 98.0, 15.0] * 2)
+
+
+def _a(x) -> jax.Array:
+    """A float64 array that is never weakly typed (so every call of RUN hits one compile)."""
+    return jnp.asarray(np.asarray(x, dtype=float))
+
+
+def _gains(kp, kd, ki=0.0) -> PIDParams:
+    return PIDParams(_a(np.broadcast_to(kp, 6)), _a(np.broadcast_to(ki, 6)), _a(np.broadcast_to(kd, 6)))
+
+
+def _hold(q0, step=None) -> Trajectory:
+    """Hold q0 (rad, (6,)), or step to ``step`` after the first sample."""
+    q = np.broadcast_to(np.asarray(q0, float), (N, 6)).copy()
+    if step is not None:
+        q[1:] = step
+    t = np.arange(N) * 1e-3
+    return Trajectory(_a(t), _a(q), _a(np.zeros((N, 6))), _a(t[-1]))
+
+
+@pytest.fixture(scope="module")
+def world():
+    plant = model.load("human_exo_contact")
+    sim = simulator.make(plant)
+    params = jax.tree.map(_a, model.default_params(plant))  # no weak types: one compile for every wearer
+    return plant, sim, params, float(co.weight(sim, params))
+
+
+@pytest.fixture(scope="module")
+def run(world):
+    """``run(gains, traj, params=nominal) -> (rollout, observations)``, compiled once."""
+    _, sim, nominal, _ = world
+    compiled = jax.jit(lambda gains, traj, params: rollout_observed(sim, pid(), gains, params, traj))
+    return lambda gains, traj, params=nominal: compiled(gains, traj, params)
+
+
+@pytest.fixture(scope="module")
+def rise():
+    """The first 1.5 s of the shipped reference (seat-off in it comes at about 1.3 s)."""
+    ref = reference.load()
+    return Trajectory(_a(ref.t[:N]), _a(ref.q[:N]), _a(ref.qd[:N]), _a(ref.t[N - 1]))
+
+
+PAPER_PID = _gains([120.0, 150.0, 80.0] * 2, [18.0, 22.0, 12.0] * 2, [8.5, 10.2, 5.4] * 2)
+
+
+def _summary(world, roll, obs):
+    return co.summary(np.asarray(roll.t), jax.tree.map(np.asarray, obs), world[3], bool(roll.diverged))
+
+
+# ---- the model ------------------------------------------------------------------------------------------
+
+
+def test_contact_plant_has_the_welded_plants_bodies():
+    welded, contact = model.load("human_exo"), model.load("human_exo_contact")
+    assert contact.mj_model.body_mass.sum() == pytest.approx(welded.mj_model.body_mass.sum(), rel=1e-14)
+    assert contact.mj_model.body_mass.sum() == pytest.approx(78.582, abs=1e-9)
+    assert (contact.nominal_mass, contact.nominal_height) == (welded.nominal_mass, welded.nominal_height)
+    # Every named part (wearer segment, exo link) has the same mass and principal inertia in both files.
+    names = [welded.mj_model.body(b).name for b in range(welded.mj_model.nbody)]
+    for name in (n for n in names if n.startswith(("human_", "exo_"))):
+        w, c = welded.mj_model.body(name), contact.mj_model.body(name)
+        assert c.mass[0] == w.mass[0], name
+        np.testing.assert_array_equal(c.inertia, w.inertia, err_msg=name)
+    # The merged pelvis is both half-pelvises: its flexion-axis inertia about its CoM is their sum's.
+    for params in (model.default_params(welded), _scaled(welded)):
+        bw, bc = model.body_properties(welded, params), model.body_properties(contact, params)
+        assert float(jnp.sum(bc.mass)) == pytest.approx(float(jnp.sum(bw.mass)) + _welded_feet(welded, params))
+
+
+def _welded_feet(plant, params) -> float:
+    """Mass of the welded plant's feet (fixed bodies: not among its simulated ones)."""
+    return float(model.plant_mass(plant, params)) - float(jnp.sum(model.body_properties(plant, params).mass))
+
+
+def _scaled(plant) -> model.PlantParams:
+    p = model.default_params(plant)
+    rng = np.random.default_rng(3)
+    return p._replace(
+        body_mass=_a(88.0),
+        height_scale=_a(1.07),
+        segment_mass_scale=_a(rng.uniform(0.9, 1.1, 8)),
+        side_mass_scale=_a([1.04, 0.97]),
+        segment_length_scale=_a(rng.uniform(0.95, 1.05, 8)),
+        segment_com_scale=_a(rng.uniform(0.95, 1.05, 8)),
+    )
+
+
+@pytest.mark.parametrize("scaled", [False, True])
+def test_plant_params_move_the_com_as_on_the_welded_plant(world, scaled):
+    """The whole-plant CoM at a pose, from the contact plant's own bodies (merged pelvis, moving feet), equals
+    the welded plant's (outcomes.com_path), for nominal and for scaled wearers: PlantParams apply alike."""
+    plant, sim, _, _ = world
+    welded = model.load("human_exo")
+    params = jax.tree.map(_a, _scaled(welded) if scaled else model.default_params(welded))
+    poses = np.stack([SEATED, np.zeros(6), np.deg2rad([40.0, 60.0, 10.0] * 2)])
+    expected = outcomes.com_path(welded, params, poses)
+
+    @jax.jit
+    def com(params, q):
+        mx = sim.prepare(params)
+        d = mjx.com_pos(mx, mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=sim.base_pose(mx, q))))
+        return d.subtree_com[0]
+
+    got = np.stack([np.asarray(com(params, _a(q))) for q in poses])
+    np.testing.assert_allclose(got[:, [0, 2]], expected[:, [0, 2]], atol=1e-12)
+    assert float(model.plant_mass(plant, params)) == pytest.approx(float(model.plant_mass(welded, params)), rel=1e-14)
+
+
+def test_joint_map_allows_only_the_floating_base(tmp_path):
+    plant = model.load("human_exo_contact")
+    np.testing.assert_array_equal(plant.joints.qpos, np.arange(3, 9))
+    np.testing.assert_array_equal(model.base_qpos(plant.mj_model), [0, 1, 2])
+    assert plant.floating_base and not model.load("human_exo").floating_base
+    assert model.base_qpos(model.load("human_exo").mj_model) is None
+    broken = tmp_path / "half_base.xml"
+    broken.write_text(model.mjcf_path("human_exo_contact").read_text().replace('name="base_z"', 'name="lift"'))
+    with pytest.raises(MJCFError, match="floating base joint 'base_z'"):
+        model.load(str(broken))
+
+
+def test_planar_backend_refuses_the_contact_plant():
+    with pytest.raises(ValueError, match="cannot simulate the contact plant") as err:
+        simulator.make(model.load("human_exo_contact"), "planar")
+    assert "\n" not in str(err.value)
+
+
+def test_scenario_designs_on_welded_and_simulates_on_contact():
+    scn = scenario.build(config.from_dict({"scenario": {"contact": True}}))
+    assert isinstance(scn.rollout_sim, ContactSimulator) and scn.rollout_sim.plant.name == "human_exo_contact"
+    assert not isinstance(scn.sim, ContactSimulator) and scn.plant.name == "human_exo"
+    assert tuning.Evaluator(scn, pid()).static.sim is scn.rollout_sim
+    assert scenario.build().contact_sim is None
+    for bad in ({"contact": True, "model": "exo"}, {"contact": True, "backend": "planar"}):
+        with pytest.raises(ConfigError, match="scenario.contact"):
+            config.from_dict({"scenario": bad})
+    with pytest.raises(NotImplementedError, match="welded plant"):
+        scn.rollout_sim.holding_torque(scn.rollout_sim.nominal, jnp.zeros(6))
+    with pytest.raises(ValueError, match="no observe"):  # the welded plant has nothing to observe
+        rollout_observed(scn.sim, pid(), PAPER_PID, scn.plant_params, scn.trajectory)
+
+
+# ---- seated and standing ----------------------------------------------------------------------------------
+
+
+def test_seat_carries_the_seated_weight(world, run):
+    plant, sim, params, W = world
+    roll, obs = run(_gains(0.0, 0.0), _hold(SEATED))
+    seat, feet = np.asarray(obs.seat_normal_N), np.asarray(obs.foot_normal_N).sum(-1)
+    assert (seat[0] + feet[0]) / W == pytest.approx(1.0, abs=0.01)  # at t = 0
+    assert seat[0] > 0.85 * W and feet[0] > 0.05 * W  # the seat takes most of it, the feet the rest
+    np.testing.assert_allclose((seat + feet) / W, 1.0, atol=0.01)  # and keeps doing so, unassisted
+    assert np.all(np.asarray(obs.other_floor_N) == 0.0)
+    s = _summary(world, roll, obs)
+    assert np.isnan(s["seat_off_s"]) and not s["fell"] and not s["stood"]
+    # The seat follows the wearer: a shorter wearer's pelvis rests on it too (no start inside the seat).
+    short = params._replace(height_scale=_a(0.94))
+    roll_s, obs_s = run(_gains(0.0, 0.0), _hold(SEATED), short)
+    W_s = float(co.weight(sim, short))
+    assert float(obs_s.seat_normal_N[0] + obs_s.foot_normal_N[0].sum()) / W_s == pytest.approx(1.0, abs=0.01)
+    assert float(jnp.max(obs_s.seat_normal_N)) < 1.2 * W_s
+
+
+def test_seat_force_goes_to_zero_after_seat_off(world, run, rise):
+    _, _, _, W = world
+    roll, obs = run(PAPER_PID, rise)
+    s = _summary(world, roll, obs)
+    t, seat = np.asarray(roll.t), np.asarray(obs.seat_normal_N)
+    assert 0.5 < s["seat_off_s"] < 1.45  # the wearer leaves the seat within the rollout
+    after = (t >= s["seat_off_s"]) & (t < s["seat_off_s"] + 0.05)
+    assert np.all(seat[after] < co.SEAT_OFF_FRACTION * W) and np.all(seat[t < 0.5] > 0.5 * W)
+    feet = np.asarray(obs.foot_normal_N).sum(-1)
+    assert feet[after].min() > 0.9 * W  # the feet take the whole weight once the seat lets go
+    # At a standing pose the seat carries nothing from the start: seat-off at t = 0.
+    roll, obs = run(_gains(1000.0, 5.0), _hold(np.zeros(6)))
+    assert float(jnp.max(obs.seat_normal_N)) == 0.0 and _summary(world, roll, obs)["seat_off_s"] == 0.0
+
+
+def test_a_stiff_pd_holds_a_standing_wearer(world, run):
+    roll, obs = run(_gains(1000.0, 5.0), _hold(np.zeros(6)))
+    s = _summary(world, roll, obs)
+    assert s["stood"] and not s["fell"] and not s["diverged"]
+    assert np.all(np.asarray(obs.foot_normal_N) > 0.4 * world[3])  # both feet stay loaded
+    assert abs(np.rad2deg(float(obs.base_pitch_rad[-1]))) < 3.0
+    assert s["min_com_margin_m"] > 0.03
+
+
+def test_zero_torque_falls(world, run):
+    """Standing with no torque, the wearer folds up (and lands on the seat); leaning back past the heels,
+    held rigid, he topples backwards (the feet lift, the CoM leaves the support, the trunk meets the floor)."""
+    roll, obs = run(_gains(0.0, 0.0), _hold(np.zeros(6)))
+    s = _summary(world, roll, obs)
+    assert s["fell"] and not s["stood"] and s["reseated"]
+    lean = np.deg2rad([0.0, 0.0, -8.0] * 2)
+    roll, obs = run(_gains(1000.0, 5.0), _hold(lean))
+    s = _summary(world, roll, obs)
+    assert s["fell"] and s["foot_lift"] and s["com_outside"] and s["body_on_floor"]
+    assert 0.05 < s["fall_s"] < 1.0
+    assert float(co.contact_cost(roll, obs, world[3], 1.0, 1e-6)) == np.inf
+
+
+def test_fall_criterion_on_synthetic_records():
+    """Each criterion fires on records made to trip it, and only after its stated time."""
+    W, T = 100.0, 1000
+    t = np.arange(T) * 1e-3
+    base = dict(
+        seat_normal_N=np.where(t < 0.2, 90.0, 0.0),
+        foot_normal_N=np.full((T, 2), 50.0),
+        foot_tangential_N=np.zeros((T, 2)),
+        foot_cop_x_m=np.zeros((T, 2)),
+        cop_x_m=np.zeros(T),
+        other_floor_N=np.zeros(T),
+        com_m=np.tile([0.05, 1.0], (T, 1)),
+        support_m=np.tile([-0.05, 0.2], (T, 1)),
+        base_pitch_rad=np.zeros(T),
+    )
+    obs = co.ContactObservation(**base)
+    ok = co.outcome(t, obs, W)
+    assert float(ok.seat_off_s) == pytest.approx(0.2) and bool(ok.stood) and not bool(ok.fell)
+    lift = base["foot_normal_N"].copy()
+    lift[500:590, 0] = 0.0  # 90 ms: not yet a fall
+    assert not bool(co.outcome(t, obs._replace(foot_normal_N=lift), W).fell)
+    lift[500:620, 0] = 0.0  # 120 ms: a fall, at 0.601 s
+    o = co.outcome(t, obs._replace(foot_normal_N=lift), W)
+    assert bool(o.fell) and bool(o.foot_lift) and float(o.fall_s) == pytest.approx(0.601)
+    lift_before = base["foot_normal_N"].copy()
+    lift_before[:190, 0] = 0.0  # a lifted foot while seated is no fall
+    assert not bool(co.outcome(t, obs._replace(foot_normal_N=lift_before), W).fell)
+    com = base["com_m"].copy()
+    com[300:550, 0] = 0.25  # ahead of the toes for 250 ms
+    assert bool(co.outcome(t, obs._replace(com_m=com), W).com_outside)
+    assert bool(co.outcome(t, obs._replace(other_floor_N=np.where(t > 0.7, 5.0, 0.0)), W).body_on_floor)
+    assert bool(co.outcome(t, obs._replace(base_pitch_rad=np.where(t > 0.7, -0.6, 0.0)), W).pitch_out)
+    assert bool(co.outcome(t, obs, W, diverged=True).fell)
+    back = np.where((t < 0.2) | (t > 0.6), 90.0, 0.0)
+    o = co.outcome(t, obs._replace(seat_normal_N=back), W)
+    assert bool(o.reseated) and not bool(o.stood) and not bool(o.fell)
+
+
+# ---- MJX against native MuJoCo -------------------------------------------------------------------------
+
+
+def test_contact_forces_match_native_mujoco(world):
+    """Contact normal forces of MJX and of native mj_forward / mj_contactForce on the same model and state (a
+    state 50 steps into a rollout, warm start included): equal to 1e-6 N (they agree to ~1e-11 N)."""
+    plant, sim, _, _ = world
+    m, mx = plant.sim_model, sim.nominal
+    tau = _a([10.0, -20.0, 5.0, 10.0, -20.0, 5.0])
+
+    @jax.jit
+    def state(q):
+        d = sim.init(mx, q, jnp.zeros(6))
+        d = jax.lax.fori_loop(0, 50, lambda _, d: sim.step(mx, d, tau), d)
+        return d, mjx.forward(mx, d)
+
+    for q in (SEATED, np.zeros(6)):
+        d, dj = state(_a(q))
+        nd = mujoco.MjData(m)
+        nd.qpos, nd.qvel, nd.ctrl = np.asarray(d.qpos), np.asarray(d.qvel), np.asarray(d.ctrl)
+        nd.qacc_warmstart = np.asarray(d.qacc_warmstart)
+        mujoco.mj_forward(m, nd)
+        native, f = {}, np.zeros(6)
+        for i in range(nd.ncon):
+            mujoco.mj_contactForce(m, nd, i, f)
+            native[frozenset((nd.contact[i].geom1, nd.contact[i].geom2))] = f[0]
+        c, efc = dj._impl.contact, np.asarray(dj._impl.efc_force)
+        ours = {
+            frozenset(np.asarray(c.geom[i]).tolist()): efc[int(c.efc_address[i]) : int(c.efc_address[i]) + 4].sum()
+            for i in range(c.dist.shape[0])
+        }
+        assert len(native) >= 4
+        for pair, fn in ours.items():
+            assert abs(fn - native.get(pair, 0.0)) < 1e-6, (pair, fn, native.get(pair))
+        np.testing.assert_allclose(np.asarray(dj.qacc), nd.qacc, atol=1e-9)
+
+
+# ---- gradients through contact -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def cost(world):
+    """J = w1 RMSE + w2 effort (paper Eq. 5, w1 = 1/rad, w2 = 1e-6) against a factor on a PD's gains, without
+    the +inf of a fall (so finite differences can see where it goes)."""
+    _, sim, params, _ = world
+
+    @jax.jit
+    def J(theta, traj, base):
+        gains = base._replace(kp=base.kp * theta[0], kd=base.kd * theta[0])
+        roll = rollout_closed_loop(sim, pid(), gains, params, traj)
+        return metrics.composite_index(roll.rmse_total, roll.effort, 1.0, 1e-6)
+
+    return J
+
+
+def test_gradient_matches_central_differences_in_persistent_contact(cost):
+    """A standing hold with a 1 deg step: both feet stay down, J and dJ/d(gain factor) are finite and the
+    autodiff gradient equals central differences."""
+    hold, base = _hold(np.zeros(6), np.deg2rad([1.0, 1.0, 0.5] * 2)), _gains(1000.0, 5.0)
+    chk = check_gradient(lambda th: cost(th, hold, base), _a([1.0]))
+    assert np.isfinite(chk.value) and np.all(np.isfinite(chk.ad)) and chk.ad[0] != 0.0
+    assert chk.reliable, chk.reason
+    assert chk.rel_error[0] < 1e-6
+
+
+def test_gradient_where_contacts_make_and_break_is_flagged(cost, rise):
+    """Where contacts make and break the gradient is not to be trusted, and the check says so: a step the ankle
+    loop answers by lifting the feet (autodiff blows up to ~1e5 against a J of 0.02), and seat-off (the
+    finite differences do not converge)."""
+    lift = check_gradient(
+        lambda th: cost(th, _hold(np.zeros(6), np.deg2rad([2.0, 2.0, 1.0] * 2)), _gains(1000.0, 30.0)), _a([1.0])
+    )
+    assert not lift.reliable and lift.reason.startswith("gradient unreliable")
+    assert abs(lift.ad[0]) > 1e3 * abs(lift.value)  # the blow-up
+    seat_off = check_gradient(lambda th: cost(th, rise, PAPER_PID), _a([1.0]))
+    assert not seat_off.reliable and "do not converge" in seat_off.reason
+
+
+def test_gradient_check_flags_nan():
+    chk = check_gradient(lambda th: jnp.sqrt(th[0] - 1.0), _a([1.0]))  # d/dx sqrt at 0: inf
+    assert not chk.reliable and "not finite" in chk.reason
+    ok = check_gradient(lambda th: jnp.sum(th**3), _a([0.5, 2.0]))
+    assert ok.reliable and np.allclose(ok.ad, [0.75, 12.0])
+
+
+def test_seat_geometry_is_the_seated_pose():
+    """The shipped file's seat top lies SEAT_BELOW_HIP under the hip at the seated pose, and its keyframe puts
+    the heels and toes on the floor and the pelvis spheres on the seat."""
+    m = model.load("human_exo_contact").mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("seated").id)
+    mujoco.mj_forward(m, d)
+    seat_top = m.geom("seat").pos[2] + m.geom("seat").size[2]
+    hip_z = d.xanchor[m.joint("hip_r").id][2]
+    assert hip_z - seat_top == pytest.approx(0.08, abs=1e-9)
+    for name in ("heel_r", "toe_r", "heel_l", "toe_l"):
+        g = m.geom(name).id
+        assert d.geom_xpos[g][2] - m.geom_size[g][0] == pytest.approx(0.0, abs=1e-8)
+    for name in ("pelvis_back", "pelvis_front", "thigh_pad_r", "thigh_pad_l"):
+        g = m.geom(name).id
+        assert d.geom_xpos[g][2] - m.geom_size[g][0] == pytest.approx(seat_top, abs=1e-8)
+    np.testing.assert_allclose(np.rad2deg(d.qpos[3:6]), [anth.SEATED_POSE_DEG[j] for j in ("hip", "knee", "ankle")])
+
+
+def test_init_starts_at_rest_with_the_feet_still(world):
+    """init's base velocity keeps the feet still when the joints move (the stance constraint, to first order)."""
+    _, sim, params, _ = world
+    mx = sim.prepare(params)
+    d = jax.jit(sim.init)(mx, _a(SEATED), _a([0.3, -0.2, 0.1, 0.3, -0.2, 0.1]))
+    foot = sim.contacts.foot_bodies
+    omega, v_com = np.asarray(d.cvel[foot, :3]), np.asarray(d.cvel[foot, 3:])  # at the subtree CoM
+    v_ankle = v_com - np.cross(omega, np.asarray(d.subtree_com[0] - d.xpos[foot]))
+    np.testing.assert_allclose(omega, 0.0, atol=1e-9)
+    np.testing.assert_allclose(v_ankle, 0.0, atol=1e-9)
+    assert float(jnp.abs(d.qvel[sim.contacts.base]).max()) > 0.01  # the base does move
