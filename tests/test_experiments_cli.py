@@ -27,6 +27,8 @@ SMALL = [
     "scenario.hold_s=0.25",
     "--set",
     f"ensemble.size={QUICK_MEMBERS}",
+    "--set",  # the realistic loop's every stage at 1 kHz physics instead of 10 kHz: a tenth of its rollouts' cost
+    f"experiment.realistic_loop='{Path(__file__).parent / 'data' / 'realistic_loop_small.toml'}'",
 ]
 """A small problem: what is under test is each study's pipeline, not the backend or the numbers."""
 
