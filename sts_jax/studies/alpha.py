@@ -209,18 +209,21 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
 
     lqr_w = tuning.lqr_weights_by_rule(scn, cfg.lqr.rule)
     lqr0 = linearize.design_lqr(lin, *lqr_w)
-    if cfg.pid_tuning.enabled:
-        pid_search = tuning.tune_pid(
-            ev,
-            lambda g: tuning.as_hybrid(0.0, g, lqr0),
-            cfg.pid_tuning.kp_scale,
-            cfg.pid_tuning.kd_scale,
-            cfg.pid_tuning.passes,
-            w1,
-            w2,
-            base=scn.presets.pid,
-            progress=progress,
+
+    def search_pid(score: Callable[[Any, str], np.ndarray] | None = None) -> tuning.PIDSearch:
+        """``[pid_tuning]``'s search from the paper's PID gains, PID run as the Hybrid at alpha = 0 (nominal J,
+        or ``score``)."""
+        pt = cfg.pid_tuning
+
+        def as_params(g: Any) -> HybridParams:
+            return tuning.as_hybrid(0.0, g, lqr0)
+
+        return tuning.tune_pid(
+            ev, as_params, pt.kp_scale, pt.kd_scale, pt.passes, w1, w2, scn.presets.pid, progress, score
         )
+
+    if cfg.pid_tuning.enabled:
+        pid_search = search_pid()
     else:  # the paper protocol: Table 3's PID gains are the tuned gains
         ones = np.ones(len(JOINT_TYPES))
         pid_search = tuning.PIDSearch(scn.presets.pid, ones, ones, [])
@@ -274,18 +277,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
         train, test = ensemble_mod.pair(scn)
         scored = dict(tuned)
         if cfg.pid_tuning.enabled and cfg.pid_tuning.objective == "ensemble":
-            pid_ens = tuning.tune_pid(
-                ev,
-                lambda g: tuning.as_hybrid(0.0, g, lqr0),
-                cfg.pid_tuning.kp_scale,
-                cfg.pid_tuning.kd_scale,
-                cfg.pid_tuning.passes,
-                w1,
-                w2,
-                base=scn.presets.pid,
-                progress=progress,
-                score=ensemble_score(ev, train, cfg.ensemble, w1, w2, progress),
-            )
+            pid_ens = search_pid(ensemble_score(ev, train, cfg.ensemble, w1, w2, progress))
             scored[ENSEMBLE_PID] = tuning.as_hybrid(0.0, pid_ens.gains, lqr_gains)
         ens = ensemble_mod.alpha_study(ev, train, test, scored, base, cfg.ensemble, w1, w2, progress)
     mark("ensemble_s")
