@@ -14,8 +14,9 @@ Contacts (explicit pairs, condim="3" friction="1 1 0.005 0.0001 0.0001"; spheres
 per foot on the floor plane; a rigid seat box (top 0.4731 m, 0.08 m below the hip joint centre at the seated pose) under two pelvis
 spheres (r 0.05 m, -0.06 and +0.1 m ahead of the hip there: they span the trunk's CoM) and one sphere per thigh
 (0.15 m from the hip); the pelvis, knee (r 0.05 m), shoulder and head (r 0.1 m) spheres also meet the floor, so a fall
-does not pass through it. Solver: Newton, 1 iteration, 4 line-search steps, pyramidal cone (reverse-mode
-gradients and vmap need the solver loop unrolled; see sts_jax.plant.mjcf_build.CONTACT_OPTION). Euler, 1 ms.
+does not pass through it. Solver: Newton, 1 iteration (the MJX backend reruns it, unrolled, so that
+reverse-mode gradients and vmap work: sts_jax.plant.mjcf_build.CONTACT_OPTION), 4 line-search steps,
+pyramidal cone. Euler, 1 ms.
 Keyframe `seated`: the seated pose with the feet flat on the floor and the pelvis on the seat.
 Geoms of group 2 (green) are the contact spheres; the rest is for the eye only.
 -->

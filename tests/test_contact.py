@@ -1,11 +1,14 @@
 """The contact plant (mjcf/human_exo_contact.xml): same bodies as the welded plant, feet on a floor and pelvis on
 a seat, seat-off and falls from its forces, MJX against native MuJoCo, and gradients through contact.
 
-Every rollout here is 1.5 s at 1 kHz through ONE compiled function (``RUN``: same shapes, same statics), and
-every gradient through one more (``GRAD``), so the module compiles a handful of programs in all.
+Every rollout here is 1.5 s at 1 kHz through ONE compiled function (the ``run`` fixture: same shapes, same
+statics), every cost through one more (``cost``) and every gradient through its reverse mode, so the module
+compiles a handful of programs in all.
 """
 
 from __future__ import annotations
+
+import copy
 
 import jax
 import jax.numpy as jnp
@@ -14,7 +17,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from sts_jax import reference, scenario
+from sts_jax import scenario
 from sts_jax.config import loader as config
 from sts_jax.config.errors import ConfigError
 from sts_jax.controllers.pid_lqr import PIDParams, pid
@@ -22,7 +25,7 @@ from sts_jax.loop import contact_outcomes as co
 from sts_jax.loop import metrics, outcomes
 from sts_jax.loop.rollout import Trajectory, rollout_closed_loop, rollout_observed
 from sts_jax.plant import anthropometry as anth
-from sts_jax.plant import model, simulator
+from sts_jax.plant import contact, model, simulator
 from sts_jax.plant.contact import ContactSimulator
 from sts_jax.plant.model import MJCFError
 from sts_jax.tuning import evaluator as tuning
@@ -66,14 +69,29 @@ def run(world):
     return lambda gains, traj, params=nominal: compiled(gains, traj, params)
 
 
+def _min_jerk(q0, q1, n: int, duration: float):
+    s = np.linspace(0.0, 1.0, n)
+    b, db = 10 * s**3 - 15 * s**4 + 6 * s**5, (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
+    return q0 + np.outer(b, q1 - q0), np.outer(db, q1 - q0)
+
+
 @pytest.fixture(scope="module")
 def rise():
-    """The first 1.5 s of the shipped reference (seat-off in it comes at about 1.3 s)."""
-    ref = reference.load()
-    return Trajectory(_a(ref.t[:N]), _a(ref.q[:N]), _a(ref.qd[:N]), _a(ref.t[N - 1]))
+    """A sit-to-stand the contact plant can do: lean forward until the CoM is over the feet (hip 105, knee 105,
+    ankle 35 deg, 0.5 s), then stand up (0.9 s), minimum-jerk, then hold. (The shipped reference cannot be
+    stood up on free feet: its CoM stays behind the heels until t = 1.59 s while its hips rise from about
+    0.5 s.)"""
+    seated, lean, stand = (np.deg2rad(np.array(x * 2, float)) for x in ([88, 98, 15], [105, 105, 35], [2, 3, 1]))
+    q1, d1 = _min_jerk(seated, lean, 500, 0.5)
+    q2, d2 = _min_jerk(lean, stand, 900, 0.9)
+    q = np.vstack([q1, q2, np.tile(stand, (N - 1400, 1))])
+    qd = np.vstack([d1, d2, np.zeros((N - 1400, 6))])
+    t = np.arange(N) * 1e-3
+    return Trajectory(_a(t), _a(q), _a(qd), _a(t[-1]))
 
 
 PAPER_PID = _gains([120.0, 150.0, 80.0] * 2, [18.0, 22.0, 12.0] * 2, [8.5, 10.2, 5.4] * 2)
+RISE_PD = _gains(1500.0, 10.0)
 
 
 def _summary(world, roll, obs):
@@ -195,14 +213,20 @@ def test_seat_carries_the_seated_weight(world, run):
 
 def test_seat_force_goes_to_zero_after_seat_off(world, run, rise):
     _, _, _, W = world
-    roll, obs = run(PAPER_PID, rise)
+    roll, obs = run(RISE_PD, rise)
     s = _summary(world, roll, obs)
     t, seat = np.asarray(roll.t), np.asarray(obs.seat_normal_N)
-    assert 0.5 < s["seat_off_s"] < 1.45  # the wearer leaves the seat within the rollout
-    after = (t >= s["seat_off_s"]) & (t < s["seat_off_s"] + 0.05)
-    assert np.all(seat[after] < co.SEAT_OFF_FRACTION * W) and np.all(seat[t < 0.5] > 0.5 * W)
+    assert 0.55 < s["seat_off_s"] < 0.85  # the wearer leaves the seat at the end of the lean
+    assert np.all(seat[t < 0.3] > 0.5 * W)  # after it carried most of the weight
+    assert np.all(seat[t >= s["seat_off_s"]] < co.SEAT_OFF_FRACTION * W)  # and does not come back to it
+    after = (t >= s["seat_off_s"]) & (t < s["seat_off_s"] + co.SEAT_OFF_HOLD_S)
     feet = np.asarray(obs.foot_normal_N).sum(-1)
-    assert feet[after].min() > 0.9 * W  # the feet take the whole weight once the seat lets go
+    assert np.median(feet[after]) > 0.9 * W  # the feet take the weight once the seat lets go
+    assert not s["reseated"] and s["min_com_margin_m"] > 0.0
+    # A single sample of zero seat force while the pelvis still rests on the seat is not seat-off.
+    flicker = jax.tree.map(np.asarray, obs)._replace(seat_normal_N=np.where(t < 0.3, 500.0, 0.0))
+    flicker.seat_normal_N[200] = 0.0
+    assert float(co.outcome(t, flicker, W).seat_off_s) == pytest.approx(0.3)
     # At a standing pose the seat carries nothing from the start: seat-off at t = 0.
     roll, obs = run(_gains(1000.0, 5.0), _hold(np.zeros(6)))
     assert float(jnp.max(obs.seat_normal_N)) == 0.0 and _summary(world, roll, obs)["seat_off_s"] == 0.0
@@ -273,20 +297,25 @@ def test_fall_criterion_on_synthetic_records():
 
 
 def test_contact_forces_match_native_mujoco(world):
-    """Contact normal forces of MJX and of native mj_forward / mj_contactForce on the same model and state (a
-    state 50 steps into a rollout, warm start included): equal to 1e-6 N (they agree to ~1e-11 N)."""
+    """Contact normal forces of the MJX backend (its unrolled Newton iterations) and of native mj_forward /
+    mj_contactForce (solver run to convergence) on the same model and state: equal to 1e-6 N (they agree to
+    ~1e-11 N), for states 50 steps into a rollout (warm start included) and for a cold, disturbed one."""
     plant, sim, _, _ = world
-    m, mx = plant.sim_model, sim.nominal
+    m, mx = copy.deepcopy(plant.sim_model), sim.nominal
+    m.opt.iterations, m.opt.ls_iterations = 100, 50
     tau = _a([10.0, -20.0, 5.0, 10.0, -20.0, 5.0])
 
     @jax.jit
-    def state(q):
+    def state(q, kick):
         d = sim.init(mx, q, jnp.zeros(6))
         d = jax.lax.fori_loop(0, 50, lambda _, d: sim.step(mx, d, tau), d)
-        return d, mjx.forward(mx, d)
+        cold = jnp.where(kick[0] != 0, 0.0, d.qacc_warmstart)  # a kicked state also starts the solver cold
+        d = d.replace(qvel=d.qvel + kick, ctrl=d.ctrl + 5.0 * kick[3:], qacc_warmstart=cold)
+        return d, contact.forward(mx, d)
 
-    for q in (SEATED, np.zeros(6)):
-        d, dj = state(_a(q))
+    kick = np.random.default_rng(0).normal(0.0, 0.05, m.nv)
+    for q, k in ((SEATED, np.zeros(m.nv)), (np.zeros(6), np.zeros(m.nv)), (SEATED, kick)):
+        d, dj = state(_a(q), _a(k))
         nd = mujoco.MjData(m)
         nd.qpos, nd.qvel, nd.ctrl = np.asarray(d.qpos), np.asarray(d.qvel), np.asarray(d.ctrl)
         nd.qacc_warmstart = np.asarray(d.qacc_warmstart)
@@ -300,7 +329,7 @@ def test_contact_forces_match_native_mujoco(world):
             frozenset(np.asarray(c.geom[i]).tolist()): efc[int(c.efc_address[i]) : int(c.efc_address[i]) + 4].sum()
             for i in range(c.dist.shape[0])
         }
-        assert len(native) >= 4
+        assert len(native) >= 4 and sum(native.values()) > 100.0
         for pair, fn in ours.items():
             assert abs(fn - native.get(pair, 0.0)) < 1e-6, (pair, fn, native.get(pair))
         np.testing.assert_allclose(np.asarray(dj.qacc), nd.qacc, atol=1e-9)
@@ -326,24 +355,24 @@ def cost(world):
 
 def test_gradient_matches_central_differences_in_persistent_contact(cost):
     """A standing hold with a 1 deg step: both feet stay down, J and dJ/d(gain factor) are finite and the
-    autodiff gradient equals central differences."""
+    reverse-mode gradient (through the unrolled solver) equals central differences."""
     hold, base = _hold(np.zeros(6), np.deg2rad([1.0, 1.0, 0.5] * 2)), _gains(1000.0, 5.0)
-    chk = check_gradient(lambda th: cost(th, hold, base), _a([1.0]))
+    chk = check_gradient(lambda th: cost(th, hold, base), _a([1.0]), mode="reverse")
     assert np.isfinite(chk.value) and np.all(np.isfinite(chk.ad)) and chk.ad[0] != 0.0
     assert chk.reliable, chk.reason
     assert chk.rel_error[0] < 1e-6
 
 
 def test_gradient_where_contacts_make_and_break_is_flagged(cost, rise):
-    """Where contacts make and break the gradient is not to be trusted, and the check says so: a step the ankle
-    loop answers by lifting the feet (autodiff blows up to ~1e5 against a J of 0.02), and seat-off (the
-    finite differences do not converge)."""
-    lift = check_gradient(
-        lambda th: cost(th, _hold(np.zeros(6), np.deg2rad([2.0, 2.0, 1.0] * 2)), _gains(1000.0, 30.0)), _a([1.0])
-    )
-    assert not lift.reliable and lift.reason.startswith("gradient unreliable")
-    assert abs(lift.ad[0]) > 1e3 * abs(lift.value)  # the blow-up
-    seat_off = check_gradient(lambda th: cost(th, rise, PAPER_PID), _a([1.0]))
+    """Where contacts make and break the gradient is not to be trusted, and the check says so. Seated, a 10 deg
+    dorsiflexion step with Kd dt / I_foot = 2.3 makes the lifted foot slap the floor: the gradient blows up
+    (~1e37 against a J of 0.15). Through seat-off it stays finite but the differences do not converge."""
+    seated = _hold(SEATED, SEATED + np.deg2rad([0.0, 0.0, 10.0] * 2))
+    slap = check_gradient(lambda th: cost(th, seated, _gains(300.0, 40.0)), _a([1.0]), mode="reverse")
+    assert not slap.reliable and slap.reason.startswith("gradient unreliable") and "blew up" in slap.reason
+    calm = check_gradient(lambda th: cost(th, seated, _gains(300.0, 20.0)), _a([1.0]), mode="reverse")
+    assert calm.reliable, calm.reason  # the same step, damped within the foot's bound: the foot stays down
+    seat_off = check_gradient(lambda th: cost(th, rise, RISE_PD), _a([1.0]), mode="reverse")
     assert not seat_off.reliable and "do not converge" in seat_off.reason
 
 

@@ -1,5 +1,6 @@
 """The closed loop, one control sample at a time: sensing -> controller -> actuation -> physics
-(``rollout``), the wearer's own torque, the metrics and sit-to-stand outcomes of a rollout, and the stability
+(``rollout``), the wearer's own torque, the metrics and sit-to-stand outcomes of a rollout (on the contact plant
+``contact_outcomes``: seat-off and falls from its forces), and the stability
 margins of the linearised sampled loop (``margins``; its function of that name is ``margins.margins``).
 """
 
@@ -7,6 +8,7 @@ from sts_jax._exports import lazy
 
 _EXPORTS = {
     "actuation": "",
+    "contact_outcomes": "",
     "margins": "",
     "metrics": "",
     "outcomes": "",
@@ -62,6 +64,12 @@ _EXPORTS = {
     "LoopCarry": "rollout",
     "rollout_closed_loop": "rollout",
     "composite_cost": "rollout",
+    "rollout_observed": "rollout",
+    "ContactOutcome": "contact_outcomes",
+    "outcome": "contact_outcomes",
+    "contact_cost": "contact_outcomes",
+    "rollout_with_falls": "contact_outcomes",
+    "com_margin": "contact_outcomes",
     "SensorParams": "sensing",
     "SensorState": "sensing",
     "Sensing": "sensing",

@@ -6,7 +6,10 @@ centre of pressure, the CoM, the base pitch). Thresholds are fractions of the bo
 plant's: wearer + exoskeleton, N) and durations in s:
 
 * **Seat-off**: the first sample at which the seat's normal force falls below :data:`SEAT_OFF_FRACTION` x W
-  (1 %). A rollout whose seat force starts below it starts standing (seat-off at its first sample).
+  (1 %) and stays below it for :data:`SEAT_OFF_HOLD_S` (or to the end of the records). The hold is needed:
+  MuJoCo's soft contact carries load right up to zero penetration (its impedance there is solimp's 0.9, not
+  0), so a pelvis sphere that barely touches flickers between ~100 N and exactly 0 from one step to the next.
+  A rollout whose seat force starts below it starts standing (seat-off at its first sample).
 * **Fall** (after seat-off, or from the start for a standing start): the first sample at which any of
   (a) a foot's normal force has stayed below :data:`FOOT_LIFT_FRACTION` x W for more than
   :data:`FOOT_LIFT_S` (the foot lifted off), (b) the CoM's forward coordinate has stayed outside the heel-toe
@@ -41,6 +44,8 @@ from sts_jax.plant.simulator import Simulator
 
 SEAT_OFF_FRACTION = 0.01
 """Seat-off: the seat's normal force below this fraction of body weight."""
+SEAT_OFF_HOLD_S = 0.05
+"""Seat-off needs the seat's force below the threshold for this long, s (see the module docstring)."""
 FOOT_LIFT_FRACTION = 0.01
 """A foot counts as lifted while its normal force is below this fraction of body weight."""
 FOOT_LIFT_S = 0.1
@@ -122,8 +127,9 @@ def outcome(t: ArrayLike, obs: ContactObservation, weight_N: ArrayLike, diverged
     W = jnp.asarray(weight_N)
     dt = t[1] - t[0]
     seat_on = obs.seat_normal_N >= SEAT_OFF_FRACTION * W
-    off = ~seat_on
-    seat_off = _first_time(t, off)
+    ahead = _run_length((~seat_on)[::-1])[::-1]  # samples from each one on that the seat stays off
+    lasts = (ahead * dt >= SEAT_OFF_HOLD_S - 1e-9) | (ahead == t.shape[0] - jnp.arange(t.shape[0]))
+    seat_off = _first_time(t, (~seat_on) & lasts)
     after = jnp.isfinite(seat_off) & (t >= seat_off)
 
     def lasting(flag: Array, seconds: float) -> Array:

@@ -1,6 +1,6 @@
 """The plant: anthropometry and the MJCF writer, model loading (joint map, traced ``PlantParams``), and the
 simulator interface with its backends (``mjx``: MuJoCo MJX, the reference; ``planar``: closed form; ``backend``:
-their common base).
+their common base; ``contact``: MJX on the contact plant, a floating base on a floor and a seat).
 """
 
 from sts_jax._exports import lazy
@@ -8,6 +8,7 @@ from sts_jax._exports import lazy
 _EXPORTS = {
     "anthropometry": "",
     "backend": "",
+    "contact": "",
     "mjcf_build": "",
     "mjx": "",
     "model": "",
@@ -49,6 +50,14 @@ _EXPORTS = {
     "exo_xml": "mjcf_build",
     "human_exo_xml": "mjcf_build",
     "MODELS": "mjcf_build",
+    "CONTACT_OPTION": "mjcf_build",
+    "SEAT_BELOW_HIP": "mjcf_build",
+    "SeatedFrames": "mjcf_build",
+    "seated_frames": "mjcf_build",
+    "human_exo_contact_xml": "mjcf_build",
+    "ContactObservation": "contact",
+    "ContactLayout": "contact",
+    "ContactSimulator": "contact",
     "PlantBackend": "backend",
     "apply_params": "mjx",
     "MjxSimulator": "mjx",
@@ -56,6 +65,7 @@ _EXPORTS = {
     "mjcf_path": "model",
     "JointMap": "model",
     "joint_map": "model",
+    "base_qpos": "model",
     "MJCF_REQUIREMENTS": "model",
     "MJCFError": "model",
     "check_names": "model",

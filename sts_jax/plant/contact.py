@@ -22,7 +22,8 @@ welded plant's wearer and exoskeleton with the feet free: a sagittal floating ba
 
 The controllers' design (linearisation, holding torques) stays on the welded plant: this backend refuses
 ``forward_dynamics``, ``holding_torque`` and ``mass_matrix`` (a floating base has no single joint-space
-model). Solver settings and why: :data:`sts_jax.plant.mjcf_build.CONTACT_OPTION`.
+model). The constraint solver runs :data:`SOLVER_ITERATIONS` Newton iterations per step, unrolled
+(:meth:`ContactSimulator.step`; the MJCF's own settings: :data:`sts_jax.plant.mjcf_build.CONTACT_OPTION`).
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ from sts_jax.plant import anthropometry as anth
 from sts_jax.plant.mjx import MjxSimulator, apply_params, mjx
 from sts_jax.plant.model import Plant, PlantParams, base_qpos, default_params
 
+SOLVER_ITERATIONS = 4
+"""Newton iterations of the constraint solver per physics step (see :meth:`ContactSimulator.step`)."""
 SETTLE_ITERATIONS = 5
 """Forward passes of the secant search on the base height in :meth:`ContactSimulator.init`."""
 SETTLE_PROBE_M = 5e-4
@@ -130,6 +133,15 @@ def layout(m: mujoco.MjModel) -> ContactLayout:
     return ContactLayout(base, role, group, feet, np.array([body[s] for s in SIDES]), pelvis, hips, geom("seat"))
 
 
+def forward(model: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """``mjx.forward`` with :data:`SOLVER_ITERATIONS` Newton iterations, unrolled: MJX's own one, then its
+    solver rerun from each iterate (see :meth:`ContactSimulator.step`)."""
+    d = mjx.forward(model, d)
+    for _ in range(SOLVER_ITERATIONS - 1):
+        d = mjx.solve(model, d.replace(qacc_warmstart=d.qacc))
+    return d
+
+
 def _safe_ratio(num: Array, den: Array) -> Array:
     """num / den where den > 0, else NaN; the gradient stays finite (no 0/0 in either branch)."""
     ok = den > 1e-9
@@ -216,7 +228,7 @@ class ContactSimulator(MjxSimulator):
             # evaluation, by the secant through the last two after that. One forward pass in the loop body, so
             # the rollout compiles one more forward pass, not one per iteration.
             z_prev, f_prev, z, first, _ = carry
-            d = mjx.forward(model, d0.replace(qpos=qpos.at[bz].add(-z)))
+            d = forward(model, d0.replace(qpos=qpos.at[bz].add(-z)))
             f = self._normal_total(d)
             slope = (f - f_prev) / jnp.where(z == z_prev, 1.0, z - z_prev)
             ok = (~first) & (slope > 0)
@@ -227,6 +239,17 @@ class ContactSimulator(MjxSimulator):
         # The state returned is the last one evaluated (the search's next-to-last iterate).
         *_, d = jax.lax.fori_loop(0, SETTLE_ITERATIONS, secant, (zero, zero, zero, jnp.asarray(True), d0))
         return d.replace(qacc_warmstart=d.qacc)
+
+    def step(self, model: mjx.Model, state: mjx.Data, tau: Array) -> mjx.Data:
+        """One Euler step with joint torques ``tau`` (N m), the contact forces from :data:`SOLVER_ITERATIONS`
+        Newton iterations. The MJCF asks MJX for one (``iterations="1"``: more would run MJX's solver in a
+        ``lax.while_loop``, which reverse mode cannot differentiate and ``vmap`` runs to the slowest lane);
+        the others rerun MJX's solver from the last iterate (``mjx.solve`` warm-started), unrolled. One
+        iteration alone is exact while the set of active contacts stays the same but not when it changes:
+        there it left the solution off by up to ~150 N for a step, and in a hard landing on the feet the
+        rollout blew up where the converged solver's did not."""
+        j = self.joints
+        return mjx.euler(model, forward(model, state.replace(ctrl=state.ctrl.at[j.actuator].set(tau * j.sign))))
 
     # ---- reading the contacts -------------------------------------------------------------------------
 

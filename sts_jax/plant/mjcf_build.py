@@ -345,12 +345,12 @@ CONTACT_OPTION = (
     '  <option timestep="0.001" gravity="0 0 -9.81" integrator="Euler" cone="pyramidal" solver="Newton" '
     'iterations="1" ls_iterations="4"/>\n'
 )
-"""The contact plant's solver: Newton with ONE iteration and 4 line-search steps, pyramidal cone. With more
-iterations MJX runs the solver in a ``lax.while_loop``, which reverse mode cannot differentiate (and under
-``vmap`` the loop runs until the slowest lane converges); one Newton step from the previous step's warm start
-is what a feasibility prototype found to match native MuJoCo's forces, keep ``jax.grad`` working and cost
-100 (B = 1) to 21 (B = 64) us per step on a 2-core CPU. The pyramidal cone: with the elliptic cone the
-friction forces read back through ``mjx.get_data`` were shifted by one constraint row."""
+"""The contact plant's solver as MJX sees it: Newton, ONE iteration, 4 line-search steps, pyramidal cone. With
+more iterations MJX runs its solver in a ``lax.while_loop``, which reverse mode cannot differentiate (and which
+``vmap`` runs until the slowest lane converges); the contact backend instead reruns that one iteration,
+unrolled (:data:`sts_jax.plant.contact.SOLVER_ITERATIONS`), which matched native MuJoCo's converged solver to
+1e-11 N. The pyramidal cone: with the elliptic cone the friction forces read back through ``mjx.get_data``
+were shifted by one constraint row (a feasibility prototype's finding)."""
 
 HEEL_TOE_RADIUS = 0.02
 """Radius of the heel and toe contact spheres, m; their lowest points lie on the sole plane (the wearer's foot
@@ -442,8 +442,9 @@ def human_exo_contact_xml(body_mass: float = anth.SUBJECT_MASS, height: float = 
         "there: they span the trunk's CoM) and one sphere per thigh\n"
         f"({THIGH_SEAT_DISTANCE:g} m from the hip); the pelvis, knee (r {KNEE_SPHERE_RADIUS:g} m), shoulder and "
         f"head (r {TRUNK_SPHERE_RADIUS:g} m) spheres also meet the floor, so a fall\n"
-        "does not pass through it. Solver: Newton, 1 iteration, 4 line-search steps, pyramidal cone (reverse-mode\n"
-        "gradients and vmap need the solver loop unrolled; see sts_jax.plant.mjcf_build.CONTACT_OPTION). Euler, 1 ms.\n"
+        "does not pass through it. Solver: Newton, 1 iteration (the MJX backend reruns it, unrolled, so that\n"
+        "reverse-mode gradients and vmap work: sts_jax.plant.mjcf_build.CONTACT_OPTION), 4 line-search steps,\n"
+        "pyramidal cone. Euler, 1 ms.\n"
         "Keyframe `seated`: the seated pose with the feet flat on the floor and the pelvis on the seat.\n"
         "Geoms of group 2 (green) are the contact spheres; the rest is for the eye only."
     )
