@@ -276,9 +276,9 @@ def test_fall_criterion_on_synthetic_records():
     lift = base["foot_normal_N"].copy()
     lift[500:590, 0] = 0.0  # 90 ms: not yet a fall
     assert not bool(co.outcome(t, obs._replace(foot_normal_N=lift), W).fell)
-    lift[500:620, 0] = 0.0  # 120 ms: a fall, at 0.601 s
+    lift[500:620, 0] = 0.0  # 120 ms: a fall, once lifted for more than 0.1 s (101 samples: at t = 0.6 s)
     o = co.outcome(t, obs._replace(foot_normal_N=lift), W)
-    assert bool(o.fell) and bool(o.foot_lift) and float(o.fall_s) == pytest.approx(0.601)
+    assert bool(o.fell) and bool(o.foot_lift) and float(o.fall_s) == pytest.approx(0.6)
     lift_before = base["foot_normal_N"].copy()
     lift_before[:190, 0] = 0.0  # a lifted foot while seated is no fall
     assert not bool(co.outcome(t, obs._replace(foot_normal_N=lift_before), W).fell)
@@ -392,7 +392,7 @@ def test_seat_geometry_is_the_seated_pose():
     mujoco.mj_forward(m, d)
     seat_top = m.geom("seat").pos[2] + m.geom("seat").size[2]
     hip_z = d.xanchor[m.joint("hip_r").id][2]
-    assert hip_z - seat_top == pytest.approx(0.08, abs=1e-9)
+    assert hip_z - seat_top == pytest.approx(0.08, abs=1e-8)  # the MJCF's 9 digits
     for name in ("heel_r", "toe_r", "heel_l", "toe_l"):
         g = m.geom(name).id
         assert d.geom_xpos[g][2] - m.geom_size[g][0] == pytest.approx(0.0, abs=1e-8)
