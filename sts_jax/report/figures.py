@@ -503,3 +503,47 @@ def plot_com_paths(by_controller: Mapping[str, Mapping], path: FigurePath = None
     ax.set_title("Centre-of-mass path (dot: seated start)")
     ax.legend(fontsize=8)
     return finish_figure(fig, path)
+
+
+def plot_contact(
+    series: Mapping[str, Mapping[str, Any]],
+    outcomes: Mapping[str, Mapping[str, Any]],
+    weight_N: float,
+    path: FigurePath = None,
+) -> Figure:
+    """The contact plant's forces per controller over time: the seat's normal force and both feet's vertical
+    ground reaction force, each over the body weight W, and the CoM's margin over the heel-toe support (cm,
+    positive inside); seat-off (dashed) and a fall (cross) marked per controller.
+
+    Args:
+        series: Per controller ``{"t_s", "seat_N", "feet_N", "com_margin_m"}`` (:mod:`sts_jax.studies.alpha_contact`).
+        outcomes: Per controller :func:`sts_jax.loop.contact_outcomes.summary` (``seat_off_s``, ``fall_s``).
+        weight_N: W, N.
+        path: Where to save it (None: not saved).
+    """
+    fig = Figure(figsize=(9.0, 7.2), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    for i, (name, s) in enumerate(series.items()):
+        c = _color(name, i)
+        t = np.asarray(s["t_s"])
+        o = outcomes[name]
+        label = name + (" (falls)" if o.get("fell") else "")
+        axes[0].plot(t, np.asarray(s["seat_N"]) / weight_N, color=c, label=label)
+        axes[1].plot(t, np.asarray(s["feet_N"]) / weight_N, color=c)
+        axes[2].plot(t, 100 * np.asarray(s["com_margin_m"]), color=c)
+        for ax in axes:
+            if np.isfinite(o.get("seat_off_s", np.nan)):
+                ax.axvline(o["seat_off_s"], color=c, ls="--", lw=0.8)
+        if np.isfinite(o.get("fall_s", np.nan)):
+            k = int(np.argmin(np.abs(t - o["fall_s"])))
+            axes[2].plot(t[k], 100 * np.asarray(s["com_margin_m"])[k], "x", color=c, ms=9, mew=2)
+    axes[0].set_ylabel("seat force / W")
+    axes[1].set_ylabel("feet vertical GRF / W")
+    axes[2].set_ylabel("CoM margin over feet (cm)")
+    axes[2].axhline(0.0, color="k", lw=0.8)
+    axes[2].set_xlabel("time (s)")
+    axes[0].set_title(f"Contact plant: seat and ground forces (W = {weight_N:.0f} N); dashed: seat-off, x: fall")
+    axes[0].legend(fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return finish_figure(fig, path)

@@ -37,7 +37,7 @@ from sts_jax.conventions import JOINT_TYPES
 from sts_jax.loop import margins as margins_mod
 from sts_jax.loop.rollout import Rollout
 from sts_jax.scenario import Scenario
-from sts_jax.studies import alpha_report, alpha_summary
+from sts_jax.studies import alpha_contact, alpha_report, alpha_summary
 from sts_jax.studies.contract import Clock, Output
 from sts_jax.tuning import ensemble as ensemble_mod
 from sts_jax.tuning import evaluator as tuning
@@ -98,6 +98,8 @@ class StudyResult:
             pose (:func:`~sts_jax.controllers.linearize.sampled_pd_stability`).
         pid_ensemble_search: The same PID search on the training ensemble's risk (``[pid_tuning] objective =
             "ensemble"``), scored on the test ensemble as :data:`ENSEMBLE_PID`; None otherwise.
+        contact: The contact plant's outcomes (``[scenario] contact = true``, :mod:`sts_jax.studies.alpha_contact`);
+            None on the welded plant.
     """
 
     scenario: Scenario
@@ -123,6 +125,7 @@ class StudyResult:
     discrete_lqr: DiscreteLQR | None = None
     margins: dict[str, dict[str, margins_mod.Margins]] = dataclasses.field(default_factory=dict)
     pid_ensemble_search: tuning.PIDSearch | None = None
+    contact: alpha_contact.ContactPart | None = None
 
     @property
     def J_grid(self) -> np.ndarray:
@@ -307,6 +310,11 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
         for pose, lz in poses.items()
     }
     mark("margins_s")
+    contact = None
+    if scn.contact_sim is not None:
+        gd_alphas = [float(np.asarray(p.alpha)[p.best_index]) for p in paths]
+        contact = alpha_contact.compute(scn, ev, tuned, base, alpha_grid, gd_alphas, progress)
+        mark("contact_s")
     return StudyResult(
         scn,
         lin,
@@ -331,6 +339,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
         dlqr,
         margin,
         pid_ens,
+        contact,
     )
 
 

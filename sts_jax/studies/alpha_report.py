@@ -112,6 +112,7 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         "",
         report.markdown_table(outcomes.table_rows(summary["outcomes"])) if "outcomes" in summary else "n/a",
         "",
+        contact_markdown(summary),
         ensemble_markdown(summary),
         margins_markdown(summary),
         "## Every metric per joint",
@@ -136,6 +137,37 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
             "",
         ]
     return "\n".join(lines) + "\n"
+
+
+def contact_markdown(summary: Mapping[str, Any]) -> str:
+    """The contact plant's outcomes and gradient checks (``summary["contact"]``); empty on the welded plant."""
+    c = summary.get("contact")
+    if not c:
+        return ""
+    rows = [
+        {
+            "controller": name,
+            "stood": o["stood"],
+            "fell": o["fell"],
+            "fall at (s)": o["fall_s"],
+            "seat-off (s)": o["seat_off_s"],
+            "re-seated": o["reseated"],
+            "min CoM margin (cm)": 100 * o["min_com_margin_m"],
+            "seat + feet at t = 0 / W": o["support_over_weight"],
+            "why": ", ".join(k for k in ("foot_lift", "com_outside", "body_on_floor", "pitch_out", "diverged") if o[k]),
+        }
+        for name, o in c["outcomes"].items()
+    ]
+    grads = [{"at": k, **{kk: v for kk, v in g.items()}} for k, g in c["gradient_check"].items()]
+    return (
+        f"## On the contact plant ({c['plant']})\n\nW = {c['weight_N']:.1f} N. Seat-off: {c['criteria']['seat_off']}. "
+        f"Fall: {c['criteria']['fall']}.\n\n"
+        + report.markdown_table(rows, float_fmt=".3g")
+        + "\n\nThe alpha gradient against central differences (a gradient found unreliable is not used: the "
+        "grid's alpha* stands):\n\n"
+        + (report.markdown_table(grads, float_fmt=".4g") if grads else "no alpha inside (0, 1) to check")
+        + "\n\n"
+    )
 
 
 def sides_markdown(summary: Mapping[str, Any]) -> str:
@@ -365,6 +397,9 @@ def files(
     }
     if images is not None:
         out["posture_render.png"] = lambda p: posture.plot_posture_images(images, labels, path=p)
+    if res.contact is not None:
+        part = res.contact
+        out["contact.png"] = lambda p: figures.plot_contact(part.series, part.outcomes, part.weight_N, path=p)
     out.update(export_files(res, {"config_file": summary.get("config_file")}))
     if vid is not None and vid.data is not None:
         data = vid.data

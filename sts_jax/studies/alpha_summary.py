@@ -21,6 +21,7 @@ from sts_jax.conventions import JOINT_TYPES, JOINTS
 from sts_jax.loop import metrics, outcomes
 from sts_jax.loop.rollout import Rollout, composite_cost
 from sts_jax.report import tables as report
+from sts_jax.studies import alpha_contact
 from sts_jax.tuning import ensemble
 from sts_jax.tuning import evaluator as tuning
 
@@ -263,4 +264,6 @@ def build(
             "note": MARGINS_NOTE,
             **{pose: {n: m.to_dict() for n, m in per.items()} for pose, per in res.margins.items()},
         },
+        # The contact plant's outcomes: a key only where the study ran on it (welded summaries stay as they were).
+        **({} if res.contact is None else {"contact": alpha_contact.summary(res.contact)}),
     }

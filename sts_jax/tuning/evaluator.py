@@ -155,19 +155,10 @@ def rollout_costs(rollout: Rollout) -> tuple[Array, Array, Array, Array]:
 def _rollout(
     static: Static, ctrl_params: Any, loop_params: Any, plant_params: Any, trajectory: Any, key: Any
 ) -> Rollout:
-    if getattr(static.sim, "observe", None) is not None:  # the contact plant: a fall counts as diverged
-        return contact_outcomes.rollout_with_falls(
-            static.sim,
-            static.controller,
-            ctrl_params,
-            plant_params,
-            trajectory,
-            loop=static.loop,
-            loop_params=loop_params,
-            key=key,
-            checkpoint=static.checkpoint,
-        )
-    return rollout_closed_loop(
+    # The contact plant (a simulator that observes its contacts): a fall counts as diverged.
+    contact = getattr(static.sim, "observe", None) is not None
+    run = contact_outcomes.rollout_with_falls if contact else rollout_closed_loop
+    return run(
         static.sim,
         static.controller,
         ctrl_params,
