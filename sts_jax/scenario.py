@@ -277,6 +277,10 @@ def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
     sim = simulator.make(plant, sc.backend, timestep=None if abs(dt - plant.dt) <= 1e-12 else dt)
     contact_sim = None
     if sc.contact:  # the world the controller meets; the welded plant above stays its design model
+        if sc.model not in CONTACT_MODELS:  # a config is checked on loading; Scenario.with_model is not
+            raise ValueError(
+                f"scenario.contact = true: plant {sc.model!r} has no contact model ({', '.join(CONTACT_MODELS)})"
+            )
         world = model.load(CONTACT_MODELS[sc.model])
         contact_sim = simulator.make(world, "mjx", timestep=None if abs(dt - world.dt) <= 1e-12 else dt)
     params = wearer_params(plant, cfg.wearer)
