@@ -71,6 +71,10 @@ def test_committed_results_were_made_with_the_shipped_configs(study):
     # The realistic-loop file is stored as an absolute path of the machine that ran it: compare its name.
     ran, ours = summary["config"]["experiment"], shipped["experiment"]
     assert Path(ran.pop("realistic_loop") or ".").name == Path(ours.pop("realistic_loop") or ".").name
+    # scenario.contact came after these results; at its default (false: the welded plant) it runs the loop
+    # they ran, bit for bit. Results written since carry it.
+    if "contact" not in summary["config"]["scenario"] and shipped["scenario"].get("contact") is False:
+        del shipped["scenario"]["contact"]
     assert summary["config"] == shipped  # as written: inf is null in strict JSON
     assert summary["config_file"] == f"tuning/{study}.toml" and summary["quick"] is False
 
