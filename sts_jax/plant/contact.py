@@ -3,14 +3,18 @@
 ``mjcf/human_exo_contact.xml`` (written by :func:`sts_jax.plant.mjcf_build.human_exo_contact_xml`) is the
 welded plant's wearer and exoskeleton with the feet free: a sagittal floating base (``base_x``, ``base_z``,
 ``base_pitch``) at one pelvis, heel and toe spheres on a floor plane, pelvis and thigh spheres on a seat box.
-:class:`ContactSimulator` is the :class:`~sts_jax.plant.mjx.MjxSimulator` of that model with three changes:
+:class:`ContactSimulator` is the :class:`~sts_jax.plant.mjx.MjxSimulator` of that model with four changes:
 
 * :meth:`ContactSimulator.init` places the base so that the feet rest flat on the floor at the joint pose q
   (the mean of both sides' foot pitch zeroed, the lowest heel or toe sphere on the floor, the ankles' mean at
   x = 0), with a base velocity that keeps the feet still, then lowers the base by the contacts' static
   penetration (a secant search on the base height until the contacts' normal forces carry the weight:
   well under a millimetre), so a rollout starts at rest instead of sinking into the contacts for its first
-  20 ms. At the seated pose the pelvis and thighs then rest on the seat.
+  20 ms. At the seated pose the pelvis and thighs then rest on the seat (seat + feet carry 1.0005 x the
+  weight at t = 0). A pose that is no equilibrium starts with less (standing with no torque: 0.97 x, the body
+  already accelerating down).
+* :meth:`ContactSimulator.step` runs :data:`SOLVER_ITERATIONS` Newton iterations of the constraint solver,
+  unrolled (the MJCF asks MJX for one: its settings are :data:`sts_jax.plant.mjcf_build.CONTACT_OPTION`).
 * :meth:`ContactSimulator.prepare` also moves the seat with the wearer: its top stays
   :data:`~sts_jax.plant.mjcf_build.SEAT_BELOW_HIP` below the hip joint centre at the seated pose
   (:data:`~sts_jax.plant.anthropometry.SEATED_POSE_DEG`), so a taller or shorter wearer sits on it too (a
@@ -22,8 +26,8 @@ welded plant's wearer and exoskeleton with the feet free: a sagittal floating ba
 
 The controllers' design (linearisation, holding torques) stays on the welded plant: this backend refuses
 ``forward_dynamics``, ``holding_torque`` and ``mass_matrix`` (a floating base has no single joint-space
-model). The constraint solver runs :data:`SOLVER_ITERATIONS` Newton iterations per step, unrolled
-(:meth:`ContactSimulator.step`; the MJCF's own settings: :data:`sts_jax.plant.mjcf_build.CONTACT_OPTION`).
+model). ``observe`` reads MJX's JAX implementation's contact list (``Data._impl.contact``), fixed in size: one
+contact per ``<pair>`` here.
 """
 
 from __future__ import annotations
