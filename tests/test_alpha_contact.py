@@ -55,3 +55,21 @@ def test_the_alpha_gradient_is_checked_where_it_is_defined_and_reported(part):
     md = alpha_report.contact_markdown({"contact": s})
     assert md.startswith("## On the contact plant") and "Hybrid" in md and "grid alpha*" in md
     assert alpha_report.contact_markdown({}) == ""  # the welded plant: no section
+
+
+def test_the_ensemble_is_scored_on_the_contact_plant(part, monkeypatch):
+    """Every batch of a contact study rolls out on the contact plant, the ensemble's included (it once used the
+    welded design plant's simulator and so reported the welded stand rates)."""
+    from sts_jax.tuning import ensemble
+
+    scn, _ = part
+    seen = []
+
+    def spy(batch, *args, static, **kwargs):
+        seen.append(static.sim)
+        raise RuntimeError("stop before compiling")
+
+    monkeypatch.setattr(ensemble, "_member_costs", spy)
+    with pytest.raises(RuntimeError, match="stop before compiling"):
+        ensemble.evaluate(alpha.evaluator(scn), ensemble.nominal(scn), scn.presets.hybrid_pid)
+    assert seen == [scn.rollout_sim] and scn.rollout_sim is not scn.sim

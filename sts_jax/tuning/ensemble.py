@@ -267,7 +267,7 @@ def evaluate(ev: tuning.Evaluator, ens: Ensemble, ctrl: Any, per_member: bool = 
     row per member; ``ev``'s simulator and controller, the ensemble's loop), in one vmapped batch sharded over
     the devices (of every process in a multi-process run: :mod:`sts_jax.tuning.distributed`)."""
     sc = ev.scenario
-    static = tuning.Static(sc.sim, ev.controller, ens.loop, ev.checkpoint)
+    static = tuning.Static(sc.rollout_sim, ev.controller, ens.loop, ev.checkpoint)
     batch = cases(ens, ctrl, per_member)
     sharding = tuning.batch_sharding()
     n_dev = sharding.mesh.size
