@@ -1,23 +1,16 @@
 """Tests run in float64: the physics checks compare against native MuJoCo (double precision).
 
-XLA's CPU backend optimisation is off (see below). The CLI tests call ``tune.main``, which switches JAX's
-persistent compilation cache on for the rest of the process. The suite runs with it off (``STS_JAX_CACHE=0``):
-tests then never depend on, or write into, a cache left by another run, and JAX's cache writer (which aborted
-the whole process here while serialising a gradient executable) is never called. Where libEGL is found,
-``MUJOCO_GL=egl`` is set before anything imports MuJoCo, so the rendering tests (posture render, rollout
-videos) render offscreen.
+The CLI tests call ``tune.main``, which switches JAX's persistent compilation cache on for the rest of the
+process. The suite runs with it off (``STS_JAX_CACHE=0``): tests then never depend on, or write into, a cache
+left by another run, and JAX's cache writer (which aborted the whole process here while serialising a gradient
+executable) is never called. Where libEGL is found, ``MUJOCO_GL=egl`` is set before anything imports MuJoCo,
+so the rendering tests (posture render, rollout videos) render offscreen.
 """
 
 import ctypes.util
 import os
 
-# The suite's problems are small (short rollouts, a few members): XLA's compile time dominates their run time,
-# and most of it is LLVM's optimisation of the CPU code. Without it a compile takes about half as long and a
-# rollout runs 2-3x slower, a net gain here; results agree to rounding (no test compares bits with a file
-# written by an optimised run). Set before JAX starts its CPU backend; a user's own XLA_FLAGS are kept.
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
-
-import jax  # noqa: E402
+import jax
 
 jax.config.update("jax_enable_x64", True)
 os.environ["STS_JAX_CACHE"] = "0"
