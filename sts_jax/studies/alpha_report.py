@@ -112,7 +112,7 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         "",
         report.markdown_table(outcomes.table_rows(summary["outcomes"])) if "outcomes" in summary else "n/a",
         "",
-        contact_markdown(summary),
+        *([contact_markdown(summary)] if summary.get("contact") else []),  # the contact plant only
         ensemble_markdown(summary),
         margins_markdown(summary),
         "## Every metric per joint",
