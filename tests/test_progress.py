@@ -48,13 +48,14 @@ class _Costs(NamedTuple):
 class _FakeEvaluator(tuning.Evaluator):
     """Each candidate x of a batch is a rollout with RMSE x rad, no effort, fallen where x < 0."""
 
-    def _batch(self, batch: Any) -> Any:
-        x = np.asarray(batch)
+    def _rollouts(self, part: Any, scene: Any) -> Any:
+        x = np.asarray(part)
         return _Costs(x, np.zeros_like(x), x < 0, np.zeros_like(x, dtype=bool))
 
 
 def test_a_grid_reports_its_lowest_J_so_far_per_chunk():
-    ev = _FakeEvaluator(scenario=None, controller=None, chunk=2)  # type: ignore[arg-type]
+    scn = SimpleNamespace(loop_params=None, plant_params=None, trajectory=None, key=None)
+    ev = _FakeEvaluator(scenario=scn, controller=None, chunk=2)  # type: ignore[arg-type]
     batch = jnp.asarray([0.5, -1.0, 0.3, 0.4, 0.1])
     rec = Recorder()
     costs = ev.costs(batch, rec, "grid", weights=(1.0, 0.0))

@@ -251,7 +251,7 @@ class Evaluator:
             part = distributed.place_batch(jax.tree.map(lambda x, i=idx: x[i], batch), sharding)
             # Wait for the chunk before reporting it: JAX dispatches asynchronously, and a bar that advances
             # at dispatch shows nothing but the compile of the first chunk.
-            out = jax.block_until_ready(_batch_rollouts(part, *scene, static=self.static, vary_loop=self.vary_loop))
+            out = jax.block_until_ready(self._rollouts(part, scene))
             m = min(chunk, n - start)
             got = fetch(out, m)
             if weights is None:
@@ -260,6 +260,11 @@ class Evaluator:
                 best = lowest(got.J(*weights), best)
                 progress(stage, min(start + chunk, n), n, best_J=best)
             yield got
+
+    def _rollouts(self, part: Any, scene: Any) -> Any:
+        """The compiled rollouts of one placed chunk, with the scenario's placed (loop params, plant params,
+        trajectory, key): the one place a chunk is run (a seam the progress tests replace)."""
+        return _batch_rollouts(part, *scene, static=self.static, vary_loop=self.vary_loop)
 
     def costs(
         self,
