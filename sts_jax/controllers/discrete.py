@@ -169,8 +169,8 @@ def riccati_recursion(A: Array, B: Array, Q: Array, R: Array, P_final: Array) ->
         P = _sym(Acl.T @ P_next @ Acl + Q + K.T @ R @ K)
         return P, (K, P)
 
-    _, (K, P) = lax.scan(step, _sym(jnp.asarray(P_final, dtype)), (A, B), reverse=True)
-    return K, P
+    gains: tuple[Array, Array] = lax.scan(step, _sym(jnp.asarray(P_final, dtype)), (A, B), reverse=True)[1]
+    return gains
 
 
 def design_dtvlqr_from(
