@@ -137,9 +137,21 @@ def test_hold_length_and_validation():
 
 
 def test_unknown_name_lists_available():
-    assert "default" in reference.available()
+    assert {"default", "balance"} <= set(reference.available())
     with pytest.raises(ValueError, match=r"unknown reference 'nope'; available: .*default"):
         load("nope")
+
+
+def test_balance_reference_starts_seated_ends_standing_and_rises_after_a_third(ref):
+    bal = load("balance")
+    assert bal.q.shape == ref.q.shape and bal.symmetric
+    np.testing.assert_allclose(bal.q_deg[0, :3], [88.0, 98.0, 15.0], atol=0.05)
+    np.testing.assert_allclose(bal.q_deg[bal.motion][-1, :3], ref.q_deg[ref.motion][-1, :3], atol=0.05)
+    meta = bal.meta["problem"]["balance"]
+    assert meta["from_fraction"] == pytest.approx(0.33) and meta["margin_m"] > 0.0
+    # the trunk leans forward while the pelvis stays on the seat: the hip flexes further before the knee opens
+    third = int(0.33 * (bal.motion.sum() - 1))
+    assert bal.q_deg[third // 2, 0] > 100.0 > ref.q_deg[third // 2, 0]
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -683,6 +695,58 @@ def test_generator_reproduces_shipped_file(tmp_path):
     # the same problem, apart from the mesh
     assert meta["problem"] == meta_ref["problem"] and meta["model"] == meta_ref["model"]
     json.dumps(meta)
+
+
+def _motion_columns(r: reference.Reference):
+    idx = [r.index(j) for j in ("hip_r", "knee_r", "ankle_r")]
+    m = r.motion
+    return r.t[m], r.q[m][:, idx], r.qd[m][:, idx], r.qdd[m][:, idx]
+
+
+@pytest.mark.skipif(not HAS_OPENSIM, reason="needs the opensim extra (pip install 'sts_jax[opensim]')")
+def test_centre_of_pressure_from_newton_euler_equals_the_one_from_the_ankle_torque():
+    """Two independent routes to where the floor pushes on a welded foot: the whole body's momentum balance
+    (no joint torque in it) and the foot's moment balance about the ankle with the inverse-dynamics torque."""
+    from sts_jax.plant import anthropometry as anth
+    from sts_jax.reference.moco_model import ground_reaction, inverse_dynamics, mass_kinematics
+    from sts_jax.reference.settings import MocoSettings
+
+    settings = MocoSettings()
+    t, q, qd, qdd = _motion_columns(load("balance"))
+    gr = ground_reaction(settings, t, q)
+    tau_ankle = inverse_dynamics(settings, q, qd, qdd)[:, 2]
+    kin = mass_kinematics(settings, q[:1])
+    foot = int(np.argmin(kin["body_com"][0, :, 1]))  # the welded foot: the lowest body
+    m_f, x_f = kin["mass"][foot], kin["body_com"][0, foot, 0]
+    fx, fy = gr["force"][:, 0], gr["force"][:, 1]
+    cop_from_ankle = (x_f * m_f * anth.G - tau_ankle - anth.ANKLE_HEIGHT * fx) / fy
+    inner = slice(10, -10)  # one-sided differences at the ends
+    np.testing.assert_allclose(gr["cop_x"][inner], cop_from_ankle[inner], atol=1e-4)
+    np.testing.assert_allclose(fy[inner], kin["mass"].sum() * anth.G, rtol=0.15)  # about the weight
+
+
+@pytest.mark.skipif(not HAS_OPENSIM, reason="needs the opensim extra (pip install 'sts_jax[opensim]')")
+def test_balance_reference_keeps_the_com_over_the_feet_after_it_leaves_the_seat():
+    from sts_jax.reference.generate import balance_check
+    from sts_jax.reference.moco_model import mass_kinematics
+    from sts_jax.reference.settings import BalanceSettings, MocoSettings
+
+    bal = BalanceSettings()
+    checks = {}
+    for name in ("default", "balance"):
+        t, q, _, _ = _motion_columns(load(name))
+        checks[name] = balance_check(MocoSettings(), t, q, bal)
+    ok, old = checks["balance"], checks["default"]
+    assert ok["com_inside_support_min_m"] >= bal.margin_m - 1e-3, ok
+    assert ok["cop_inside_support_min_m"] > 0.0 and ok["vertical_force_min_n"] > 0.0, ok
+    assert ok["friction_ratio_max"] < 0.3, ok
+    assert old["com_inside_support_min_m"] < -0.03, old  # the default's CoM is behind the heels: a free foot tips
+    assert load("balance").meta["balance_check"] == ok  # the shipped metadata states the same check
+    # before a third of the motion, the pelvis stays on the seat (within the clearance, after the 6 Hz filter)
+    t, q, _, _ = _motion_columns(load("balance"))
+    before = t < bal.from_fraction * t[-1] - 0.1
+    hip = mass_kinematics(MocoSettings(), q[before][::20])["hip"][:, 1]
+    assert np.ptp(hip) < 2.0 * bal.seat_clearance_m + 0.005, np.ptp(hip)
 
 
 @pytest.mark.skipif(not HAS_OPENSIM, reason="needs the opensim extra (pip install 'sts_jax[opensim]')")

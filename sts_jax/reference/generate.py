@@ -3,6 +3,7 @@
 Usage::
 
     python -m sts_jax.reference.generate      # full solve; rewrites sts_jax/reference/data/default.*
+    python -m sts_jax.reference.generate --balance  # the free-footed wearer's reference: data/balance.*
     python -m sts_jax.reference.generate --coarse --out /tmp/coarse.csv      # fast check (CI runs this)
 
 This module poses the problem, solves it and writes the result; the OpenSim model it is solved on (and its
@@ -38,6 +39,13 @@ Problem (the choices the paper leaves open; all in :class:`~sts_jax.reference.se
   tolerance matters more than the mesh: at 1e-4 the slow final extension stops wherever IPOPT does (several
   degrees apart between meshes); at 1e-6 25 and 200 intervals agree within 0.5 deg.
 
+With ``--balance`` (:class:`~sts_jax.reference.settings.BalanceSettings`, the reference ``balance`` that the
+contact plant's studies use): two more path constraints. Until a third of the motion (the end of the
+flexion-momentum phase) the hip joint centre stays within 5 mm of its seated height (the pelvis on the seat,
+the trunk leaning forward); from then on the whole-body centre of mass stays over the heel-toe support, 2 cm
+inside it. Every reference's metadata has a ``balance_check``: the floor's reaction by whole-body Newton-Euler
+and its centre of pressure after that instant (the default reference's CoM is behind the heels there).
+
 Post-processing (``processing.process``): cubic-Hermite resampling of Moco's (q, q') on the stretched time,
 1 kHz, 4th-order zero-lag Butterworth at 6 Hz, q' and q'' by central differences of the filtered q.
 """
@@ -61,15 +69,16 @@ import numpy as np
 
 from ..conventions import JOINT_TYPES, MOTION_DURATION_S, PHASE_FRACTIONS
 from ..plant import anthropometry as anth
-from . import processing
+from . import moco_model, processing
 from .io import write_reference
 from .loader import DATA_DIR
 from .moco_model import build_model, coordinate_path, inverse_dynamics, require_opensim, static_torques
-from .settings import COARSE_MESH_INTERVALS, FULL_MESH_INTERVALS, MocoSettings
+from .settings import COARSE_MESH_INTERVALS, FULL_MESH_INTERVALS, BalanceSettings, MocoSettings
 
 log = logging.getLogger(__name__)
 
 DEFAULT_OUT = DATA_DIR / "default.csv"
+BALANCE_OUT = DATA_DIR / "balance.csv"
 
 _POSE_KEYS = ("final_pose_deg", "static_torque_nm_start", "static_torque_nm_end")
 _PROBLEM_KEYS = (
@@ -165,6 +174,8 @@ def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
         problem.setStateInfo(f"{coordinate_path(joint)}/speed", [-settings.speed_bound, settings.speed_bound], 0.0, 0.0)
         problem.setControlInfo(f"/forceset/tau_{joint}", [-1.0, 1.0])
     problem.addGoal(osim.MocoControlGoal("effort", 1.0))
+    if settings.balance is not None:
+        _add_balance(osim, problem, settings, q_start)
 
     solver = study.initCasADiSolver()
     solver.set_num_mesh_intervals(settings.mesh_intervals)
@@ -194,8 +205,8 @@ def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
     }
     if lagged:
         info["final_pose_deg"] = dict(zip(JOINT_TYPES, np.round(np.degrees(q_end), 2).tolist()))
-        info["static_torque_nm_start"] = dict(zip(JOINT_TYPES, np.round(tau_start, 2).tolist()))
-        info["static_torque_nm_end"] = dict(zip(JOINT_TYPES, np.round(tau_end, 2).tolist()))
+        info["static_torque_nm_start"] = dict(zip(JOINT_TYPES, np.round(np.asarray(tau_start), 2).tolist()))
+        info["static_torque_nm_end"] = dict(zip(JOINT_TYPES, np.round(np.asarray(tau_end), 2).tolist()))
     log.info(
         "solver: %s after %d iterations, objective %.6f, %.1f s",
         info["status"],
@@ -225,6 +236,84 @@ def solve(settings: MocoSettings, verbose: bool = False) -> MocoResult:
         ]
     )
     return MocoResult(t, q, qd, tau, info, solution)
+
+
+BIG_M = 10.0
+"""A bound that never binds, m: the inactive side of a balance path constraint."""
+
+
+def _add_balance(osim: Any, problem: Any, settings: MocoSettings, q_start: np.ndarray) -> None:
+    """The two path constraints of :class:`~sts_jax.reference.settings.BalanceSettings` (see there)."""
+    bal = settings.balance
+    assert bal is not None
+    t_end = settings.solve_duration_s
+    t_b = bal.from_fraction * t_end
+    step = 1e-3 * t_end  # the bound switches over this time, between two collocation points
+
+    def switching(before: float, after: float):
+        f = osim.PiecewiseLinearFunction()
+        for t, v in ((0.0, before), (t_b - step, before), (t_b, after), (t_end, after)):
+            f.addPoint(t, v)
+        return f
+
+    hip_seated = float(moco_model.mass_kinematics(settings, q_start)["hip"][0, 1])
+    seat = osim.MocoOutputBoundConstraint()
+    seat.setName("pelvis_on_seat")
+    seat.setOutputPath("/bodyset/pelvis|position")
+    seat.setOutputIndex(1)
+    seat.setLowerBound(switching(hip_seated - bal.seat_clearance_m, hip_seated - bal.seat_clearance_m))
+    seat.setUpperBound(switching(hip_seated + bal.seat_clearance_m, BIG_M))
+    problem.addPathConstraint(seat)
+    heel, toe = bal.support_m
+    com = osim.MocoOutputBoundConstraint()
+    com.setName("com_over_feet")
+    com.setOutputPath("|com_position")
+    com.setOutputIndex(0)
+    com.setLowerBound(switching(-BIG_M, heel + bal.margin_m))
+    com.setUpperBound(switching(BIG_M, toe - bal.margin_m))
+    problem.addPathConstraint(com)
+    log.info(
+        "balance: pelvis on the seat (hip %.3f +- %.3f m) until %.3f s, then the CoM in [%.3f, %.3f] m",
+        hip_seated,
+        bal.seat_clearance_m,
+        t_b,
+        heel + bal.margin_m,
+        toe - bal.margin_m,
+    )
+
+
+def balance_check(
+    settings: MocoSettings, t: np.ndarray, q: np.ndarray, balance: BalanceSettings | None = None
+) -> dict[str, Any]:
+    """How a motion would stand a free-footed wearer: the floor's reaction and its centre of pressure.
+
+    From ``balance.from_fraction`` of the motion on (the pelvis off the seat), by whole-body Newton-Euler
+    (:func:`~sts_jax.reference.moco_model.ground_reaction`): the least distance of the CoM and of the centre
+    of pressure inside the heel-toe support (negative: outside, a free foot would tip; m), the least vertical
+    force (negative: the feet would have to be pulled down; N) and the largest ``|F_x / F_y|`` (the friction
+    a floor must supply). The default reference (no balance constraint) is checked with the default
+    :class:`~sts_jax.reference.settings.BalanceSettings`.
+    """
+    bal = balance or settings.balance or BalanceSettings()
+    gr = moco_model.ground_reaction(settings, t, q)
+    after = t >= t[0] + bal.from_fraction * (t[-1] - t[0])
+    heel, toe = bal.support_m
+
+    def inside(x: np.ndarray) -> float:
+        return round(float(np.min(np.minimum(x[after] - heel, toe - x[after]))), 4)
+
+    fx, fy = gr["force"][after, 0], gr["force"][after, 1]
+    return {
+        "from_s": round(float(t[after][0]), 4),
+        "support_m": [round(heel, 4), round(toe, 4)],
+        "com_inside_support_min_m": inside(gr["com_x"]),
+        "cop_inside_support_min_m": inside(gr["cop_x"]),
+        "vertical_force_min_n": round(float(np.min(fy)), 1),
+        "friction_ratio_max": round(float(np.max(np.abs(fx / fy))), 3),
+        "com_x_at_from_m": round(float(gr["com_x"][after][0]), 4),
+        "method": "whole-body Newton-Euler of the model's bodies (central differences of the 1 kHz poses); "
+        "the centre of pressure is where the floor's moment vanishes",
+    }
 
 
 def standing_pose(settings: MocoSettings) -> np.ndarray:
@@ -280,8 +369,15 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
     meta: dict[str, Any] = {
         "name": out.stem,
         "description": f"Predictive torque-driven sit-to-stand (OpenSim Moco), normalised to {MOTION_DURATION_S} "
-        "s, 1 kHz, 6 Hz zero-lag Butterworth; symmetric (one side listed, same for both legs).",
+        "s, 1 kHz, 6 Hz zero-lag Butterworth; symmetric (one side listed, same for both legs)."
+        + (
+            ""
+            if settings.balance is None
+            else " Balance-constrained for free feet: the pelvis on the seat for the first "
+            f"{settings.balance.from_fraction:.0%} of the motion, then the centre of mass over the feet."
+        ),
         "generator": "python -m sts_jax.reference.generate"
+        + (" --balance" if settings.balance is not None else "")
         + (f" --mesh-intervals {settings.mesh_intervals}" if settings.mesh_intervals != FULL_MESH_INTERVALS else ""),
         "opensim_version": osim.GetVersionAndDate(),
         "date_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -298,7 +394,8 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
             "shank_length_m": anth.segment_length("shank", settings.height),
             "thigh_length_m": anth.segment_length("thigh", settings.height),
             "ankle_height_m": anth.ANKLE_HEIGHT,
-            "feet": "welded to the ground",
+            "feet": "welded to the ground"
+            + ("" if settings.balance is None else " in the solve; the balance constraint asks what free feet need"),
             "coordinates": "hip_flexion, knee_angle, ankle_angle; all flexion/dorsiflexion positive",
         },
         "actuators": {
@@ -316,6 +413,19 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
             "and final activations = static torques / optimal force), the final pose being the pose "
             "of least static effort in final_range_deg",
             **{k: v for k, v in res.info.items() if k in _POSE_KEYS},
+            **(
+                {}
+                if settings.balance is None
+                else {
+                    "balance": {
+                        **asdict(settings.balance),
+                        "constraints": "MocoOutputBoundConstraint 'pelvis_on_seat' (hip joint centre height "
+                        "within seat_clearance_m of its seated value before from_fraction, never below it less "
+                        "the clearance) and 'com_over_feet' (whole-body CoM x within support_m, margin_m inside, "
+                        "from from_fraction on)",
+                    }
+                }
+            ),
         },
         "solver": {
             "name": "MocoCasADiSolver (IPOPT)",
@@ -342,6 +452,7 @@ def generate(settings: MocoSettings, out: str | Path = DEFAULT_OUT, verbose: boo
             "limits": limits,
             "note": "sum of both sides; per side half of it (exo limits per side: exo_limit_nm_per_side)",
         },
+        "balance_check": balance_check(settings, t, q),
         "phase_fractions": list(PHASE_FRACTIONS),
         "angles_deg_at_percent": angle_table(t, q),
         "wall_s": None,  # filled below
@@ -376,8 +487,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_OUT,
-        help=f"output CSV; a .json sidecar and a _moco_solution.sto go beside it (default {DEFAULT_OUT})",
+        default=None,
+        help="output CSV; a .json sidecar and a _moco_solution.sto go beside it (default "
+        f"{DEFAULT_OUT}, with --balance {BALANCE_OUT})",
+    )
+    parser.add_argument(
+        "--balance",
+        action="store_true",
+        help="the reference of a free-footed wearer: the pelvis stays on the seat until a third of the motion, "
+        "then the centre of mass stays over the feet (reference.settings.BalanceSettings)",
     )
     parser.add_argument(
         "--coarse", action="store_true", help=f"coarse mesh ({COARSE_MESH_INTERVALS} intervals) for a fast check"
@@ -392,7 +510,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s: %(message)s")
     mesh = args.mesh_intervals or (COARSE_MESH_INTERVALS if args.coarse else FULL_MESH_INTERVALS)
-    meta = generate(MocoSettings(mesh_intervals=mesh), out=args.out, verbose=args.verbose)
+    settings = MocoSettings(mesh_intervals=mesh, balance=BalanceSettings() if args.balance else None)
+    out = args.out or (BALANCE_OUT if args.balance else DEFAULT_OUT)
+    meta = generate(settings, out=out, verbose=args.verbose)
     table = meta["angles_deg_at_percent"]
     log.info(
         "angles (deg) at %% of motion:\n%s",

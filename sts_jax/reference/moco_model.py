@@ -151,3 +151,70 @@ def static_torques(settings: MocoSettings, q: np.ndarray) -> np.ndarray:
     """Torques (two-sided chain, N m) holding poses ``q`` (rad, shape ``(N, 3)``) at rest."""
     q = np.atleast_2d(q)
     return inverse_dynamics(settings, q, np.zeros_like(q), np.zeros_like(q))
+
+
+def mass_kinematics(settings: MocoSettings, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Every body's centre of mass and angle, the whole-body CoM and the hip joint centre, pose by pose.
+
+    Args:
+        settings: The Moco problem (its model's segments).
+        q: Hip/knee/ankle angles, shape ``(N, 3)``, rad.
+
+    Returns:
+        ``"body_com"`` ``(N, B, 2)`` m and ``"body_angle"`` ``(N, B)`` rad (ground frame: x anterior of the ankle
+        axis, y up from the floor), ``"mass"`` ``(B,)`` kg, ``"inertia"`` ``(B,)`` kg m^2 about each CoM,
+        ``"com"`` ``(N, 2)`` m and ``"hip"`` ``(N, 2)`` m (the pelvis frame's origin, the hip joint centre).
+    """
+    model = build_model(settings, actuators=False)
+    state = model.initSystem()
+    coords = [model.getCoordinateSet().get(COORDS[j]) for j in JOINT_TYPES]
+    bodies = [model.getBodySet().get(i) for i in range(model.getBodySet().getSize())]
+    q = np.atleast_2d(q)
+    n, b = q.shape[0], len(bodies)
+    body_com, body_angle, com, hip = np.empty((n, b, 2)), np.empty((n, b)), np.empty((n, 2)), np.empty((n, 2))
+    for k in range(n):
+        for i, coord in enumerate(coords):
+            coord.setValue(state, float(q[k, i]), False)
+        model.realizePosition(state)
+        for i, body in enumerate(bodies):
+            r = body.findStationLocationInGround(state, body.getMassCenter())
+            body_com[k, i] = r.get(0), r.get(1)
+            rot = body.getTransformInGround(state).R()
+            body_angle[k, i] = math.atan2(rot.get(1, 0), rot.get(0, 0))
+        c = model.calcMassCenterPosition(state)
+        com[k] = c.get(0), c.get(1)
+        h = model.getBodySet().get("pelvis").getPositionInGround(state)
+        hip[k] = h.get(0), h.get(1)
+    mass = np.array([body.getMass() for body in bodies])
+    inertia = np.array([body.getInertia().getMoments().get(2) for body in bodies])
+    return {"body_com": body_com, "body_angle": body_angle, "mass": mass, "inertia": inertia, "com": com, "hip": hip}
+
+
+def ground_reaction(settings: MocoSettings, t: np.ndarray, q: np.ndarray) -> dict[str, np.ndarray]:
+    """The force the floor must apply to the feet for a motion, and where (its centre of pressure).
+
+    The whole body's momentum balance (Newton-Euler about the ankle axis' foot point on the floor, the
+    origin's x): the floor's force ``F = sum m_i a_i - m g`` and, with its moment about the floor point
+    ``(x, 0)`` zero at the centre of pressure, ``x_cop = (dH_O/dt + g m x_com) / F_y`` where ``H_O`` is the
+    angular momentum about the origin. Velocities and accelerations by central differences of the poses
+    (``numpy.gradient``); independent of the solve, so it checks the motion as a free-footed wearer meets it.
+
+    Args:
+        settings: The Moco problem (its model's segments).
+        t: Times, s, shape ``(N,)``.
+        q: Hip/knee/ankle angles, rad, shape ``(N, 3)``.
+
+    Returns:
+        ``"force"`` ``(N, 2)`` N (x anterior, y up: the floor on the feet), ``"cop_x"`` ``(N,)`` m anterior of
+        the ankle axis, ``"com_x"`` ``(N,)`` m, ``"hip_y"`` ``(N,)`` m.
+    """
+    kin = mass_kinematics(settings, q)
+    m, inertia = kin["mass"], kin["inertia"]
+    r, theta = kin["body_com"], kin["body_angle"]
+    v = np.gradient(r, t, axis=0)
+    a = np.gradient(v, t, axis=0)
+    omega = np.gradient(np.unwrap(theta, axis=0), t, axis=0)
+    h_o = np.sum(m * (r[..., 0] * v[..., 1] - r[..., 1] * v[..., 0]) + inertia * omega, axis=1)
+    force = np.sum(m[None, :, None] * a, axis=1) + np.array([0.0, anth.G]) * m.sum()
+    cop_x = (np.gradient(h_o, t) + anth.G * m.sum() * kin["com"][:, 0]) / force[:, 1]
+    return {"force": force, "cop_x": cop_x, "com_x": kin["com"][:, 0], "hip_y": kin["hip"][:, 1]}

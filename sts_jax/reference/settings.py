@@ -18,6 +18,38 @@ FULL_MESH_INTERVALS = 100
 
 
 @dataclass(frozen=True)
+class BalanceSettings:
+    """A balance constraint for a wearer whose feet are free: the motion rises from the seat only once the
+    whole-body centre of mass is over the feet (m, s; x anterior of the ankle axis, heights above the floor).
+
+    Two path constraints (``MocoOutputBoundConstraint``) split the motion at ``from_fraction`` of it: before,
+    the hip joint centre stays within ``seat_clearance_m`` of its seated height (the pelvis stays on the seat;
+    the trunk leans forward, the flexion-momentum phase), and it never sinks further (the seat is rigid);
+    from then on, the centre of mass lies within
+    the heel-toe support, ``margin_m`` inside each end. The foot stays welded in the solve: the constraint
+    only asks of the motion what free feet would need (the ground reaction's centre of pressure is checked
+    afterwards, with inverse dynamics, in the reference's metadata).
+
+    Attributes:
+        from_fraction: Fraction of the motion at which the pelvis may leave the seat and from which the CoM
+            must be over the feet (0.33: the end of the flexion-momentum phase, ``PHASE_FRACTIONS[0]``).
+        support_m: Heel and toe x of the support relative to the ankle axis, m (the contact plant's heel
+            and toe spheres: ``HEEL_BEHIND_ANKLE`` behind it, the foot's length ahead of the heel).
+        margin_m: Distance the CoM keeps inside each end of the support, m.
+        seat_clearance_m: Most the hip joint centre may move up or down from its seated height before
+            ``from_fraction`` (and down at any time), m.
+    """
+
+    from_fraction: float = 0.33
+    support_m: tuple[float, float] = (
+        -anth.HEEL_BEHIND_ANKLE,
+        anth.segment_length("foot") - anth.HEEL_BEHIND_ANKLE,
+    )
+    margin_m: float = 0.02
+    seat_clearance_m: float = 0.005
+
+
+@dataclass(frozen=True)
 class MocoSettings:
     """Everything that defines the Moco problem and its solver (angles in degrees, SI otherwise).
 
@@ -38,6 +70,8 @@ class MocoSettings:
         transcription: Moco transcription scheme.
         tolerance: IPOPT convergence and constraint tolerance.
         max_iterations: IPOPT iteration cap.
+        balance: The balance constraint of a free-footed wearer, or ``None`` (the shipped ``default``
+            reference: feet welded, no seat, no constraint on the centre of mass).
     """
 
     body_mass: float = anth.SUBJECT_MASS
@@ -58,3 +92,4 @@ class MocoSettings:
     transcription: str = "hermite-simpson"
     tolerance: float = 1e-6
     max_iterations: int = 1000
+    balance: BalanceSettings | None = None
