@@ -17,7 +17,7 @@ from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.controllers import presets
 from sts_jax.loop.rollout import Trajectory
 from sts_jax.plant import model
-from sts_jax.tuning import ensemble
+from sts_jax.tuning import ensemble, population
 from sts_jax.tuning import evaluator as tuning
 
 N = 500  # steps: short rollouts, the planar backend (the backend is not under test here)
@@ -87,6 +87,23 @@ def test_each_member_sees_its_own_noise_seed(scn, gains):
     one_key = jnp.stack([keys[0], keys[0]])
     same = ensemble.evaluate(ev, ensemble.build(scn, two, [0, 0], [0.05, 0.05], [0.0, 0.0], one_key), gains)
     assert c.rmse_total[0] != c.rmse_total[1] and same.rmse_total[0] == same.rmse_total[1]
+
+
+def test_a_large_ensemble_goes_in_calls_of_a_few_members_with_the_same_costs(scn, gains, monkeypatch):
+    """Members beyond ``MEMBERS_PER_CALL`` go in further calls of the same shape (the last padded): every
+    member's costs equal those of one call with them all."""
+    ev = tuning.Evaluator(scn, controllers.hybrid(), chunk=1)
+    train, _ = ensemble.pair(scn)  # 6 members
+    whole = ensemble.evaluate(ev, train, gains)
+    monkeypatch.setattr(ensemble, "MEMBERS_PER_CALL", 4)  # 6 members = 4 + 2 (+ 2 padding)
+    monkeypatch.setattr(population, "MEMBERS_PER_CALL", 4)  # and so are their wearer torques
+    train_parts, _ = ensemble.pair(scn)
+    assert np.abs(train.tau_wearer).max() > 1.0  # the members carry some of their own weight
+    np.testing.assert_allclose(train_parts.tau_wearer, train.tau_wearer, rtol=1e-12, atol=1e-12)
+    parts = ensemble.evaluate(ev, train_parts, gains)
+    for a, b in zip(whole, parts):
+        assert a.shape == b.shape and a.shape[0] == 6
+        np.testing.assert_allclose(b, a, rtol=1e-12)
 
 
 def _alpha_of_logit(theta, base):

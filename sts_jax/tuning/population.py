@@ -93,6 +93,10 @@ def sample(plant: Plant, spec: PopulationSpec, key: Array, base: PlantParams | N
     return members(base, m, h, a, f)
 
 
+MEMBERS_PER_CALL = 1024
+"""Most members whose wearer torques one compiled call computes (:func:`wearer_torques`)."""
+
+
 def wearer_torques(sim: Simulator, pop: Population, trajectory: Trajectory, qdd: Any) -> Array:
     """Each member's own torque along the reference (its effort fraction of its inverse dynamics), N m,
     (N, T, 6); ``qdd`` is the reference's acceleration, rad/s^2, (T, 6)."""
@@ -101,7 +105,18 @@ def wearer_torques(sim: Simulator, pop: Population, trajectory: Trajectory, qdd:
     def one(params: PlantParams, f: Array) -> Array:
         return wearer_mod.wearer_torque(sim, params, q, qd, qdd, f)
 
-    return jax.jit(jax.vmap(one))(pop.params, pop.effort_fraction)
+    batched = jax.jit(jax.vmap(one))
+    n = pop.effort_fraction.shape[0]
+    if n <= MEMBERS_PER_CALL:
+        return batched(pop.params, pop.effort_fraction)
+    # A large population in calls of MEMBERS_PER_CALL members (the last padded; one compile): the inverse
+    # dynamics of every member at every sample at once outgrew an 80 GB GPU at 10^4 members.
+    parts = []
+    for start in range(0, n, MEMBERS_PER_CALL):
+        idx = np.minimum(np.arange(start, start + MEMBERS_PER_CALL), n - 1)
+        rows = jax.tree.map(lambda x, idx=idx: x[idx], (pop.params, pop.effort_fraction))
+        parts.append(batched(*rows))
+    return jnp.concatenate(parts)[:n]
 
 
 class Members(NamedTuple):
