@@ -232,6 +232,9 @@ def _run(args: argparse.Namespace) -> int:
     except ValueError as e:
         return _error(e)
     jax.config.update("jax_enable_x64", (cfg.scenario.precision if cfg else "float64") == "float64")
+    # float32 matrix products in full float32 on a GPU too (JAX's default there rounds their inputs to
+    # TF32, 10-bit mantissas; on the CPU this changes nothing)
+    jax.config.update("jax_default_matmul_precision", "highest")
     compile_cache.enable()
     from sts_jax import job, studies  # the heavy stages, after the argument checks
     from sts_jax.report.write import OutputBusy

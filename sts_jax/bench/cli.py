@@ -215,6 +215,7 @@ def main(argv: list[str] | None = None) -> int:
             args.out = args.out.with_name(f"{args.out.stem}_float64{args.out.suffix}")
     dtype = "float64" if args.dtype == "both" else args.dtype
     jax.config.update("jax_enable_x64", dtype == "float64")
+    jax.config.update("jax_default_matmul_precision", "highest")  # no TF32 on a GPU (as python -m sts_jax.tune)
     res = run(cfgs[dtype], args.out, echo=lambda s: print(f"[bench] {s}", file=sys.stderr, flush=True))
     print(format_table(res))
     return 0
