@@ -1,19 +1,31 @@
 """Tests run in float64: the physics checks compare against native MuJoCo (double precision).
 
-The CLI tests call ``tune.main``, which switches JAX's persistent compilation cache on for the rest of the
-process. The suite runs with it off (``STS_JAX_CACHE=0``): tests then never depend on, or write into, a cache
-left by another run, and JAX's cache writer (which aborted the whole process here while serialising a gradient
-executable) is never called. Where libEGL is found, ``MUJOCO_GL=egl`` is set before anything imports MuJoCo,
-so the rendering tests (posture render, rollout videos) render offscreen.
+One run of the suite shares one persistent compilation cache (:mod:`sts_jax.compile_cache`), in a fresh
+temporary folder that the first process makes (its workers under ``pytest -n`` inherit it) and removes at
+the end: a program that several tests compile with the same shapes (the CLI tests' studies, the fixtures of
+one backend) compiles once per run. Tests never see a cache left by another run or the user's own
+(``~/.cache/sts_jax``). Where libEGL is found, ``MUJOCO_GL=egl`` is set before anything imports MuJoCo, so
+the rendering tests (posture render, rollout videos) render offscreen.
 """
 
 import ctypes.util
 import os
+import shutil
+import tempfile
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
-os.environ["STS_JAX_CACHE"] = "0"
+if "STS_JAX_TEST_CACHE_DIR" not in os.environ:  # the first process of this run (pytest's, or its controller)
+    os.environ["STS_JAX_TEST_CACHE_DIR"] = tempfile.mkdtemp(prefix="sts_jax_test_cache_")
+    _OWN_CACHE = True
+else:
+    _OWN_CACHE = False
+os.environ["STS_JAX_CACHE"] = "1"
+os.environ["STS_JAX_CACHE_DIR"] = os.environ["STS_JAX_TEST_CACHE_DIR"]
+from sts_jax import compile_cache  # noqa: E402
+
+compile_cache.enable()
 # MuJoCo picks its GL backend when first imported: EGL renders headless (as `python -m sts_jax.tune` asks for
 # it), so the rendering tests run wherever libEGL is, and skip with the reason where it is not.
 if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
@@ -21,6 +33,12 @@ if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
 
 
 import pytest  # noqa: E402
+
+
+def pytest_unconfigure(config):
+    """The process that made this run's compilation cache removes it."""
+    if _OWN_CACHE:
+        shutil.rmtree(os.environ["STS_JAX_TEST_CACHE_DIR"], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
