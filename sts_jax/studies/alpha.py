@@ -36,6 +36,7 @@ from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, hybrid
 from sts_jax.conventions import JOINT_TYPES
 from sts_jax.loop import margins as margins_mod
 from sts_jax.loop.rollout import Rollout
+from sts_jax.paper import PAPER_ALPHA
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_contact, alpha_report, alpha_summary
 from sts_jax.studies.contract import Clock, Output
@@ -245,7 +246,9 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
     base = tuning.as_hybrid(0.5, pid_part, lqr_gains)
     alphas = np.linspace(0.0, 1.0, int(round(1.0 / cfg.alpha_grid.step)) + 1)
     grid = tuning.alpha_grid_search(ev, base, alphas, progress, weights=(w1, w2))
-    alpha_grid = float(alphas[int(np.argmin(grid.J(w1, w2)))])
+    # Where every alpha fell there is no alpha* (the summary says null); the Hybrid row is then the paper's
+    # blend (alpha 0.65), not the argmin of an all-infinite J (alpha 0: the PID part alone).
+    alpha_grid = PAPER_ALPHA if bool(np.all(grid.unusable)) else float(alphas[int(np.argmin(grid.J(w1, w2)))])
     mark("alpha_grid_s")
 
     g = cfg.gradient
