@@ -315,6 +315,9 @@ def test_a_run_in_which_the_tuned_controller_diverged_fails(tmp_path, capsys):
     assert s["alpha"]["alpha_star_grid"] is None and s["alpha"]["grid"]["alpha_star"] is None  # not 0.0
     assert fails and "every rollout of the alpha grid diverged" in fails[0]
     assert all(x == float("inf") for x in s["alpha"]["grid"]["J"])
+    # no alpha* to take: the study's Hybrid is the paper's blend (not alpha 0, the PID part alone)
+    out.files["controllers/Hybrid.json"](tmp_path / "Hybrid.json")
+    assert json.loads((tmp_path / "Hybrid.json").read_text())["alpha"] == 0.65
 
 
 def test_cli_lists_the_required_names_for_a_custom_model(tmp_path, capsys):
