@@ -95,8 +95,7 @@ def test_a_large_ensemble_goes_in_calls_of_a_few_members_with_the_same_costs(scn
     ev = tuning.Evaluator(scn, controllers.hybrid(), chunk=1)
     train, _ = ensemble.pair(scn)  # 6 members
     whole = ensemble.evaluate(ev, train, gains)
-    monkeypatch.setattr(ensemble, "MEMBERS_PER_CALL", 4)  # 6 members = 4 + 2 (+ 2 padding)
-    monkeypatch.setattr(population, "MEMBERS_PER_CALL", 4)  # and so are their wearer torques
+    monkeypatch.setattr(population, "MEMBERS_PER_CALL", 4)  # 6 members = 4 + 2 (+ 2 padding), torques too
     train_parts, _ = ensemble.pair(scn)
     assert np.abs(train.tau_wearer).max() > 1.0  # the members carry some of their own weight
     np.testing.assert_allclose(train_parts.tau_wearer, train.tau_wearer, rtol=1e-12, atol=1e-12)

@@ -262,27 +262,21 @@ def _member_costs(
     return jax.vmap(one)(batch)
 
 
-MEMBERS_PER_CALL = 1024
-"""Most members one compiled call rolls out: a call keeps every member's whole records (about 10 MB a member at
-4000 steps in float64), so a large ensemble goes in calls of this many (the last padded: one compile)."""
-
-
 def evaluate(ev: tuning.Evaluator, ens: Ensemble, ctrl: Any, per_member: bool = False) -> MemberCosts:
     """Every member's outcome with controller parameters ``ctrl`` (one set for all, or with ``per_member`` one
     row per member; ``ev``'s simulator and controller, the ensemble's loop), in vmapped batches of at most
-    :data:`MEMBERS_PER_CALL` members sharded over the devices (of every process in a multi-process run:
-    :mod:`sts_jax.tuning.distributed`)."""
+    :data:`~sts_jax.tuning.population.MEMBERS_PER_CALL` members sharded over the devices (of every process in a
+    multi-process run: :mod:`sts_jax.tuning.distributed`)."""
     sc = ev.scenario
     static = tuning.Static(sc.rollout_sim, ev.controller, ens.loop, ev.checkpoint)
     batch = cases(ens, ctrl, per_member)
     sharding = tuning.batch_sharding()
     n_dev = sharding.mesh.size
     n = ens.size
-    size = -(-min(n, MEMBERS_PER_CALL) // n_dev) * n_dev  # members per call, a multiple of the devices
+    size = -(-min(n, population.MEMBERS_PER_CALL) // n_dev) * n_dev  # members per call, a multiple of the devices
     scene = distributed.place_args((sc.plant_params, sc.trajectory, sc.key, jnp.asarray(sc.t_motion_end)), sharding)
     parts = []
-    for start in range(0, n, size):
-        idx = np.minimum(np.arange(start, start + size), n - 1)
+    for idx in population.member_calls(n, size):
         part = distributed.place_batch(jax.tree.map(lambda x, idx=idx: x[idx], batch), sharding)
         parts.append(distributed.fetch(_member_costs(part, *scene, static=static)))
     out = [np.concatenate([np.asarray(p[i]) for p in parts])[:n] for i in range(len(parts[0]))]

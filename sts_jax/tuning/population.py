@@ -94,7 +94,15 @@ def sample(plant: Plant, spec: PopulationSpec, key: Array, base: PlantParams | N
 
 
 MEMBERS_PER_CALL = 1024
-"""Most members whose wearer torques one compiled call computes (:func:`wearer_torques`)."""
+"""Most members one compiled call takes (a population's wearer torques, an ensemble's rollouts): a call keeps
+every member's whole records (about 10 MB a member at 4000 steps in float64), and at 10^4 members the wearer
+torques of all at once outgrew an 80 GB GPU."""
+
+
+def member_calls(n: int, size: int) -> list[np.ndarray]:
+    """The member rows of each call when ``n`` members go in calls of ``size`` (the last padded with the last
+    member, so every call has one shape: one compile)."""
+    return [np.minimum(np.arange(start, start + size), n - 1) for start in range(0, n, size)]
 
 
 def wearer_torques(sim: Simulator, pop: Population, trajectory: Trajectory, qdd: Any) -> Array:
@@ -107,15 +115,10 @@ def wearer_torques(sim: Simulator, pop: Population, trajectory: Trajectory, qdd:
 
     batched = jax.jit(jax.vmap(one))
     n = pop.effort_fraction.shape[0]
-    if n <= MEMBERS_PER_CALL:
-        return batched(pop.params, pop.effort_fraction)
-    # A large population in calls of MEMBERS_PER_CALL members (the last padded; one compile): the inverse
-    # dynamics of every member at every sample at once outgrew an 80 GB GPU at 10^4 members.
-    parts = []
-    for start in range(0, n, MEMBERS_PER_CALL):
-        idx = np.minimum(np.arange(start, start + MEMBERS_PER_CALL), n - 1)
-        rows = jax.tree.map(lambda x, idx=idx: x[idx], (pop.params, pop.effort_fraction))
-        parts.append(batched(*rows))
+    rows = (pop.params, pop.effort_fraction)
+    parts = [
+        batched(*jax.tree.map(lambda x, idx=idx: x[idx], rows)) for idx in member_calls(n, min(n, MEMBERS_PER_CALL))
+    ]
     return jnp.concatenate(parts)[:n]
 
 
