@@ -3,6 +3,7 @@ rise of the paper protocol's controllers."""
 
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -73,3 +74,19 @@ def test_the_ensemble_is_scored_on_the_contact_plant(part, monkeypatch):
     with pytest.raises(RuntimeError, match="stop before compiling"):
         ensemble.evaluate(alpha.evaluator(scn), ensemble.nominal(scn), scn.presets.hybrid_pid)
     assert seen == [scn.rollout_sim] and scn.rollout_sim is not scn.sim
+
+
+def test_every_controller_and_gradient_point_shares_one_compile(part):
+    """The study observes each controller and checks the gradient at each point through one compiled function
+    apiece (an uncompiled rollout per controller once cost 20 s each on the contact plant)."""
+    scn, p = part
+    ev = alpha.evaluator(scn)
+    lqr = linearize.design_lqr(scn.linearization(), *tuning.lqr_weights_by_rule(scn, "paper"))
+    base = tuning.as_hybrid(0.3, scn.presets.hybrid_pid, lqr)  # another blend, built as the study builds its own
+    n_obs, n_cost = alpha_contact._observed._cache_size(), alpha_contact._alpha_cost._cache_size()
+    roll, obs = alpha_contact.observe(scn, ev, base)
+    assert roll.q.shape == (scn.trajectory.t.shape[0], 6) and obs.seat_normal_N.shape == roll.t.shape
+    assert alpha_contact._observed._cache_size() == n_obs == 1
+    scene = (scn.plant_params, scn.trajectory, scn.loop_params, scn.key)
+    J = alpha_contact._alpha_cost(jnp.asarray([0.3]), base, *scn.weights, *scene, static=ev.static)
+    assert alpha_contact._alpha_cost._cache_size() == n_cost == 1 and np.isscalar(float(J))

@@ -17,6 +17,7 @@ trust.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -51,18 +52,27 @@ class ContactPart(NamedTuple):
 
 
 def observe(scn: Scenario, ev: tuning.Evaluator, params: HybridParams) -> tuple[Any, Any]:
-    """One rollout of ``params`` on the scenario's contact plant with its observations (numpy)."""
-    roll, obs = rollout_observed(
-        scn.rollout_sim,
-        ev.controller,
+    """One rollout of ``params`` on the scenario's contact plant with its observations (numpy); one compile
+    serves every controller of the same evaluator."""
+    out = _observed(params, scn.plant_params, scn.trajectory, scn.loop_params, scn.key, static=ev.static)
+    roll, obs = jax.tree.map(np.asarray, out)
+    return roll, obs
+
+
+@functools.partial(jax.jit, static_argnames=("static",))
+def _observed(
+    params: HybridParams, plant_params: Any, trajectory: Any, loop_params: Any, key: Any, *, static: tuning.Static
+) -> tuple[Any, Any]:
+    return rollout_observed(
+        static.sim,
+        static.controller,
         params,
-        scn.plant_params,
-        scn.trajectory,
-        loop=scn.loop,
-        loop_params=scn.loop_params,
-        key=scn.key,
+        plant_params,
+        trajectory,
+        loop=static.loop,
+        loop_params=loop_params,
+        key=key,
     )
-    return jax.tree.map(np.asarray, roll), jax.tree.map(np.asarray, obs)
 
 
 def _series(roll: Any, obs: Any) -> dict[str, np.ndarray]:
@@ -77,12 +87,13 @@ def _series(roll: Any, obs: Any) -> dict[str, np.ndarray]:
 def check_alpha_gradient(ev: tuning.Evaluator, base: HybridParams, alpha: float, w1: float, w2: float) -> dict:
     """The alpha gradient of J on the contact plant at ``alpha``, against central differences."""
     dtype = base.lqr.K.dtype
+    sc = ev.scenario
+    scene = (sc.plant_params, sc.trajectory, sc.loop_params, sc.key)
 
     def J(a: jax.Array) -> jax.Array:
-        roll = ev.rollout(base._replace(alpha=a[0].astype(dtype)))
-        return jnp.where(roll.diverged, jnp.inf, w1 * roll.rmse_total + w2 * roll.effort)
+        return _alpha_cost(a, base, w1, w2, *scene, static=ev.static)
 
-    chk = gradient_check.check_gradient(jax.jit(J), jnp.asarray([alpha], dtype), mode="forward")
+    chk = gradient_check.check_gradient(J, jnp.asarray([alpha], dtype), mode="forward")
     return {
         "alpha": float(alpha),
         "J": float(chk.value),
@@ -92,6 +103,27 @@ def check_alpha_gradient(ev: tuning.Evaluator, base: HybridParams, alpha: float,
         "reliable": bool(chk.reliable),
         "reason": chk.reason,
     }
+
+
+@functools.partial(jax.jit, static_argnames=("static",))
+def _alpha_cost(
+    a: jax.Array,
+    base: HybridParams,
+    w1: Any,
+    w2: Any,
+    plant_params: Any,
+    trajectory: Any,
+    loop_params: Any,
+    key: Any,
+    *,
+    static: tuning.Static,
+) -> jax.Array:
+    """J(alpha) on the contact plant (+inf where the wearer fell), ``a`` of shape (1,): the evaluator's rollout
+    (:func:`~sts_jax.tuning.evaluator.rollout_case`), compiled once for every evaluator with equal statics,
+    whatever the blend, the point or the scenario's traced values."""
+    case = tuning.Case(base._replace(alpha=a[0].astype(base.lqr.K.dtype)))
+    roll = tuning.rollout_case(static, case, loop_params, plant_params, trajectory, key)
+    return jnp.where(roll.diverged, jnp.inf, w1 * roll.rmse_total + w2 * roll.effort)
 
 
 def compute(
