@@ -23,18 +23,31 @@ from sts_jax.tuning import evaluator as tuning
 N = 600  # steps: enough for every stage to act, short enough to compile fast
 
 
-@pytest.fixture(scope="module")
-def scn():
-    s = scenario.build()
+def _short(s):
     full = s.trajectory
     return dataclasses.replace(s, trajectory=Trajectory(full.t[:N], full.q[:N], full.qd[:N], full.t_motion_end))
 
 
+def _paper_hybrid(s):
+    lqr = L.design_lqr(L.linearize(s.sim, s.plant_params, s.q_op), *presets.paper_lqr_weights())
+    return controllers.HybridParams(jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), lqr)
+
+
+@pytest.fixture(scope="module")
+def scn(planar_scenario):
+    """The default scenario's first N steps on the planar backend: the seams here do not depend on it."""
+    return _short(planar_scenario)
+
+
 @pytest.fixture(scope="module")
 def hybrid_gains(scn):
-    lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
-    lqr = L.design_lqr(lin, *presets.paper_lqr_weights())
-    return controllers.HybridParams(jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), lqr)
+    return _paper_hybrid(scn)
+
+
+@pytest.fixture(scope="module")
+def mjx_scn():
+    """The same on MJX, for what is about MJX: its first release's loop, and the model it refuses."""
+    return _short(scenario.build())
 
 
 def _plain_loop(plant, controller, cp, params, ref):
@@ -57,7 +70,8 @@ def _plain_loop(plant, controller, cp, params, ref):
     return out
 
 
-def test_ideal_stages_equal_the_plain_loop_bit_for_bit(scn, hybrid_gains):
+def test_ideal_stages_equal_the_plain_loop_bit_for_bit(mjx_scn):
+    scn, hybrid_gains = mjx_scn, _paper_hybrid(mjx_scn)
     ctrl = controllers.hybrid()
     q, qd, tau = jax.jit(lambda cp: _plain_loop(scn.plant, ctrl, cp, scn.plant_params, scn.trajectory))(hybrid_gains)
     ideal = jax.jit(lambda cp: rollout_closed_loop(scn.sim, ctrl, cp, scn.plant_params, scn.trajectory))(hybrid_gains)
@@ -205,8 +219,9 @@ def test_the_registry_knows_every_law_and_each_one_steps():
         registry.register("PID", controllers.pid, "another PID", controllers.PIDParams)
 
 
-def test_non_physical_plant_parameters_are_refused_or_flagged(scn, hybrid_gains):
+def test_non_physical_plant_parameters_are_refused_or_flagged(mjx_scn):
     """Concrete values: a clear error where they enter. Traced (a sweep lane): flagged, J = +inf, zero grad."""
+    scn, hybrid_gains = mjx_scn, _paper_hybrid(mjx_scn)
     bad = scn.plant_params._replace(height_scale=jnp.asarray(-1.0))
     with pytest.raises(ValueError, match="PlantParams.height_scale must be finite and > 0"):
         rollout_closed_loop(scn.sim, controllers.hybrid(), hybrid_gains, bad, scn.trajectory)

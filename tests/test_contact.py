@@ -357,7 +357,7 @@ def test_gradient_matches_central_differences_in_persistent_contact(cost):
     """A standing hold with a 1 deg step: both feet stay down, J and dJ/d(gain factor) are finite and the
     reverse-mode gradient (through the unrolled solver) equals central differences."""
     hold, base = _hold(np.zeros(6), np.deg2rad([1.0, 1.0, 0.5] * 2)), _gains(1000.0, 5.0)
-    chk = check_gradient(lambda th: cost(th, hold, base), _a([1.0]), mode="reverse")
+    chk = check_gradient(lambda th: cost(th, hold, base), _a([1.0]), mode="forward")
     assert np.isfinite(chk.value) and np.all(np.isfinite(chk.ad)) and chk.ad[0] != 0.0
     assert chk.reliable, chk.reason
     assert chk.rel_error[0] < 1e-6
@@ -368,11 +368,11 @@ def test_gradient_where_contacts_make_and_break_is_flagged(cost, rise):
     dorsiflexion step with Kd dt / I_foot = 2.3 makes the lifted foot slap the floor: the gradient blows up
     (~1e37 against a J of 0.15). Through seat-off it stays finite but the differences do not converge."""
     seated = _hold(SEATED, SEATED + np.deg2rad([0.0, 0.0, 10.0] * 2))
-    slap = check_gradient(lambda th: cost(th, seated, _gains(300.0, 40.0)), _a([1.0]), mode="reverse")
+    slap = check_gradient(lambda th: cost(th, seated, _gains(300.0, 40.0)), _a([1.0]), mode="forward")
     assert not slap.reliable and slap.reason.startswith("gradient unreliable") and "blew up" in slap.reason
-    calm = check_gradient(lambda th: cost(th, seated, _gains(300.0, 20.0)), _a([1.0]), mode="reverse")
+    calm = check_gradient(lambda th: cost(th, seated, _gains(300.0, 20.0)), _a([1.0]), mode="forward")
     assert calm.reliable, calm.reason  # the same step, damped within the foot's bound: the foot stays down
-    seat_off = check_gradient(lambda th: cost(th, rise, RISE_PD), _a([1.0]), mode="reverse")
+    seat_off = check_gradient(lambda th: cost(th, rise, RISE_PD), _a([1.0]), mode="forward")
     assert not seat_off.reliable and "do not converge" in seat_off.reason
 
 

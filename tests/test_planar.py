@@ -3,6 +3,7 @@ implicit damping, closed-loop rollouts and their gradients, and the models it re
 
 import copy
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -49,7 +50,8 @@ def _param_sets(plant):
         joint_damping=jnp.full(6, 2.0),
         armature=jnp.full(6, 0.05),
     )
-    return {"nominal": nominal, "95kg_1.1h_damped": other}
+    strong = functools.partial(jax.tree.map, lambda x: jnp.asarray(np.asarray(x)))  # no weak types: one compile
+    return {"nominal": strong(nominal), "95kg_1.1h_damped": strong(other)}
 
 
 def _random_states(plant, n=N_STATES, seed=0):
@@ -62,7 +64,11 @@ def _random_states(plant, n=N_STATES, seed=0):
     return jnp.asarray(q), jnp.asarray(qd), jnp.asarray(tau)
 
 
+@functools.partial(jax.jit, static_argnums=0)
 def _batched(sim, params, q, qd, tau):
+    """q'', M(q), holding torque and one step at a batch of states: one compile per simulator, whatever the
+    parameter set (traced)."""
+
     def one(q, qd, tau):
         model = sim.prepare(params)
         q1, qd1 = sim.joint_state(sim.step(model, sim.init(model, q, qd), tau))
@@ -74,7 +80,7 @@ def _batched(sim, params, q, qd, tau):
             qd1,
         )
 
-    return jax.jit(jax.vmap(one))(q, qd, tau)
+    return jax.vmap(one)(q, qd, tau)
 
 
 def test_make_selects_the_planar_backend(sims):

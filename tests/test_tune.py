@@ -23,6 +23,7 @@ from sts_jax.studies import alpha_report as outputs
 from sts_jax.tuning import evaluator as tuning
 
 ROOT = Path(__file__).resolve().parent.parent
+REFERENCE = ROOT / "sts_jax" / "reference" / "data" / "default.csv"  # as a file, so that it can be resampled
 
 
 @pytest.fixture(scope="module")
@@ -110,13 +111,29 @@ def _native_pid_J(plant, gains: dict, ref, w1: float, w2: float) -> tuple[float,
     return w1 * np.sqrt(sq / (motion.sum() * 6)) + w2 * eff, ok
 
 
+SMALL_JOB = [
+    "--backend",
+    "planar",
+    "--set",
+    f"scenario.reference='{REFERENCE}'",
+    "--set",
+    "scenario.motion_duration_s=1.5",  # the rise in 1.5 s instead of its 3 s
+    "--set",
+    "scenario.hold_s=0.25",
+    "--set",
+    "ensemble.size=4",
+]
+"""The default job's two studies on a small problem (the planar backend, whose dynamics equal MJX's to ~1e-10,
+a shorter motion and hold, 4 ensemble members): what is under test is the job's pipeline and its files."""
+
+
 def test_quick_job_end_to_end(tmp_path):
     out = tmp_path / "results"
     out.mkdir()
     (out / "keep.txt").write_text("previous")
     (tmp_path / ".results.staging-999999999").mkdir()  # left by a killed run: cleaned
     # The retuned study also searches its PID gains on the training ensemble (paper.toml has no PID search).
-    assert tune.main(["--quick", "--set", "pid_tuning.objective=ensemble", "--out", str(out)]) == 0
+    assert tune.main(["--quick", *SMALL_JOB, "--set", "pid_tuning.objective=ensemble", "--out", str(out)]) == 0
     for name in outputs.COMBINED_FILES:
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     for study in ("paper", "retuned"):
@@ -126,7 +143,7 @@ def test_quick_job_end_to_end(tmp_path):
     assert not list(tmp_path.glob(".results*.staging-*"))
     top = json.loads((out / "summary.json").read_text())
     assert set(top["studies"]) == {"paper", "retuned"} and top["quick"] is True
-    scn = scenario.build()
+    scn = scenario.build(config.with_overrides(config.Config(), [config.parse_override(o) for o in SMALL_JOB[3::2]]))
     for study in ("paper", "retuned"):
         s = json.loads((out / study / "summary.json").read_text())
         assert s["quick"] is True and s["study"] == study
@@ -223,28 +240,20 @@ def test_paper_protocol_grid_and_gradient_descent_agree():
     assert abs(paths[0].best_alpha - paths[1].best_alpha) < 0.02
 
 
-def test_gradient_modes_agree(small_problem):
-    ev, base = small_problem
-
-    def J(theta):
-        from sts_jax.loop.rollout import composite_cost
-
-        return composite_cost(ev.rollout(base._replace(alpha=jax.nn.sigmoid(theta))), 1.0, 1e-6)
-
-    th = jax.numpy.asarray(0.3)
-    vf, gf = jax.jit(tuning.value_and_grad_fn(J, th, "forward"))(th)
-    vr, gr = jax.jit(tuning.value_and_grad_fn(J, th, "reverse"))(th)
-    ev_ck = tuning.Evaluator(ev.scenario, ev.controller, chunk=ev.chunk, checkpoint=True)
-
-    def J_ck(theta):
-        from sts_jax.loop.rollout import composite_cost
-
-        return composite_cost(ev_ck.rollout(base._replace(alpha=jax.nn.sigmoid(theta))), 1.0, 1e-6)
-
-    vc, gc = jax.jit(tuning.value_and_grad_fn(J_ck, th, "reverse"))(th)
-    assert float(vf) == pytest.approx(float(vr), rel=1e-14) and float(vc) == pytest.approx(float(vr), rel=1e-14)
-    assert float(gf) == pytest.approx(float(gr), rel=1e-10) and float(gc) == pytest.approx(float(gr), rel=1e-10)
-    assert tuning.value_and_grad_fn(J, th, "auto") is not None
+def test_auto_gradient_mode_is_forward_for_few_parameters_and_reverse_for_many():
+    """The modes' agreement on a rollout is the benchmark's test (tests/test_bench.py, all three modes and the
+    checkpointed rollout); here the rule that picks one, on a scalar's and on the full gains' pytrees."""
+    f = lambda th: jnp.sum(jnp.stack([jnp.sum(x**2) for x in jax.tree.leaves(th)]))  # noqa: E731
+    alpha, many = jnp.asarray(0.3), {"K": jnp.ones((6, 12)), "alpha": jnp.asarray(0.5)}
+    assert tuning.gradient_mode(alpha) == "forward" and tuning.gradient_mode(many) == "reverse"
+    assert tuning.gradient_mode(jnp.ones(tuning.FORWARD_MODE_MAX_PARAMS)) == "forward"
+    assert tuning.gradient_mode(jnp.ones(tuning.FORWARD_MODE_MAX_PARAMS + 1)) == "reverse"
+    assert tuning.gradient_mode(many, "forward") == "forward"
+    for mode in ("auto", "forward", "reverse"):  # each mode's value and gradient of a closed form
+        v, g = tuning.value_and_grad_fn(f, many, mode)(many)
+        assert float(v) == 72.25 and np.all(np.asarray(g["K"]) == 2.0) and float(g["alpha"]) == 1.0
+    with pytest.raises(ValueError, match="unknown gradient mode"):
+        tuning.value_and_grad_fn(f, alpha, "sideways")
 
 
 @pytest.mark.parametrize(
@@ -300,10 +309,12 @@ def test_gradient_descent_rejects_a_step_into_a_diverged_rollout(small_problem, 
 
 
 def test_a_run_in_which_the_tuned_controller_diverged_fails(tmp_path, capsys):
-    """Every rollout of this scenario falls (a 150 kg wearer: the knee needs more than its 200 N m motor)."""
+    """Every rollout of this scenario falls (a 150 kg wearer: the knee needs more than its 200 N m motor); a
+    small problem (the planar backend, a 1 s rise, 2 ensemble members): what is under test is the job's verdict."""
     cfg = tmp_path / "c.toml"
     cfg.write_text(
-        '[scenario]\nname = "weak"\n[wearer]\nbody_mass_kg = 150.0\n[pid_tuning]\nenabled = false\n'
+        f'[scenario]\nname = "weak"\nbackend = "planar"\nreference = "{REFERENCE}"\nmotion_duration_s = 1.0\n'
+        "hold_s = 0.2\n[ensemble]\nsize = 2\n[wearer]\nbody_mass_kg = 150.0\n[pid_tuning]\nenabled = false\n"
         '[lqr]\nrule = "paper"\nq_scale = [1.0]\n[hybrid]\npid_part = "paper"\n[alpha_grid]\nstep = 0.5\n'
         "[gradient]\nsteps = 1\n[weight_sweep]\npoints = 2\n[run]\nbatch_chunk = 3\n"
     )
