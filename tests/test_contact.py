@@ -2,8 +2,8 @@
 a seat, seat-off and falls from its forces, MJX against native MuJoCo, and gradients through contact.
 
 Every rollout here is 1.5 s at 1 kHz through ONE compiled function (the ``run`` fixture: same shapes, same
-statics), every cost through one more (``cost``) and every gradient through its reverse mode, so the module
-compiles a handful of programs in all.
+statics), every cost through one more (``cost``) and every gradient through its forward mode (the mode the
+contact study checks), so the module compiles a handful of programs in all.
 """
 
 from __future__ import annotations
@@ -355,7 +355,7 @@ def cost(world):
 
 def test_gradient_matches_central_differences_in_persistent_contact(cost):
     """A standing hold with a 1 deg step: both feet stay down, J and dJ/d(gain factor) are finite and the
-    reverse-mode gradient (through the unrolled solver) equals central differences."""
+    forward-mode gradient (through the unrolled solver) equals central differences."""
     hold, base = _hold(np.zeros(6), np.deg2rad([1.0, 1.0, 0.5] * 2)), _gains(1000.0, 5.0)
     chk = check_gradient(lambda th: cost(th, hold, base), _a([1.0]), mode="forward")
     assert np.isfinite(chk.value) and np.all(np.isfinite(chk.ad)) and chk.ad[0] != 0.0
