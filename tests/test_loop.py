@@ -94,12 +94,18 @@ def test_exo_alone_presets_are_stable_at_10khz_and_not_at_1khz():
         lqr = linearize.design_lqr(lin, *presets.paper_lqr_weights())
         from sts_jax.controllers import pid_lqr as controllers
 
+        # one compile per rate for the three controllers (gains traced)
+        run = jax.jit(
+            lambda g, scn=scn, traj=traj: rollout_closed_loop(
+                scn.sim, controllers.hybrid(), g, scn.plant_params, traj, loop=scn.loop
+            )
+        )
         for gains in (
             HybridParams(jnp.asarray(0.0), presets.paper_pid("pid"), lqr),
             HybridParams(jnp.asarray(1.0), presets.paper_pid("pid"), lqr),
             HybridParams(jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), lqr),
         ):
-            out = rollout_closed_loop(scn.sim, controllers.hybrid(), gains, scn.plant_params, traj, loop=scn.loop)
+            out = run(gains)
             assert bool(out.diverged) == expect_diverged, (hz, float(gains.alpha))
             if not expect_diverged:
                 assert np.isfinite(np.asarray(out.q)).all() and float(np.rad2deg(out.rmse_total)) < 5.0
@@ -117,10 +123,13 @@ def test_delay_shifts_a_torque_step_by_whole_samples(human):
     u = linearize.holding_torque(sim, params, _standing())
     step = _recorder(lambda obs: u + jnp.where(obs.step >= 20, 3.0, 0.0))
     base = rollout_closed_loop(sim, step, (), params, ref)
-    for k in (0, 1, 4):
-        out = rollout_closed_loop(
-            sim, step, (), params, ref, loop=Loop(max_delay=5), loop_params=LoopParams(delay_steps=jnp.asarray(k))
+    delayed = jax.jit(  # one compile for every delay (traced)
+        lambda k: rollout_closed_loop(
+            sim, step, (), params, ref, loop=Loop(max_delay=5), loop_params=LoopParams(delay_steps=k)
         )
+    )
+    for k in (0, 1, 4):
+        out = delayed(jnp.asarray(k))
         tau = np.asarray(out.tau)[:, 0]
         first = int(np.argmax(tau > float(u[0]) + 1.0))
         assert first == 20 + k
@@ -203,10 +212,10 @@ def test_motor_lag_and_rate_limit_have_their_textbook_responses():
 def test_reflected_rotor_inertia_enters_the_mass_matrix(human):
     plant, sim, params = human
     q = _standing()
-    M0 = np.asarray(sim.mass_matrix(sim.prepare(params), q))
+    mass_matrix = jax.jit(lambda pp: sim.mass_matrix(sim.prepare(pp), q))  # one compile, not op by op
     p = actuation.ideal_params()._replace(gear_ratio=jnp.full(6, 100.0), rotor_inertia_kgm2=jnp.full(6, 1.81e-5))
     arm = actuation.reflected_inertia(p)
-    M1 = np.asarray(sim.mass_matrix(sim.prepare(params._replace(armature=arm)), q))
+    M0, M1 = np.asarray(mass_matrix(params)), np.asarray(mass_matrix(params._replace(armature=arm)))
     np.testing.assert_allclose(M1 - M0, np.diag(np.full(6, 0.181)), atol=1e-12)
 
 

@@ -64,8 +64,8 @@ def test_side_mass_scale_moves_mass_between_sides_and_keeps_the_total():
     q = jnp.array([1.0, 1.3, 0.2, 1.0, 1.3, 0.2])
     for backend in ("mjx", "planar"):
         sim = simulator.make(plant, backend)
-        tau0 = np.asarray(linearize.holding_torque(sim, p0, q))
-        tau = np.asarray(linearize.holding_torque(sim, heavier, q))
+        hold = jax.jit(lambda p, sim=sim: linearize.holding_torque(sim, p, q))  # compiled, not op by op
+        tau0, tau = np.asarray(hold(p0)), np.asarray(hold(heavier))
         np.testing.assert_allclose(tau[3:], tau0[3:], rtol=1e-12)  # the left chain is unchanged
         # The right chain's wearer gravity torque grows by 20 %; its exo share does not.
         assert np.all(np.abs(tau[:3]) > np.abs(tau0[:3]))
@@ -89,9 +89,10 @@ def test_inverse_dynamics_matches_native_mujoco():
     m = plant.sim_model
     d = mujoco.MjData(m)
     j = plant.joints
+    inverse = jax.jit(lambda q, qd, qdd: linearize.inverse_dynamics(sim, params, q, qd, qdd))  # one compile
     for _ in range(5):
         q, qd, qdd = rng.uniform(0.1, 1.2, 6), rng.normal(0, 1, 6), rng.normal(0, 5, 6)
-        tau = np.asarray(linearize.inverse_dynamics(sim, params, q, qd, qdd))
+        tau = np.asarray(inverse(q, qd, qdd))
         d.qpos[j.qpos], d.qvel[j.qvel], d.qacc[j.qvel] = q * j.sign, qd * j.sign, qdd * j.sign
         mujoco.mj_inverse(m, d)
         native = d.qfrc_inverse[j.qvel] * j.sign / m.actuator_gear[j.actuator, 0]
@@ -132,7 +133,8 @@ def test_wearer_torque_is_the_fraction_of_inverse_dynamics_and_the_exo_holds_the
     )
     scn = scenario.build(cfg)
     ref = scn.reference
-    tau_id = linearize.inverse_dynamics(scn.sim, scn.plant_params, ref.q[:50], ref.qd[:50], ref.qdd[:50])
+    inverse = jax.jit(lambda q, qd, qdd: linearize.inverse_dynamics(scn.sim, scn.plant_params, q, qd, qdd))
+    tau_id = inverse(ref.q[:50], ref.qd[:50], ref.qdd[:50])
     np.testing.assert_allclose(np.asarray(scn.trajectory.tau_wearer)[:50], 0.4 * np.asarray(tau_id), rtol=1e-12)
     full = linearize.linearize(scn.sim, scn.plant_params, scn.q_op)
     np.testing.assert_allclose(np.asarray(scn.linearization().u_op), 0.6 * np.asarray(full.u_op), rtol=1e-12)
@@ -148,8 +150,11 @@ def test_case_batches_equal_separate_rollouts(paper_scn, hybrid_gains):
         [tuning.Case(hybrid_gains, plant=paper_scn.plant_params), tuning.Case(hybrid_gains, plant=heavy)]
     )
     costs = ev.costs(batch)
+    one = jax.jit(  # one compile for both wearers (traced)
+        lambda pp: rollout_closed_loop(paper_scn.sim, controllers.hybrid(), hybrid_gains, pp, paper_scn.trajectory)
+    )
     for i, pp in enumerate((paper_scn.plant_params, heavy)):
-        r = rollout_closed_loop(paper_scn.sim, controllers.hybrid(), hybrid_gains, pp, paper_scn.trajectory)
+        r = one(pp)
         assert costs.rmse_total[i] == pytest.approx(float(r.rmse_total), rel=1e-12)
     assert costs.rmse_total[0] != pytest.approx(costs.rmse_total[1], rel=1e-6)
     assert model.plant_mass(plant, heavy) > model.plant_mass(plant, paper_scn.plant_params)
