@@ -11,26 +11,16 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np
+from small import QUICK_MEMBERS, SMALL_JOB
 
 from sts_jax import tune
 
-QUICK_MEMBERS = 4  # [ensemble] size of these runs
-REFERENCE = Path(__file__).resolve().parents[1] / "sts_jax" / "reference" / "data" / "default.csv"
 SMALL = [
-    "--backend",
-    "planar",
-    "--set",
-    f"scenario.reference='{REFERENCE}'",  # the shipped reference as a file, so that it can be resampled:
-    "--set",
-    "scenario.motion_duration_s=1.5",  # the rise in 1.5 s instead of its 3 s
-    "--set",
-    "scenario.hold_s=0.25",
-    "--set",
-    f"ensemble.size={QUICK_MEMBERS}",
+    *SMALL_JOB,
     "--set",  # the realistic loop's every stage at 1 kHz physics instead of 10 kHz: a tenth of its rollouts' cost
     f"experiment.realistic_loop='{Path(__file__).parent / 'data' / 'realistic_loop_small.toml'}'",
 ]
-"""A small problem: what is under test is each study's pipeline, not the backend or the numbers."""
+"""The CLI tests' small problem (tests/small.py) with a cheaper realistic loop."""
 
 
 def _run(tmp_path, config: str) -> dict:

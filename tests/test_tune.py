@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from small import REFERENCE, SMALL_JOB
 
 from sts_jax import controllers as C
 from sts_jax import scenario, tune
@@ -23,7 +24,6 @@ from sts_jax.studies import alpha_report as outputs
 from sts_jax.tuning import evaluator as tuning
 
 ROOT = Path(__file__).resolve().parent.parent
-REFERENCE = ROOT / "sts_jax" / "reference" / "data" / "default.csv"  # as a file, so that it can be resampled
 
 
 @pytest.fixture(scope="module")
@@ -109,22 +109,6 @@ def _native_pid_J(plant, gains: dict, ref, w1: float, w2: float) -> tuple[float,
         qn = d.qpos[j.qpos] * j.sign
         ok &= bool(np.all((qn > lo) & (qn < hi)))
     return w1 * np.sqrt(sq / (motion.sum() * 6)) + w2 * eff, ok
-
-
-SMALL_JOB = [
-    "--backend",
-    "planar",
-    "--set",
-    f"scenario.reference='{REFERENCE}'",
-    "--set",
-    "scenario.motion_duration_s=1.5",  # the rise in 1.5 s instead of its 3 s
-    "--set",
-    "scenario.hold_s=0.25",
-    "--set",
-    "ensemble.size=4",
-]
-"""The default job's two studies on a small problem (the planar backend, whose dynamics equal MJX's to ~1e-10,
-a shorter motion and hold, 4 ensemble members): what is under test is the job's pipeline and its files."""
 
 
 def test_quick_job_end_to_end(tmp_path):
