@@ -32,6 +32,42 @@ def controllers():
     return {"PID": _summary(0.0), "LQR": _summary(0.5), "Hybrid": _summary(-0.5, left_shift=2.0)}
 
 
+# ------------------------------------------------------------------------------------------- stage clock
+def test_clock_splits_each_stage_into_compile_and_execute(tmp_path):
+    """A stage that compiles reports its compile time within its wall time; the same call again (compiled)
+    reports none; a jitted function traced inside another's trace counts once; write_run adds the files'
+    rendering as a stage of the summary it writes."""
+    import time
+
+    import jax
+    import jax.numpy as jnp
+
+    from sts_jax.report.clock import Clock
+    from sts_jax.report.write import write_run
+
+    inner = jax.jit(lambda x: jnp.sin(x) * 2.0)
+    outer = jax.jit(lambda x: jax.lax.fori_loop(0, 50, lambda i, y: inner(y) + 1.0, x))
+    x = jnp.arange(64.0)
+    clock = Clock()
+    outer(x).block_until_ready()
+    clock.mark("first_s")
+    outer(x).block_until_ready()
+    time.sleep(0.05)
+    clock.mark("second_s")
+    st = clock.stage_times()
+    first, second = st["first_s"], st["second_s"]
+    assert 0.0 < first["compile_s"] <= first["wall_s"] + 1e-3
+    assert first["execute_s"] == pytest.approx(first["wall_s"] - first["compile_s"], abs=2e-3)
+    assert second["compile_s"] == 0.0 and second["execute_s"] >= 0.05
+    assert st["total_s"]["compile_s"] == pytest.approx(first["compile_s"], abs=2e-3)
+    assert set(clock.wall_times()) == {"first_s", "second_s", "total_s"}
+
+    write_run(tmp_path / "out", {"stage_times_s": st}, {"a.txt": lambda p: p.write_text("a")})
+    written = json.loads((tmp_path / "out" / "summary.json").read_text())["stage_times_s"]
+    assert set(written) == {"first_s", "second_s", "total_s", "write_files_s"}
+    assert written["write_files_s"]["wall_s"] >= 0.0
+
+
 # ------------------------------------------------------------------------------------------- atomic writes
 def test_write_json_roundtrip_nan_to_null(tmp_path):
     p = tmp_path / "sub" / "s.json"

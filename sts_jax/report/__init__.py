@@ -1,9 +1,10 @@
 """Renderers and writers: tables, figures, the posture sequence, rollout videos and their replay, and the staged
-atomic write of a study."""
+atomic write of a study, and the stage clock (each stage's wall and compile time)."""
 
 from sts_jax._exports import lazy
 
 _EXPORTS = {
+    "clock": "",
     "figures": "",
     "posture": "",
     "replay": "",
@@ -59,6 +60,8 @@ _EXPORTS = {
     "paper_comparison": "tables",
     "paper_comparison_markdown": "tables",
     "rmse_reduction": "tables",
+    "Clock": "clock",
+    "compile_seconds": "clock",
     "MANIFEST": "write",
     "Renderer": "write",
     "OutputBusy": "write",

@@ -31,6 +31,7 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from sts_jax.report.clock import Clock
 from sts_jax.report.tables import write_json
 
 MANIFEST = ".sts_jax-manifest.json"
@@ -187,7 +188,9 @@ def write_run(out_dir: Path, summary: Mapping[str, Any], files: Mapping[str, Ren
 
     Args:
         out_dir: The run's output folder (made if missing).
-        summary: The run's complete summary, written as ``summary.json`` (the last file staged).
+        summary: The run's complete summary, written as ``summary.json`` (the last file staged). Where it
+            has ``stage_times_s`` (a :meth:`~sts_jax.report.clock.Clock.stage_times` mapping), the written
+            copy adds ``write_files_s``: the time rendering ``files`` took (the figures, tables and CSVs).
         files: ``{relative path: renderer}``; a path may name a sub-folder (``"paper/fig4_tracking.png"``):
             the sub-folder is then one entry of ``out_dir``, replaced as a whole.
         lock: Take the folder's lock (:func:`locked`) for the write; ``False`` where the caller holds it.
@@ -202,10 +205,15 @@ def write_run(out_dir: Path, summary: Mapping[str, Any], files: Mapping[str, Ren
             shutil.rmtree(stage)
         stage.mkdir(parents=True)
         try:
+            clock = Clock()
             for rel, render in files.items():
                 path = stage / rel
                 path.parent.mkdir(parents=True, exist_ok=True)
                 render(path)
+            if isinstance(summary.get("stage_times_s"), Mapping):
+                clock.mark("write_files_s")
+                times = {**summary["stage_times_s"], "write_files_s": clock.stage_times()["write_files_s"]}
+                summary = {**summary, "stage_times_s": times}
             write_json(stage / "summary.json", summary)
             entries = sorted({Path(rel).parts[0] for rel in files} | {"summary.json", MANIFEST})
             write_json(stage / MANIFEST, {"schema": "sts_jax.manifest/1", "pid": os.getpid(), "entries": entries})

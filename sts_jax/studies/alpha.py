@@ -20,7 +20,6 @@ function per plant serves every search and evaluation.
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -37,9 +36,11 @@ from sts_jax.conventions import JOINT_TYPES
 from sts_jax.loop import margins as margins_mod
 from sts_jax.loop.rollout import Rollout
 from sts_jax.paper import PAPER_ALPHA
+from sts_jax.report.clock import Clock
+from sts_jax.report.write import Renderer
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_contact, alpha_report, alpha_summary
-from sts_jax.studies.contract import Clock, Output
+from sts_jax.studies.contract import Output
 from sts_jax.tuning import ensemble as ensemble_mod
 from sts_jax.tuning import evaluator as tuning
 
@@ -194,19 +195,15 @@ def ensemble_score(
     return score
 
 
-def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> StudyResult:
-    """Run the whole study on a built scenario (see the module docstring); computes, writes nothing."""
+def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress, clock: Clock | None = None) -> StudyResult:
+    """Run the whole study on a built scenario (see the module docstring); computes, writes nothing.
+
+    ``clock`` (a fresh one by default) gets one mark per stage; its wall times are the result's ``timings``.
+    """
     cfg = scn.config
     w1, w2 = scn.weights
-    timings: dict[str, float] = {}
-    t_last = time.perf_counter()
-
-    def mark(name: str) -> None:
-        nonlocal t_last
-        now = time.perf_counter()
-        timings[name] = round(now - t_last, 3)
-        t_last = now
-
+    clock = Clock() if clock is None else clock
+    mark = clock.mark
     lin = scn.linearization()
     ev = evaluator(scn)
     mark("setup_s")
@@ -336,7 +333,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
         tuned,
         rollouts,
         preset_results,
-        timings,
+        dict(clock.marks),
         stability,
         ens,
         dlqr,
@@ -346,6 +343,32 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress) -> 
     )
 
 
+def summarised(
+    cfg: Config,
+    config_path: str | None,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+) -> tuple[StudyResult, dict[str, Any], dict[str, Renderer]]:
+    """Compute the study of ``cfg``, render its posture images and rollout video, and summarise it: the
+    result, the complete summary (``wall_time_s`` and ``stage_times_s`` included) and its files."""
+    clock = Clock()
+    res = compute(scenario.build(cfg), progress, clock)
+    images = alpha_report.posture_images(res)
+    vid = alpha_report.rollout_video(res)
+    clock.mark("posture_and_video_s")
+    s = alpha_summary.build(
+        res,
+        config_path=config_path,
+        quick=quick,
+        posture_rendered=images is not None,
+        video=alpha_report.video_summary(vid),
+    )
+    s["wall_time_s"]["video_s"] = vid.render_s
+    s["wall_time_s"]["total_s"] = clock.total()
+    s["stage_times_s"] = clock.stage_times()
+    return res, s, alpha_report.files(s, res, images, vid)
+
+
 def run(
     cfg: Config,
     config_path: str | Path | None = None,
@@ -353,18 +376,7 @@ def run(
     quick: bool = False,
     plan: Any = None,
 ) -> Output:
-    """The alpha study of one config: compute, summarise (wall times included), and list its files."""
-    clock = Clock()
-    res = compute(scenario.build(cfg), progress)
-    images = alpha_report.posture_images(res)
-    vid = alpha_report.rollout_video(res)
-    s = alpha_summary.build(
-        res,
-        config_path=None if config_path is None else str(config_path),
-        quick=quick,
-        posture_rendered=images is not None,
-        video=alpha_report.video_summary(vid),
-    )
-    s["wall_time_s"]["video_s"] = vid.render_s
-    s["wall_time_s"]["total_s"] = clock.total()
-    return Output(s, alpha_report.files(s, res, images, vid))
+    """The alpha study of one config: compute, summarise (wall and compile times included), and list its
+    files."""
+    _, s, files = summarised(cfg, None if config_path is None else str(config_path), progress, quick)
+    return Output(s, files)

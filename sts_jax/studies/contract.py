@@ -8,7 +8,6 @@ swaps them in at once, so a study never owns a file on disk and ``summary.json``
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
@@ -57,22 +56,3 @@ def output(
     files.update({name: figure_file(fig) for name, fig in figs.items()})
     files["tables.md"] = text_file(tables_md)
     return Output(summary, files)
-
-
-class Clock:
-    """Wall-time marks of a study's stages (s), for its summary."""
-
-    def __init__(self) -> None:
-        self.t0 = self.last = time.perf_counter()
-        self.marks: dict[str, float] = {}
-
-    def mark(self, name: str) -> float:
-        """Record the time since the previous mark under ``name``; return it."""
-        now = time.perf_counter()
-        self.marks[name] = round(now - self.last, 3)
-        self.last = now
-        return self.marks[name]
-
-    def total(self) -> float:
-        """Seconds since the clock started."""
-        return round(time.perf_counter() - self.t0, 3)

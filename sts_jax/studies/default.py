@@ -12,12 +12,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from sts_jax import scenario
 from sts_jax.config.loader import Config
+from sts_jax.report.clock import Clock
 from sts_jax.report.tables import write_json
 from sts_jax.report.write import Renderer
 from sts_jax.studies import alpha, alpha_report, alpha_summary
-from sts_jax.studies.contract import Clock, Output
+from sts_jax.studies.contract import Output
 from sts_jax.tuning import evaluator as tuning
 
 STUDY_CONFIGS: tuple[str, ...] = ("paper.toml", "retuned.toml")
@@ -40,22 +40,11 @@ def run(
     results = {}
     files: dict[str, Renderer] = {}
     for path, study_cfg in plan:
-        study_clock = Clock()
         name = study_cfg.scenario.name
-        res = results[name] = alpha.compute(scenario.build(study_cfg), progress)
-        images = alpha_report.posture_images(res)
-        vid = alpha_report.rollout_video(res)
-        s = alpha_summary.build(
-            res,
-            config_path=f"tuning/{Path(path).name}",
-            quick=quick,
-            posture_rendered=images is not None,
-            video=alpha_report.video_summary(vid),
-        )
-        s["wall_time_s"]["video_s"] = vid.render_s
-        s["wall_time_s"]["total_s"] = study_clock.total()
+        results[name], s, study_files = alpha.summarised(study_cfg, f"tuning/{Path(path).name}", progress, quick)
+        clock.mark(f"{name}_s")
         summaries[name] = s
-        files.update({f"{name}/{rel}": r for rel, r in alpha_report.files(s, res, images, vid).items()})
+        files.update({f"{name}/{rel}": r for rel, r in study_files.items()})
         files[f"{name}/summary.json"] = _json_file(s)
     files.update(alpha_report.combined_files(summaries, results))
     top = {
@@ -72,6 +61,8 @@ def run(
         "machine": alpha_summary.machine(),
         "wall_time_s": {"total_s": clock.total(), **{n: s["wall_time_s"]["total_s"] for n, s in summaries.items()}},
     }
+    clock.mark("combined_figures_s")
+    top["stage_times_s"] = clock.stage_times()
     return Output(top, files, summaries)
 
 

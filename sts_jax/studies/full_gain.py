@@ -37,9 +37,10 @@ from sts_jax.config.loader import Config
 from sts_jax.controllers.pid_lqr import hybrid
 from sts_jax.conventions import JOINT_TYPES, JOINTS
 from sts_jax.report import tables as report
+from sts_jax.report.clock import Clock
 from sts_jax.scenario import Scenario
 from sts_jax.studies import common
-from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.studies.contract import Output, output
 from sts_jax.tuning import ensemble, gain_space, search
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning.gain_space import GainBase
@@ -497,7 +498,8 @@ def run(
         )
         + common.margins_markdown(margins)
     )
-    summary["wall_time_s"] = {**clock.marks, "total_s": clock.total()}
+    summary["wall_time_s"] = clock.wall_times()
+    summary["stage_times_s"] = clock.stage_times()
     return output(
         summary, tables, {"convergence.png": plot_convergence(loops)}, {"full_gain.csv": rows, "gains.csv": gains}
     )

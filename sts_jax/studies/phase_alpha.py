@@ -29,9 +29,10 @@ from sts_jax.controllers.pid_lqr import HybridParams
 from sts_jax.loop import outcomes
 from sts_jax.loop.rollout import Rollout, composite_cost
 from sts_jax.report import tables as report
+from sts_jax.report.clock import Clock
 from sts_jax.studies import alpha as study
 from sts_jax.studies import common
-from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.studies.contract import Output, output
 from sts_jax.tuning import ensemble as ensemble_mod
 from sts_jax.tuning import evaluator as tuning
 
@@ -186,7 +187,8 @@ def run(
             "J_reduction_pct": improvement,
             "ensemble": ens,
             "margins": margins,
-            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+            "wall_time_s": clock.wall_times(),
+            "stage_times_s": clock.stage_times(),
         }
     )
     a = np.asarray(phased.alphas)

@@ -27,9 +27,10 @@ from sts_jax.config import loader as config_mod
 from sts_jax.config.loader import Config
 from sts_jax.controllers import pid_lqr as controllers
 from sts_jax.loop.rollout import LoopParams
+from sts_jax.report.clock import Clock
 from sts_jax.studies import alpha as study
 from sts_jax.studies import alpha_report, alpha_summary
-from sts_jax.studies.contract import Clock, Output
+from sts_jax.studies.contract import Output
 from sts_jax.tuning import evaluator as tuning
 
 
@@ -179,6 +180,7 @@ def run(
     clock = Clock()
     bases = [base for _, base in (plan or study_configs(cfg, config_path or "."))]
     res = compute(cfg, bases, progress, quick)
+    clock.mark("compute_s")
     s: dict[str, Any] = {
         "study": cfg.scenario.name,
         "quick": quick,
@@ -197,4 +199,5 @@ def run(
         },
     }
     s["wall_time_s"] = {"total_s": clock.total()}
+    s["stage_times_s"] = clock.stage_times()
     return Output(s, alpha_report.realism_files(s, res))

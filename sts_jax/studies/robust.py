@@ -36,8 +36,9 @@ from sts_jax import scenario
 from sts_jax.config.loader import Config
 from sts_jax.controllers.pid_lqr import HybridParams, hybrid
 from sts_jax.report import tables as report
+from sts_jax.report.clock import Clock
 from sts_jax.studies import common
-from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.studies.contract import Output, output
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning import gain_space, population, risk
 from sts_jax.tuning import robust_descent as robust_tuning
@@ -390,7 +391,8 @@ def run(
                 "J_penalized_*: the tuner's objective terms, J_i + fall_penalty for a fall (finite RMSE and "
                 "effort of the rollout frozen at the fall)",
             ],
-            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+            "wall_time_s": clock.wall_times(),
+            "stage_times_s": clock.stage_times(),
         }
     )
     fmt = ", ".join

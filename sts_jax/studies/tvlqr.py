@@ -56,11 +56,12 @@ from sts_jax.export import controller as export
 from sts_jax.loop.rollout import Rollout
 from sts_jax.report import figures
 from sts_jax.report import tables as report
+from sts_jax.report.clock import Clock
 from sts_jax.report.write import Renderer
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_summary as summary
 from sts_jax.studies import common
-from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.studies.contract import Output, output
 from sts_jax.tuning import ensemble
 from sts_jax.tuning import evaluator as tuning
 
@@ -654,7 +655,8 @@ def run(
             "model_mismatch": mism,
             "ensemble": ens,
             "margins": margins,
-            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+            "wall_time_s": clock.wall_times(),
+            "stage_times_s": clock.stage_times(),
         }
     )
 

@@ -29,10 +29,11 @@ from sts_jax.controllers.registry import CONTROLLER_NAMES
 from sts_jax.loop import margins as margins_mod
 from sts_jax.paper import PAPER_ALPHA
 from sts_jax.report import tables as report
+from sts_jax.report.clock import Clock
 from sts_jax.studies import alpha as study
 from sts_jax.studies import alpha_summary as summary
 from sts_jax.studies import common
-from sts_jax.studies.contract import Clock, Output, output
+from sts_jax.studies.contract import Output, output
 from sts_jax.tuning import ensemble
 from sts_jax.tuning import evaluator as tuning
 
@@ -232,7 +233,8 @@ def run(
             "levels": levels,
             "ensemble": ens,
             "margins": margins,
-            "wall_time_s": {**clock.marks, "total_s": clock.total()},
+            "wall_time_s": clock.wall_times(),
+            "stage_times_s": clock.stage_times(),
         }
     )
     a = col("alpha_star_grid")
