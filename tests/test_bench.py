@@ -75,6 +75,7 @@ def test_the_json_has_every_section(tiny):
         "alpha_forward_mode",
         "J_gains",
         "gains_reverse",
+        "gains_forward",
         "gains_jvp",
     ):
         _timing_ok(g[name])
@@ -114,7 +115,12 @@ def test_gradient_modes_agree(tiny):
     b = res["problem"]["backends"][0]
     a = res["gradients"][b]["B1"]["agreement"]
     assert a["max_rel_diff"] < 1e-8
-    for k in ("alpha_reverse_vs_forward_mode", "alpha_reverse_vs_checkpoint", "gains_reverse_dot_v_vs_jvp"):
+    for k in (
+        "alpha_reverse_vs_forward_mode",
+        "alpha_reverse_vs_checkpoint",
+        "gains_reverse_vs_forward",
+        "gains_reverse_dot_v_vs_jvp",
+    ):
         assert a[k] < 1e-8, k
     # the all-gains path (LQR designed inside the graph) and the alpha path agree on dJ/dalpha too
     assert a["gains_path_alpha_component_vs_alpha_reverse"] < 1e-6

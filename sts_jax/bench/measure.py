@@ -314,7 +314,7 @@ def grad_modes(cfg: BenchConfig) -> tuple[str, ...]:
     want = set(cfg.grad_modes)
     if want & {"alpha_reverse", "alpha_reverse_checkpoint", "alpha_forward_mode"}:
         want.add("J_alpha")
-    if want & {"gains_reverse", "gains_jvp"}:
+    if want & {"gains_reverse", "gains_forward", "gains_jvp"}:
         want.add("J_gains")
     return tuple(m for m in GRAD_MODES if m in want)
 
@@ -342,8 +342,8 @@ def bench_gradients(
     Returns:
         ``{B, n_params_alpha, n_params_gains, <mode>: timing of :func:`time_compiled` + bytes_per_rollout for
         each of :func:`grad_modes` (J_alpha, alpha_reverse, alpha_reverse_checkpoint, alpha_forward_mode,
-        J_gains, gains_reverse, gains_jvp; one not measured: its mark), ratios_to_forward (dimensionless),
-        agreement (relative differences), values}``; ratios and agreements of the measured modes only.
+        J_gains, gains_reverse, gains_forward, gains_jvp; one not measured: its mark), ratios_to_forward
+        (dimensionless), agreement (relative differences), values}``; ratios and agreements of the measured modes only.
     """
     from sts_jax.tuning.evaluator import value_and_grad_fn
 
@@ -366,6 +366,7 @@ def bench_gradients(
         "alpha_forward_mode": lambda: value_and_grad_fn(J, a0, "forward"),
         "J_gains": lambda: JG,
         "gains_reverse": lambda: value_and_grad_fn(JG, th0, "reverse"),
+        "gains_forward": lambda: value_and_grad_fn(JG, th0, "forward"),
         "gains_jvp": lambda: jvp_of(JG),
     }
     modes = grad_modes(cfg)
@@ -373,7 +374,7 @@ def bench_gradients(
     thetas = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x)), th0)._replace(alpha=alphas)
     vs = jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x)), v0)
     args: dict[str, tuple[Any, ...]] = {k: (alphas,) for k in makers}
-    args.update(J_gains=(thetas,), gains_reverse=(thetas,), gains_jvp=(thetas, vs))
+    args.update(J_gains=(thetas,), gains_reverse=(thetas,), gains_forward=(thetas,), gains_jvp=(thetas, vs))
     res: dict[str, Any] = {} if into is None else into
     res.update(
         {
@@ -410,6 +411,7 @@ def bench_gradients(
         ("alpha_reverse_checkpoint", tJ),
         ("alpha_forward_mode", tJ),
         ("gains_reverse", tG),
+        ("gains_forward", tG),
         ("gains_jvp", tG),
     ):
         t = med(name)
@@ -442,6 +444,14 @@ def _agreement(outs: dict[str, Any], vs: Any, B: int) -> tuple[dict[str, Any], d
         ]
         dot, absdot = np.array([x[0] for x in gv]), np.array([x[1] for x in gv])
         agree["gains_reverse_dot_v_vs_jvp"] = _rel(dot, outs["gains_jvp"][1], scale=absdot)
+    if "gains_reverse" in outs and "gains_forward" in outs:
+        # Per lane, the largest component difference over the gradient's largest component (a component near
+        # zero would make an elementwise ratio meaningless).
+        rev, fwd = (
+            np.concatenate([np.reshape(np.asarray(x, float), (B, -1)) for x in jax.tree.leaves(outs[k][1])], axis=1)
+            for k in ("gains_reverse", "gains_forward")
+        )
+        agree["gains_reverse_vs_forward"] = _rel(rev, fwd, scale=np.max(np.abs(rev), axis=1, keepdims=True))
     if Jv is not None and g:
         agree["J_values_across_modes"] = max(_rel(Jv, outs[k][0]) for k in g)
     if agree:
@@ -454,7 +464,8 @@ def _agreement(outs: dict[str, Any], vs: Any, B: int) -> tuple[dict[str, Any], d
         agree["gains_path_J_vs_alpha_path_J"] = _rel(Jv, outs["J_gains"])
     agree["note"] = (
         "relative differences |a - b| / max(|a|, |b|); max_rel_diff is over the modes (the first four, those "
-        "measured); the jvp check: v = each gain times a random sign, |grad . v - jvp(v)| / sum |grad_i v_i|"
+        "measured); gains reverse vs forward: per lane max |a_i - b_i| / max |a_i|; the jvp check: v = each gain "
+        "times a random sign, |grad . v - jvp(v)| / sum |grad_i v_i|"
     )
     if Jv is not None:
         values["J"] = Jv.tolist()

@@ -31,11 +31,12 @@ GRAD_MODES: tuple[str, ...] = (
     "alpha_forward_mode",
     "J_gains",
     "gains_reverse",
+    "gains_forward",
     "gains_jvp",
 )
 """What the gradient section can time (:func:`sts_jax.bench.measure.bench_gradients`): J(alpha) and its
-derivative three ways, J(37 gains) (the LQR designed inside), its reverse-mode gradient and a forward-mode
-directional derivative."""
+derivative three ways, J(37 gains) (the LQR designed inside), its gradient in reverse mode and in forward mode
+(``jax.jacfwd``: 37 tangents carried along one rollout) and a forward-mode directional derivative."""
 
 SECTIONS: tuple[str, ...] = ("gradients", "throughput", "native", "ensemble", "drift")
 """The benchmark's sections in their default order (gradients first: the device's peak-memory counter only

@@ -117,7 +117,7 @@ def run(cfg: BenchConfig, out: str | os.PathLike | None = None, echo: Echo = Non
                                           temp_bytes_per_rollout, diverged_lanes, J, alpha_min, alpha_max}}},
              "throughput_reduced": {backend: {B: {the same keys}}},
              "gradients": {backend: {"B1" | "B<n>": {J_alpha, alpha_reverse, alpha_reverse_checkpoint,
-                           alpha_forward_mode, J_gains, gains_reverse, gains_jvp: <timing as above>,
+                           alpha_forward_mode, J_gains, gains_reverse, gains_forward, gains_jvp: <timing as above>,
                            ratios_to_forward, agreement, values, n_params_gains}}},
              "memory": {backend: {"B1": {forward, reverse, reverse_checkpoint, ...: {bytes_per_rollout, ...}}}},
              "native": {"detailed" | "fused": {"python_loop": {steps_per_s, max_abs_dq_rad: {backend}, ...},

@@ -126,6 +126,7 @@ def _gradient_lines(res: dict[str, Any]) -> list[str]:
                     for label, k in (
                         ("reverse vs forward mode", "alpha_reverse_vs_forward_mode"),
                         ("vs checkpoint", "alpha_reverse_vs_checkpoint"),
+                        ("gains reverse vs forward", "gains_reverse_vs_forward"),
                         ("gains grad.v vs jvp", "gains_reverse_dot_v_vs_jvp"),
                     )
                     if k in a
