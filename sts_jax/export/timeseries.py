@@ -166,7 +166,9 @@ def files(
     kept = type(rollout)(
         *(np.asarray(x)[::k] if np.ndim(x) and np.shape(x)[0] == np.shape(rollout.t)[0] else x for x in rollout)
     )
-    series = series_of(kept, outcomes.com_path(scn.plant, scn.plant_params, kept.q))
+    # The CoM of every record, then kept like the rest: the same compiled program as the outcomes' CoM (one
+    # shape), not a second one for the strided length.
+    series = series_of(kept, outcomes.com_path(scn.plant, scn.plant_params, rollout.q)[::k])
     about = {"controller": name, "study": scn.config.scenario.name, "plant": scn.name}
     title = f"sts_jax rollout: {name} ({scn.config.scenario.name})"
     rows = functools.cache(lambda: formatted(series))  # formatted once, when the first file is written

@@ -19,6 +19,7 @@ A member is one :class:`~sts_jax.tuning.evaluator.Case` (controller, plant = its
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -109,17 +110,20 @@ def wearer_torques(sim: Simulator, pop: Population, trajectory: Trajectory, qdd:
     """Each member's own torque along the reference (its effort fraction of its inverse dynamics), N m,
     (N, T, 6); ``qdd`` is the reference's acceleration, rad/s^2, (T, 6)."""
     q, qd, qdd = trajectory.q, trajectory.qd, jnp.asarray(qdd)
-
-    def one(params: PlantParams, f: Array) -> Array:
-        return wearer_mod.wearer_torque(sim, params, q, qd, qdd, f)
-
-    batched = jax.jit(jax.vmap(one))
     n = pop.effort_fraction.shape[0]
     rows = (pop.params, pop.effort_fraction)
     parts = [
-        batched(*jax.tree.map(lambda x, idx=idx: x[idx], rows)) for idx in member_calls(n, min(n, MEMBERS_PER_CALL))
+        _member_torques(*jax.tree.map(lambda x, idx=idx: x[idx], rows), q, qd, qdd, sim=sim)
+        for idx in member_calls(n, min(n, MEMBERS_PER_CALL))
     ]
     return jnp.concatenate(parts)[:n]
+
+
+@functools.partial(jax.jit, static_argnames=("sim",))
+def _member_torques(params: PlantParams, f: Array, q: Array, qd: Array, qdd: Array, *, sim: Simulator) -> Array:
+    """:func:`wearer_torques` of one call's members: one compile per simulator and shape (the reference is an
+    argument, so the training and test ensembles, and every study on the same simulator, share it)."""
+    return jax.vmap(lambda p, fi: wearer_mod.wearer_torque(sim, p, q, qd, qdd, fi))(params, f)
 
 
 class Members(NamedTuple):
