@@ -18,6 +18,7 @@ from sts_jax.loop import actuation, sensing
 from sts_jax.loop.rollout import Loop, LoopParams, Trajectory, rollout_closed_loop
 from sts_jax.plant import model
 from sts_jax.plant.mjx import apply_params
+from sts_jax.tuning import descent
 from sts_jax.tuning import evaluator as tuning
 
 N = 600  # steps: enough for every stage to act, short enough to compile fast
@@ -111,7 +112,7 @@ def test_a_custom_controller_runs_through_tuning(scn):
     assert costs.J(*scn.weights).shape == (4,) and best >= 0
     # gradient descent on log-gains, from two starts at once
     theta0 = jnp.log(jnp.array([[300.0], [600.0]]))
-    paths = tuning.gradient_descent(
+    paths = descent.gradient_descent(
         ev,
         lambda th: (jnp.exp(th) * jnp.ones(6), 0.1 * jnp.exp(th) * jnp.ones(6)),
         theta0,

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from sts_jax import tune
+from sts_jax.tuning import descent, robust_descent, search
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import robust_descent, search
 
 INF = math.inf
 
@@ -73,7 +73,7 @@ def _fake_gradient_descent(monkeypatch, J_of_theta):
     def fake(theta, extra, w1, w2, *arrays, static, to_params, mode):
         return J_of_theta(theta), jnp.ones_like(theta)
 
-    monkeypatch.setattr(tuning, "_batch_value_and_grad", fake)
+    monkeypatch.setattr(descent, "_batch_value_and_grad", fake)
     return SimpleNamespace(
         scenario=SimpleNamespace(loop_params=None, plant_params=None, trajectory=None, key=None), static=None
     )
@@ -83,7 +83,7 @@ def test_gradient_descent_reports_the_lowest_J_of_every_start_so_far(monkeypatch
     """J = theta^2 where theta < 1.2, a fall beyond; two starts descend with a gradient of 1 (rprop)."""
     ev = _fake_gradient_descent(monkeypatch, lambda th: jnp.where(th < 1.2, th**2, jnp.inf))
     rec = Recorder()
-    paths = tuning.gradient_descent(ev, lambda th: th, jnp.asarray([1.0, 2.0]), 1.0, 0.0, 0.3, 4, progress=rec)
+    paths = descent.gradient_descent(ev, lambda th: th, jnp.asarray([1.0, 2.0]), 1.0, 0.0, 0.3, 4, progress=rec)
     J = np.stack([p.J for p in paths])  # (starts, steps + 1)
     expected = np.minimum.accumulate(np.where(np.isfinite(J), J, INF).min(axis=0))
     assert [c[:3] for c in rec.calls] == [("gradient descent", k, 4) for k in range(5)]
@@ -106,7 +106,7 @@ def test_the_full_gain_searches_report_their_best_J(monkeypatch):
     rec = Recorder()
 
     def descend(n, record):
-        return tuning.gradient_descent(ev, lambda th: th, jnp.asarray([0.0]), 1.0, 0.0, 0.2, n, progress=record)
+        return descent.gradient_descent(ev, lambda th: th, jnp.asarray([0.0]), 1.0, 0.0, 0.2, n, progress=record)
 
     res = search._timed_descent("gradient", "full-gain gradient", descend, 3, lambda th: {"x": th}, rec)
     assert [c[:3] for c in rec.calls] == [("full-gain gradient", k, 4) for k in range(1, 5)]

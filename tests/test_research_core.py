@@ -22,6 +22,7 @@ from sts_jax.loop import outcomes
 from sts_jax.loop import wearer as wearer_mod
 from sts_jax.loop.rollout import Trajectory, rollout_closed_loop
 from sts_jax.plant import model, simulator
+from sts_jax.tuning import descent
 from sts_jax.tuning import evaluator as tuning
 
 N = 400  # samples of the short rollouts (0.4 s)
@@ -186,7 +187,7 @@ def test_phase_alpha_gradient_descent_improves_on_the_single_alpha(paper_scn, hy
     p0 = phase_alpha.from_hybrid(hybrid_gains, 0.65, (0.2, 2.0), 0.05)
     ev = tuning.Evaluator(paper_scn, phase_alpha.phase_hybrid(), chunk=1)
     theta0 = jnp.full((1, 3), jnp.log(0.65 / 0.35))
-    path = tuning.gradient_descent(ev, phase_alpha.with_logits, theta0, 1.0, 0.0, 0.3, 6, extra=p0)[0]
+    path = descent.gradient_descent(ev, phase_alpha.with_logits, theta0, 1.0, 0.0, 0.3, 6, extra=p0)[0]
     assert path.J[path.best_index] < path.J[0]
 
     def J(theta):

@@ -21,6 +21,7 @@ from sts_jax.controllers import presets
 from sts_jax.conventions import JOINTS
 from sts_jax.loop.rollout import Trajectory
 from sts_jax.studies import alpha_report as outputs
+from sts_jax.tuning import descent
 from sts_jax.tuning import evaluator as tuning
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,7 +49,7 @@ def test_grid_and_gradient_descent_agree(small_problem):
     J = tuning.alpha_grid_search(ev, base, alphas).J(1.0, 1e-6)
     a_grid = alphas[int(np.argmin(J))]
     assert 0.05 < a_grid < 0.95, "the small problem should have an interior optimum"
-    paths = tuning.alpha_gradient_descent(ev, base, [0.1, 0.5, 0.9], 1.0, 1e-6, learning_rate=0.3, steps=30)
+    paths = descent.alpha_gradient_descent(ev, base, [0.1, 0.5, 0.9], 1.0, 1e-6, learning_rate=0.3, steps=30)
     best = [p.best_alpha for p in paths]
     print("\nalpha* grid", a_grid, "GD best", np.round(best, 4), "last", np.round([p.alpha[-1] for p in paths], 4))
     for p in paths:
@@ -218,7 +219,7 @@ def test_paper_protocol_grid_and_gradient_descent_agree():
     a_grid = alphas[int(np.argmin(J))]
     assert 0.2 < a_grid < 0.9 and J[int(np.argmin(J))] < J[-1]
     assert np.isinf(J[0])  # alpha = 0 is the Hybrid's PID part alone: it cannot hold the wearer
-    paths = tuning.alpha_gradient_descent(ev, base, [0.5, 0.9], *scn.weights, learning_rate=0.3, steps=12)
+    paths = descent.alpha_gradient_descent(ev, base, [0.5, 0.9], *scn.weights, learning_rate=0.3, steps=12)
     for p in paths:
         assert abs(p.best_alpha - a_grid) <= 0.05  # the grid's step
     assert abs(paths[0].best_alpha - paths[1].best_alpha) < 0.02
@@ -229,15 +230,15 @@ def test_auto_gradient_mode_is_forward_for_few_parameters_and_reverse_for_many()
     checkpointed rollout); here the rule that picks one, on a scalar's and on the full gains' pytrees."""
     f = lambda th: jnp.sum(jnp.stack([jnp.sum(x**2) for x in jax.tree.leaves(th)]))  # noqa: E731
     alpha, many = jnp.asarray(0.3), {"K": jnp.ones((6, 12)), "alpha": jnp.asarray(0.5)}
-    assert tuning.gradient_mode(alpha) == "forward" and tuning.gradient_mode(many) == "reverse"
-    assert tuning.gradient_mode(jnp.ones(tuning.FORWARD_MODE_MAX_PARAMS)) == "forward"
-    assert tuning.gradient_mode(jnp.ones(tuning.FORWARD_MODE_MAX_PARAMS + 1)) == "reverse"
-    assert tuning.gradient_mode(many, "forward") == "forward"
+    assert descent.gradient_mode(alpha) == "forward" and descent.gradient_mode(many) == "reverse"
+    assert descent.gradient_mode(jnp.ones(descent.FORWARD_MODE_MAX_PARAMS)) == "forward"
+    assert descent.gradient_mode(jnp.ones(descent.FORWARD_MODE_MAX_PARAMS + 1)) == "reverse"
+    assert descent.gradient_mode(many, "forward") == "forward"
     for mode in ("auto", "forward", "reverse"):  # each mode's value and gradient of a closed form
-        v, g = tuning.value_and_grad_fn(f, many, mode)(many)
+        v, g = descent.value_and_grad_fn(f, many, mode)(many)
         assert float(v) == 72.25 and np.all(np.asarray(g["K"]) == 2.0) and float(g["alpha"]) == 1.0
     with pytest.raises(ValueError, match="unknown gradient mode"):
-        tuning.value_and_grad_fn(f, alpha, "sideways")
+        descent.value_and_grad_fn(f, alpha, "sideways")
 
 
 @pytest.mark.parametrize(
@@ -282,13 +283,13 @@ def test_gradient_descent_rejects_a_step_into_a_diverged_rollout(small_problem, 
         J = jnp.where(theta < 1.0, (theta - 2.0) ** 2, jnp.inf)
         return J, jnp.where(theta < 1.0, 2.0 * (theta - 2.0), 0.0)
 
-    monkeypatch.setattr(tuning, "_batch_value_and_grad", fake)
-    (path,) = tuning.gradient_descent(ev, lambda th: th, jnp.zeros(1), 1.0, 0.0, learning_rate=0.3, steps=15)
+    monkeypatch.setattr(descent, "_batch_value_and_grad", fake)
+    (path,) = descent.gradient_descent(ev, lambda th: th, jnp.zeros(1), 1.0, 0.0, learning_rate=0.3, steps=15)
     rejected = ~np.isfinite(path.J)
     assert rejected.any()  # it did try to step past the boundary
     assert np.all(path.theta[~rejected] < 1.0)
     assert 0.9 < float(path.theta[path.best_index]) < 1.0
-    (stuck,) = tuning.gradient_descent(ev, lambda th: th, jnp.full(1, 1.5), 1.0, 0.0, learning_rate=0.3, steps=3)
+    (stuck,) = descent.gradient_descent(ev, lambda th: th, jnp.full(1, 1.5), 1.0, 0.0, learning_rate=0.3, steps=3)
     assert np.all(np.isinf(stuck.J)) and np.all(stuck.theta == 1.5)  # a start that diverges cannot move
 
 

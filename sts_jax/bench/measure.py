@@ -345,7 +345,7 @@ def bench_gradients(
         J_gains, gains_reverse, gains_forward, gains_jvp; one not measured: its mark), ratios_to_forward
         (dimensionless), agreement (relative differences), values}``; ratios and agreements of the measured modes only.
     """
-    from sts_jax.tuning.evaluator import value_and_grad_fn
+    from sts_jax.tuning.descent import value_and_grad_fn
 
     session = Session() if session is None else session
     dtype = problem.base.lqr.K.dtype

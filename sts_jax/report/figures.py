@@ -351,7 +351,7 @@ def plot_cost_curve(
         c = f"C{i % 10}"
         ax.plot(a, j, ".-", color=c, lw=0.8, ms=4, alpha=0.7)
         ax.plot(a[:1], j[:1], "o", mfc="none", mec=c, ms=8)
-        b = int(np.argmin(j))  # a run's answer is its lowest-J iterate (sts_jax.tuning.evaluator.GDPath.best_alpha)
+        b = int(np.argmin(j))  # a run's answer is its lowest-J iterate (sts_jax.tuning.descent.GDPath.best_alpha)
         ax.plot(
             a[b : b + 1],
             j[b : b + 1],

@@ -41,6 +41,7 @@ from sts_jax.report.write import Renderer
 from sts_jax.scenario import Scenario
 from sts_jax.studies import alpha_contact, alpha_report, alpha_summary
 from sts_jax.studies.contract import Output
+from sts_jax.tuning import descent
 from sts_jax.tuning import ensemble as ensemble_mod
 from sts_jax.tuning import evaluator as tuning
 
@@ -115,7 +116,7 @@ class StudyResult:
     alphas: np.ndarray
     alpha_costs: tuning.Costs
     alpha_grid: float
-    gd_paths: list[tuning.GDPath]
+    gd_paths: list[descent.GDPath]
     ratios: np.ndarray
     alpha_vs_ratio: np.ndarray
     controllers: dict[str, HybridParams]
@@ -249,7 +250,7 @@ def compute(scn: Scenario, progress: tuning.ProgressFn = tuning.no_progress, clo
     mark("alpha_grid_s")
 
     g = cfg.gradient
-    paths = tuning.alpha_gradient_descent(ev, base, g.starts, w1, w2, g.learning_rate, g.steps, g.optimizer, progress)
+    paths = descent.alpha_gradient_descent(ev, base, g.starts, w1, w2, g.learning_rate, g.steps, g.optimizer, progress)
     mark("gradient_descent_s")
 
     ws = cfg.weight_sweep

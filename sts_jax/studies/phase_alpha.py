@@ -33,6 +33,7 @@ from sts_jax.report.clock import Clock
 from sts_jax.studies import alpha as study
 from sts_jax.studies import common
 from sts_jax.studies.contract import Output, output
+from sts_jax.tuning import descent
 from sts_jax.tuning import ensemble as ensemble_mod
 from sts_jax.tuning import evaluator as tuning
 
@@ -104,7 +105,7 @@ def run(
     s = np.clip(np.array(starts), 1e-3, 1 - 1e-3)
     theta0 = jnp.asarray(np.log(s) - np.log1p(-s), base.lqr.K.dtype)
     g = cfg.gradient
-    paths = tuning.gradient_descent(
+    paths = descent.gradient_descent(
         ev, phase_hybrid.with_logits, theta0, w1, w2, ph.learning_rate, ph.steps, g.optimizer, progress, extra=p0
     )
     clock.mark("phase_gradient_s")

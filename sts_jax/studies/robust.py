@@ -39,8 +39,8 @@ from sts_jax.report import tables as report
 from sts_jax.report.clock import Clock
 from sts_jax.studies import common
 from sts_jax.studies.contract import Output, output
+from sts_jax.tuning import descent, gain_space, population, risk
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import gain_space, population, risk
 from sts_jax.tuning import robust_descent as robust_tuning
 from sts_jax.tuning.robust_descent import PopulationCosts
 
@@ -349,7 +349,7 @@ def run(
                 "groups": list(rb.groups),
                 "tie_sides": rb.tie_sides,
                 "n_params": gain_space.n_params(theta0),
-                "gradient_mode": tuning.gradient_mode(theta0, rb.gradient_mode),
+                "gradient_mode": descent.gradient_mode(theta0, rb.gradient_mode),
                 "risk": rb.risk,
                 "cvar_level": level,
                 "fall_penalty": pen,

@@ -1,10 +1,11 @@
-"""Tuners: one compiled, vmapped batch of rollouts per (simulator, controller, loop) (``evaluator``), grids and
-gradient descent, the full-gain space and its searches, wearer populations and risk measures.
+"""Tuners: one compiled, vmapped batch of rollouts per (simulator, controller, loop) (``evaluator``), grids,
+gradient descent (``descent``), the full-gain space and its searches, wearer populations and risk measures.
 """
 
 from sts_jax._exports import lazy
 
 _EXPORTS = {
+    "descent": "",
     "distributed": "",
     "evaluator": "",
     "gain_space": "",
@@ -35,13 +36,13 @@ _EXPORTS = {
     "lqr_weights_by_rule": "evaluator",
     "tune_lqr_scale": "evaluator",
     "alpha_grid_search": "evaluator",
-    "GDPath": "evaluator",
-    "make_optimizer": "evaluator",
-    "FORWARD_MODE_MAX_PARAMS": "evaluator",
-    "gradient_mode": "evaluator",
-    "value_and_grad_fn": "evaluator",
-    "gradient_descent": "evaluator",
-    "alpha_gradient_descent": "evaluator",
+    "GDPath": "descent",
+    "make_optimizer": "descent",
+    "FORWARD_MODE_MAX_PARAMS": "descent",
+    "gradient_mode": "descent",
+    "value_and_grad_fn": "descent",
+    "gradient_descent": "descent",
+    "alpha_gradient_descent": "descent",
     "alpha_star_vs_weight_ratio": "evaluator",
     "alpha_band": "evaluator",
     "GROUPS": "gain_space",

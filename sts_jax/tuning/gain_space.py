@@ -16,7 +16,7 @@ is what stops the search, and a result on it says so). ``theta = zeros`` is the 
 ``logit_alpha``'s zero, 0.5; :func:`initial_theta` starts at the base alpha instead.
 
 :func:`to_params` is a module-level function of ``(theta, base)``, so the compiled gradient of
-:func:`sts_jax.tuning.evaluator.gradient_descent` is shared by every run with the same keys and shapes.
+:func:`sts_jax.tuning.descent.gradient_descent` is shared by every run with the same keys and shapes.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sts_jax.tuning.evaluator import value_and_grad_fn
+from sts_jax.tuning.descent import value_and_grad_fn
 
 
 class GradientCheck(NamedTuple):
@@ -61,7 +61,7 @@ def check_gradient(
         h: Finite-difference step, relative to max(|theta_i|, 1).
         rtol: Relative tolerance of both comparisons (autodiff vs differences; step h vs h / 2).
         atol: Floor of the comparisons' scale (an exactly zero gradient compares absolutely).
-        mode: Autodiff mode (:func:`~sts_jax.tuning.evaluator.value_and_grad_fn`: "auto", "forward",
+        mode: Autodiff mode (:func:`~sts_jax.tuning.descent.value_and_grad_fn`: "auto", "forward",
             "reverse").
         max_abs: A gradient entry larger than this is a blow-up, whatever the differences say.
 

@@ -15,7 +15,7 @@ against the J of a standing one). Reports give the fall rate separately and J = 
 (:class:`PopulationCosts`).
 
 The gradient is exact through every rollout, forward or reverse mode by the parameter count
-(:func:`sts_jax.tuning.evaluator.value_and_grad_fn` with ``has_aux``): one compile per (population size, risk,
+(:func:`sts_jax.tuning.descent.value_and_grad_fn` with ``has_aux``): one compile per (population size, risk,
 level, parameter keys).
 """
 
@@ -32,8 +32,8 @@ import optax
 from jax import Array
 
 from sts_jax.loop import metrics
+from sts_jax.tuning import descent, risk
 from sts_jax.tuning import evaluator as tuning
-from sts_jax.tuning import risk
 from sts_jax.tuning.population import Members, cases
 
 
@@ -142,7 +142,7 @@ def _risk_value_and_grad(
         J = metrics.composite_index(rmse, effort, w1, w2) + penalty * fell
         return jnp.where(jnp.any(invalid), jnp.inf, risk.mixture(J, risk_weights, level)), (rmse, effort, fell)
 
-    return tuning.value_and_grad_fn(value, theta, mode, has_aux=True)(theta)
+    return descent.value_and_grad_fn(value, theta, mode, has_aux=True)(theta)
 
 
 class RobustPath(NamedTuple):
@@ -201,14 +201,14 @@ def tune(
     scenario's too; ``loop`` is then the loop structure they need (default: the scenario's).
 
     A step to a non-finite value or gradient is rolled back and retried at half its size (as
-    :func:`sts_jax.tuning.evaluator.gradient_descent` does); with ``reject_new_falls``, so is a step after which more
+    :func:`sts_jax.tuning.descent.gradient_descent` does); with ``reject_new_falls``, so is a step after which more
     members fall than at the last kept iterate. That is the population form of gradient_descent's rule (a
     step into a fall is not taken): the penalty P makes the objective jump where a member starts to fall,
     a jump its gradient does not see, and without the rule a descent can step across it and wander from
     there. Every evaluation counts against ``steps``; the answer is the best kept iterate.
     """
     sc = ev.scenario
-    mode = tuning.gradient_mode(theta0, mode)
+    mode = descent.gradient_mode(theta0, mode)
     risk_weights = risk.one_hot(objective.kind)
     risk.check_level(objective.level)
     batch = member_cases(members) if isinstance(members, Members) else members
@@ -233,7 +233,7 @@ def tune(
             mode=mode,
         )
 
-    opt = tuning.make_optimizer(optimizer, learning_rate, steps)
+    opt = descent.make_optimizer(optimizer, learning_rate, steps)
     theta = theta0
     state = opt.init(theta)
     accepted_theta, last = theta, jax.tree.map(jnp.zeros_like, theta)

@@ -6,7 +6,7 @@ Q and R diagonals on a base design, and ``logit_alpha``), so every gain stays po
 closed-loop rollouts on the same objective, J = w1 RMSE_total + w2 effort (+inf for a diverged rollout):
 
 * :func:`tune_gradient`: optax (Adam or rprop) on ``jax.grad`` of J through the rollout and the
-  differentiable Riccati solve (:func:`sts_jax.tuning.evaluator.gradient_descent`, reverse mode); one rollout is
+  differentiable Riccati solve (:func:`sts_jax.tuning.descent.gradient_descent`, reverse mode); one rollout is
   counted per gradient evaluation, so ``steps x starts = budget``. A gradient evaluation costs far more wall
   time than a forward rollout; the trace records both, so the comparison is made on each axis.
 * :func:`tune_cmaes`: CMA-ES (evosax) with ``generations x population = budget``; each generation is one
@@ -32,7 +32,7 @@ from evosax.algorithms import CMA_ES
 from jax import Array
 
 from sts_jax.conventions import JOINT_TYPES, JOINTS
-from sts_jax.tuning import ensemble, gain_space
+from sts_jax.tuning import descent, ensemble, gain_space
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning.gain_space import GainBase
 
@@ -237,7 +237,7 @@ def start_points(theta0: Theta, starts: int, sigma: float, seed: int) -> Theta:
 def _timed_descent(
     method: str,
     stage: str,
-    descend: Callable[[int, tuning.ProgressFn], list[tuning.GDPath]],
+    descend: Callable[[int, tuning.ProgressFn], list[descent.GDPath]],
     steps: int,
     as_theta: Callable[[Any], Theta],
     progress: tuning.ProgressFn,
@@ -245,7 +245,7 @@ def _timed_descent(
     """The timed skeleton of a gradient search: compile, then run and trace it.
 
     ``descend(steps, progress)`` runs the descent from every start (one vmapped batch) and returns one
-    :class:`~sts_jax.tuning.evaluator.GDPath` per start; ``descend(0, ...)`` (one evaluation at the starts)
+    :class:`~sts_jax.tuning.descent.GDPath` per start; ``descend(0, ...)`` (one evaluation at the starts)
     compiles it before the clock starts (``compile_s``). Then ``steps + 1`` evaluations per start, one rollout
     counted per start each, with the wall time after each. The answer is the lowest-J iterate of any start,
     ``as_theta(path.theta)`` (a pytree of iterates) indexed at it. ``progress`` gets ``stage``, done and
@@ -291,7 +291,7 @@ def tune_gradient(
     progress: tuning.ProgressFn = tuning.no_progress,
 ) -> Search:
     """Minimise J over the gain space by optax on ``jax.grad`` of J through the rollouts
-    (:func:`sts_jax.tuning.evaluator.gradient_descent`, ``to_params = gain_space.to_params``, ``extra = base``).
+    (:func:`sts_jax.tuning.descent.gradient_descent`, ``to_params = gain_space.to_params``, ``extra = base``).
 
     ``budget // starts`` gradient evaluations per start (the first at the start point), one rollout counted
     each. Starts: see :func:`start_points`. Use an evaluator with ``checkpoint=True`` (less memory and, here,
@@ -300,8 +300,8 @@ def tune_gradient(
     evals = max(1, budget // starts)
     theta = start_points(theta0, starts, sigma_init, seed)
 
-    def descend(n: int, record: tuning.ProgressFn) -> list[tuning.GDPath]:
-        return tuning.gradient_descent(
+    def descend(n: int, record: tuning.ProgressFn) -> list[descent.GDPath]:
+        return descent.gradient_descent(
             ev, gain_space.to_params, theta, w1, w2, learning_rate, n, optimizer, progress=record, extra=base
         )
 
@@ -337,13 +337,13 @@ def tune_alpha(
     optimizer: str = "rprop",
     progress: tuning.ProgressFn = tuning.no_progress,
 ) -> Search:
-    """alpha alone by gradient descent (:func:`sts_jax.tuning.evaluator.alpha_gradient_descent`, forward mode) with
+    """alpha alone by gradient descent (:func:`sts_jax.tuning.descent.alpha_gradient_descent`, forward mode) with
     every other gain at the base design; ``len(starts) x (steps + 1)`` rollouts. Its ``theta`` is
     ``{"logit_alpha": ...}``, a point of the gain space."""
     fixed = gain_space.to_params({}, base)
 
-    def descend(n: int, record: tuning.ProgressFn) -> list[tuning.GDPath]:
-        return tuning.alpha_gradient_descent(ev, fixed, starts, w1, w2, learning_rate, n, optimizer, record)
+    def descend(n: int, record: tuning.ProgressFn) -> list[descent.GDPath]:
+        return descent.alpha_gradient_descent(ev, fixed, starts, w1, w2, learning_rate, n, optimizer, record)
 
     return _timed_descent("alpha", "alpha-only gradient", descend, steps, lambda th: {"logit_alpha": th}, progress)
 
@@ -356,8 +356,8 @@ def adam_minimize(
     optimizer: str = "adam",
 ) -> Theta:
     """Plain optax descent of a differentiable function of a gain-space point (no rollouts; the optimiser of
-    :func:`tune_gradient`, from :func:`sts_jax.tuning.evaluator.make_optimizer`). Returns the last iterate."""
-    opt = tuning.make_optimizer(optimizer, learning_rate, steps)
+    :func:`tune_gradient`, from :func:`sts_jax.tuning.descent.make_optimizer`). Returns the last iterate."""
+    opt = descent.make_optimizer(optimizer, learning_rate, steps)
     theta, state = theta0, opt.init(theta0)
     for _ in range(steps):
         _, g = value_and_grad(theta)
