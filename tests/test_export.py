@@ -321,7 +321,7 @@ def test_the_studies_list_their_exports(scn, params, package, tmp_path):
     """The alpha study's files table holds the three controllers' exports and time series, the TVLQR study's
     the TVLQR of each Q, R rule; rendering one of each gives readable files."""
     from sts_jax.studies import alpha_report
-    from sts_jax.studies import tvlqr as tvlqr_study
+    from sts_jax.studies import tvlqr_report as tvlqr_study
 
     res = types.SimpleNamespace(
         scenario=scn,
