@@ -326,6 +326,7 @@ def _report(out: Any, kind: str, out_dir: Path, t0: float) -> int:
     """Print a finished run's headline numbers and what failed; the exit status (0, or 1 where a study failed)."""
     from sts_jax import job
     from sts_jax.controllers.registry import CONTROLLER_NAMES
+    from sts_jax.studies.alpha_report import alpha_text as _alpha
 
     s = out.summary
     if kind == "default":
@@ -390,6 +391,7 @@ def _label(path: Path) -> str:
 
 def _print_study(name: str, s: dict[str, Any], controller_names) -> None:
     from sts_jax.conventions import JOINT_TYPES, JOINTS
+    from sts_jax.studies.alpha_report import alpha_text as _alpha
 
     a = s["alpha"]
     print(
@@ -437,11 +439,6 @@ def _ensemble_cell(name: str, r: dict[str, Any], level: float) -> str:
     J = r["J"][f"cvar_{level:g}"]
     cell = f"{name} {stand}, {'n/a' if J is None else format(J, '.4g')}"
     return cell + (f" ({r['invalid']} invalid)" if r.get("invalid") else "")
-
-
-def _alpha(value: float | None, digits: int) -> str:
-    """alpha* for a table or a line: ``none (every rollout fell)`` where no alpha kept the wearer up."""
-    return "none (every rollout fell)" if value is None else f"{value:.{digits}f}"
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""The files of an alpha study, the default job's side-by-side files and the realism study's files.
+"""The files of an alpha study and the default job's side-by-side files (the realism study's own are in
+:mod:`sts_jax.studies.realism`).
 
 An alpha study's files include its tuned PID, LQR and Hybrid exported for an embedded loop and their rollouts
 as time series (:func:`export_files`, :mod:`sts_jax.export`).
@@ -99,7 +100,7 @@ def tables_markdown(summary: Mapping[str, Any]) -> str:
         scenario_line(summary),
         "",
         f"Weights: w1 = {w['w1_per_rad']:g} 1/rad, w2 = {w['w2_per_N2m2s']:g} 1/(N^2 m^2 s). "
-        f"alpha* (grid) = {_alpha(a['alpha_star_grid'], 3)}; alpha* (gradient descent, per start) = "
+        f"alpha* (grid) = {alpha_text(a['alpha_star_grid'], 3)}; alpha* (gradient descent, per start) = "
         + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
         + f"; paper: {a['paper_alpha']}.",
         "",
@@ -251,7 +252,7 @@ def ensemble_markdown(summary: Mapping[str, Any]) -> str:
         f"{t['members']} members (seed {t['seed']}; the tuners saw only the training ensemble, seed "
         f"{ens['train']['seed']}): {ensemble_ranges(t)} Fall: {ens['fall_criterion']}.",
         "",
-        f"alpha* nominal (grid) = {_alpha(a['alpha_star_grid'], 3)}; alpha* on the training ensemble (CVaR "
+        f"alpha* nominal (grid) = {alpha_text(a['alpha_star_grid'], 3)}; alpha* on the training ensemble (CVaR "
         f"{ens['cvar_level']:g} of J + fall penalty, grid step {ens['alpha_grid']['alphas'][1]:g}) = "
         f"{ens['alpha_star_ensemble']:.3f}.",
         "",
@@ -510,7 +511,7 @@ def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
         a, w = s["alpha"], s["weights"]
         band = a["weight_sweep"].get("band_0.60_0.70")
         lines.append(
-            f"| {name} | {w['w1_per_rad']:g} | {w['w2_per_N2m2s']:g} | {_alpha(a['alpha_star_grid'], 2)} | "
+            f"| {name} | {w['w1_per_rad']:g} | {w['w2_per_N2m2s']:g} | {alpha_text(a['alpha_star_grid'], 2)} | "
             + ", ".join(f"{x:.3f}" for x in a["alpha_star_gd"])
             + f" | {'none' if band is None else f'{band[0]:.3g} to {band[1]:.3g}'} | "
             f"{'yes' if a['weight_sweep'].get('reaches_0.65') else 'no'} |"
@@ -533,7 +534,7 @@ def combined_markdown(summaries: Mapping[str, Mapping[str, Any]]) -> str:
                 for r in e["test_results"].values()
             ]
             lines.append(
-                f"| {name} | {_alpha(summaries[name]['alpha']['alpha_star_grid'], 2)} | "
+                f"| {name} | {alpha_text(summaries[name]['alpha']['alpha_star_grid'], 2)} | "
                 f"{e['alpha_star_ensemble']:.2f} | " + " | ".join(cells) + " |"
             )
     lines += [
@@ -582,90 +583,6 @@ def combined_files(
     }
 
 
-REALISM_FILES = {
-    "summary.json": "per base study: alpha* and the three controllers ideal and realistic, and both sweeps",
-    "tables.md": "the same as tables",
-    "alpha_vs_noise.png": "alpha* against the angle-noise level, per base study",
-    "alpha_vs_delay.png": "alpha* against the command delay, per base study",
-}
-
-
-def realism_markdown(summary: Mapping[str, Any]) -> str:
-    """The realism study as Markdown tables."""
-    lines = ["# sts_jax realism study", "", "Realistic loop: " + summary["realistic_loop"], ""]
-    for name, st in summary["studies"].items():
-        lines += [
-            f"## `{name}`",
-            "",
-            "| run | alpha* grid | alpha* GD | J PID | J LQR | J Hybrid(alpha*) | "
-            "RMSE hip/knee/ankle PID | LQR | Hybrid (deg) |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for run in ("ideal", "realistic"):
-            h = st[run]
-            c = h["controllers"]
-
-            def rm(n, c=c):
-                return " / ".join(f"{c[n]['rmse_deg'][jt]:.2f}" for jt in JOINT_TYPES)
-
-            gd = ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"])
-            lines.append(
-                f"| {run} | {_alpha(h['alpha_star_grid'], 2)} | "
-                + gd
-                + " | "
-                + " | ".join(report.format_value(c[n]["J"], ".4g") for n in CONTROLLER_NAMES)
-                + " | "
-                + " | ".join(rm(n) for n in CONTROLLER_NAMES)
-                + " |"
-            )
-        for key, label in (("noise", "angle noise (deg rms)"), ("delay", "delay (control samples)")):
-            sw = st[key]
-            lines += [
-                "",
-                f"alpha* against {label}:",
-                "",
-                "| level | alpha* | J(alpha*) | J(0) | J(1) |",
-                "|---|---|---|---|---|",
-            ]
-            for lv, a, j, j0, j1 in zip(sw["levels"], sw["alpha_star"], sw["J_star"], sw["J_alpha0"], sw["J_alpha1"]):
-                lines.append(
-                    f"| {lv:g} | {report.format_value(a, '.2f')} | {report.format_value(j, '.4g')} | "
-                    f"{report.format_value(j0, '.4g')} | {report.format_value(j1, '.4g')} |"
-                )
-        lines.append("")
-    return "\n".join(lines) + "\n"
-
-
-def sweep_dict(sw: Any) -> dict[str, Any]:
-    """A realism sweep (:class:`sts_jax.studies.realism.Sweep`) as summary data."""
-    return {
-        "parameter": sw.parameter,
-        "levels": sw.levels.tolist(),
-        "alpha_star": sw.alpha_star.tolist(),
-        "J_star": sw.J_star.tolist(),
-        "J_alpha0": sw.J_pid.tolist(),
-        "J_alpha1": sw.J_lqr.tolist(),
-        "alpha_step": float(sw.alphas[1] - sw.alphas[0]),
-    }
-
-
-def realism_files(summary: Mapping[str, Any], studies: Mapping[str, Any]) -> dict[str, Renderer]:
-    """The realism study's files (see :data:`REALISM_FILES`) but ``summary.json``."""
-    return {
-        "tables.md": lambda p: report.write_text(p, realism_markdown(summary)),
-        "alpha_vs_noise.png": lambda p: figures.plot_alpha_vs_level(
-            {n: (st.noise.levels, st.noise.alpha_star) for n, st in studies.items()},
-            "angle noise (deg rms), velocity from the measured angle",
-            path=p,
-        ),
-        "alpha_vs_delay.png": lambda p: figures.plot_alpha_vs_level(
-            {n: (st.delay.levels, st.delay.alpha_star) for n, st in studies.items()},
-            "command delay (control samples of 1 ms)",
-            path=p,
-        ),
-    }
-
-
-def _alpha(value: float | None, digits: int) -> str:
+def alpha_text(value: float | None, digits: int) -> str:
     """alpha* for a table or a line: ``none (every rollout fell)`` where no alpha kept the wearer up."""
     return "none (every rollout fell)" if value is None else f"{value:.{digits}f}"

@@ -10,11 +10,14 @@ For each base study (the paper protocol and the retuned one, each its own config
    on a grid at every level. Each sweep is one compiled batch over (level x alpha): the noise level and the
    delay are traced loop parameters, and every level sees the same seeded noise sequence (common random
    numbers), so the curves are smooth in the level.
+
+Its files (:data:`REALISM_FILES`, :func:`realism_files`) are at the end of this module.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +29,13 @@ from sts_jax import scenario
 from sts_jax.config import loader as config_mod
 from sts_jax.config.loader import Config
 from sts_jax.controllers import pid_lqr as controllers
+from sts_jax.controllers.registry import CONTROLLER_NAMES
+from sts_jax.conventions import JOINT_TYPES
 from sts_jax.loop.rollout import LoopParams
+from sts_jax.report import figures
+from sts_jax.report import tables as report
 from sts_jax.report.clock import Clock
+from sts_jax.report.write import Renderer
 from sts_jax.studies import alpha as study
 from sts_jax.studies import alpha_report, alpha_summary
 from sts_jax.studies.contract import Output
@@ -192,12 +200,96 @@ def run(
             name: {
                 "ideal": alpha_report.headline(alpha_summary.build(st.ideal, quick=quick)),
                 "realistic": alpha_report.headline(alpha_summary.build(st.realistic, quick=quick)),
-                "noise": alpha_report.sweep_dict(st.noise),
-                "delay": alpha_report.sweep_dict(st.delay),
+                "noise": sweep_dict(st.noise),
+                "delay": sweep_dict(st.delay),
             }
             for name, st in res.items()
         },
     }
     s["wall_time_s"] = {"total_s": clock.total()}
     s["stage_times_s"] = clock.stage_times()
-    return Output(s, alpha_report.realism_files(s, res))
+    return Output(s, realism_files(s, res))
+
+
+REALISM_FILES = {
+    "summary.json": "per base study: alpha* and the three controllers ideal and realistic, and both sweeps",
+    "tables.md": "the same as tables",
+    "alpha_vs_noise.png": "alpha* against the angle-noise level, per base study",
+    "alpha_vs_delay.png": "alpha* against the command delay, per base study",
+}
+
+
+def realism_markdown(summary: Mapping[str, Any]) -> str:
+    """The realism study as Markdown tables."""
+    lines = ["# sts_jax realism study", "", "Realistic loop: " + summary["realistic_loop"], ""]
+    for name, st in summary["studies"].items():
+        lines += [
+            f"## `{name}`",
+            "",
+            "| run | alpha* grid | alpha* GD | J PID | J LQR | J Hybrid(alpha*) | "
+            "RMSE hip/knee/ankle PID | LQR | Hybrid (deg) |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for run in ("ideal", "realistic"):
+            h = st[run]
+            c = h["controllers"]
+
+            def rm(n, c=c):
+                return " / ".join(f"{c[n]['rmse_deg'][jt]:.2f}" for jt in JOINT_TYPES)
+
+            gd = ", ".join(f"{x:.3f}" for x in h["alpha_star_gd"])
+            lines.append(
+                f"| {run} | {alpha_report.alpha_text(h['alpha_star_grid'], 2)} | "
+                + gd
+                + " | "
+                + " | ".join(report.format_value(c[n]["J"], ".4g") for n in CONTROLLER_NAMES)
+                + " | "
+                + " | ".join(rm(n) for n in CONTROLLER_NAMES)
+                + " |"
+            )
+        for key, label in (("noise", "angle noise (deg rms)"), ("delay", "delay (control samples)")):
+            sw = st[key]
+            lines += [
+                "",
+                f"alpha* against {label}:",
+                "",
+                "| level | alpha* | J(alpha*) | J(0) | J(1) |",
+                "|---|---|---|---|---|",
+            ]
+            for lv, a, j, j0, j1 in zip(sw["levels"], sw["alpha_star"], sw["J_star"], sw["J_alpha0"], sw["J_alpha1"]):
+                lines.append(
+                    f"| {lv:g} | {report.format_value(a, '.2f')} | {report.format_value(j, '.4g')} | "
+                    f"{report.format_value(j0, '.4g')} | {report.format_value(j1, '.4g')} |"
+                )
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def sweep_dict(sw: Any) -> dict[str, Any]:
+    """A realism sweep (:class:`sts_jax.studies.realism.Sweep`) as summary data."""
+    return {
+        "parameter": sw.parameter,
+        "levels": sw.levels.tolist(),
+        "alpha_star": sw.alpha_star.tolist(),
+        "J_star": sw.J_star.tolist(),
+        "J_alpha0": sw.J_pid.tolist(),
+        "J_alpha1": sw.J_lqr.tolist(),
+        "alpha_step": float(sw.alphas[1] - sw.alphas[0]),
+    }
+
+
+def realism_files(summary: Mapping[str, Any], studies: Mapping[str, Any]) -> dict[str, Renderer]:
+    """The realism study's files (see :data:`REALISM_FILES`) but ``summary.json``."""
+    return {
+        "tables.md": lambda p: report.write_text(p, realism_markdown(summary)),
+        "alpha_vs_noise.png": lambda p: figures.plot_alpha_vs_level(
+            {n: (st.noise.levels, st.noise.alpha_star) for n, st in studies.items()},
+            "angle noise (deg rms), velocity from the measured angle",
+            path=p,
+        ),
+        "alpha_vs_delay.png": lambda p: figures.plot_alpha_vs_level(
+            {n: (st.delay.levels, st.delay.alpha_star) for n, st in studies.items()},
+            "command delay (control samples of 1 ms)",
+            path=p,
+        ),
+    }
