@@ -1,6 +1,7 @@
 """The plant: anthropometry and the MJCF writer, model loading (joint map, traced ``PlantParams``), and the
-simulator interface with its backends (``mjx``: MuJoCo MJX, the reference; ``planar``: closed form; ``backend``:
-their common base; ``contact``: MJX on the contact plant, a floating base on a floor and a seat).
+simulator interface with its backends (``mjx``: MuJoCo MJX, the reference; ``planar``: closed form, and
+``planar_tree``: the models it takes; ``backend``: their common base; ``contact``: MJX on the contact plant, a
+floating base on a floor and a seat).
 """
 
 from sts_jax._exports import lazy
@@ -13,6 +14,7 @@ _EXPORTS = {
     "mjx": "",
     "model": "",
     "planar": "",
+    "planar_tree": "",
     "simulator": "",
     "RHO_ALUMINIUM_6061": "anthropometry",
     "G": "anthropometry",
@@ -82,8 +84,8 @@ _EXPORTS = {
     "plant_mass": "model",
     "PlanarState": "planar",
     "PlanarModel": "planar",
-    "PlanarTree": "planar",
-    "check_model": "planar",
+    "PlanarTree": "planar_tree",
+    "check_model": "planar_tree",
     "PlanarSimulator": "planar",
     "Simulator": "simulator",
     "make": "simulator",
