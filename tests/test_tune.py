@@ -225,15 +225,23 @@ def test_paper_protocol_grid_and_gradient_descent_agree():
     assert abs(paths[0].best_alpha - paths[1].best_alpha) < 0.02
 
 
-def test_auto_gradient_mode_is_forward_for_few_parameters_and_reverse_for_many():
+def test_auto_gradient_mode_is_forward_for_few_parameters_and_reverse_for_many(monkeypatch):
     """The modes' agreement on a rollout is the benchmark's test (tests/test_bench.py, all three modes and the
-    checkpointed rollout); here the rule that picks one, on a scalar's and on the full gains' pytrees."""
+    checkpointed rollout); here the rule that picks one, on a scalar's and on the full gains' pytrees, on a
+    CPU and on a GPU (more parameters in forward mode there)."""
     f = lambda th: jnp.sum(jnp.stack([jnp.sum(x**2) for x in jax.tree.leaves(th)]))  # noqa: E731
     alpha, many = jnp.asarray(0.3), {"K": jnp.ones((6, 12)), "alpha": jnp.asarray(0.5)}
     assert descent.gradient_mode(alpha) == "forward" and descent.gradient_mode(many) == "reverse"
     assert descent.gradient_mode(jnp.ones(descent.FORWARD_MODE_MAX_PARAMS)) == "forward"
     assert descent.gradient_mode(jnp.ones(descent.FORWARD_MODE_MAX_PARAMS + 1)) == "reverse"
     assert descent.gradient_mode(many, "forward") == "forward"
+    gains = jnp.ones(37)  # the full-gain study's parameters
+    assert descent.gradient_mode(gains) == "reverse"
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert descent.gradient_mode(gains) == "forward" and descent.gradient_mode(many) == "reverse"
+    assert descent.gradient_mode(jnp.ones(descent.FORWARD_MODE_MAX_PARAMS_GPU + 1)) == "reverse"
+    assert descent.gradient_mode(gains, "reverse") == "reverse"
+    monkeypatch.undo()
     for mode in ("auto", "forward", "reverse"):  # each mode's value and gradient of a closed form
         v, g = descent.value_and_grad_fn(f, many, mode)(many)
         assert float(v) == 72.25 and np.all(np.asarray(g["K"]) == 2.0) and float(g["alpha"]) == 1.0

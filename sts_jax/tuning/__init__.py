@@ -39,6 +39,7 @@ _EXPORTS = {
     "GDPath": "descent",
     "make_optimizer": "descent",
     "FORWARD_MODE_MAX_PARAMS": "descent",
+    "FORWARD_MODE_MAX_PARAMS_GPU": "descent",
     "gradient_mode": "descent",
     "value_and_grad_fn": "descent",
     "gradient_descent": "descent",

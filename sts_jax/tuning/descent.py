@@ -65,14 +65,22 @@ def make_optimizer(name: str, learning_rate: float, steps: int) -> optax.Gradien
 FORWARD_MODE_MAX_PARAMS = 8
 """With at most this many scalar parameters, gradients are taken in forward mode (see :func:`value_and_grad_fn`)."""
 
+FORWARD_MODE_MAX_PARAMS_GPU = 64
+"""... and with at most this many on a GPU, where forward mode's tangents run in parallel: the all-gains gradient
+(37 parameters) measured 2.1-2.9 x a forward rollout there in forward mode against 4.9-15 x in reverse (H100,
+float32, B = 1 and 64, both backends), while on a 2-core CPU reverse mode was the cheaper (7.6-8.2 x against
+9.9-13.5 x; ``python -m sts_jax.bench --sections gradients --grad-modes J_gains,gains_reverse,gains_forward``)."""
+
 
 def gradient_mode(theta_example: Any, mode: str = "auto") -> str:
     """``mode`` with ``"auto"`` resolved: forward for at most :data:`FORWARD_MODE_MAX_PARAMS` scalars in
-    ``theta_example`` (one start, no batch axis), else reverse."""
+    ``theta_example`` (one start, no batch axis), or :data:`FORWARD_MODE_MAX_PARAMS_GPU` where JAX's default
+    backend is a GPU; else reverse."""
     if mode != "auto":
         return mode
     n = sum(int(np.prod(np.shape(x))) for x in jax.tree.leaves(theta_example))
-    return "forward" if n <= FORWARD_MODE_MAX_PARAMS else "reverse"
+    limit = FORWARD_MODE_MAX_PARAMS_GPU if jax.default_backend() == "gpu" else FORWARD_MODE_MAX_PARAMS
+    return "forward" if n <= limit else "reverse"
 
 
 def value_and_grad_fn(
@@ -87,7 +95,8 @@ def value_and_grad_fn(
       rollouts) but memory grows with the horizon; use the evaluator's ``checkpoint`` for long rollouts or
       large batches. Best for many parameters (full-gain tuning).
     * ``"auto"``: forward when the pytree has at most :data:`FORWARD_MODE_MAX_PARAMS` scalars (per start:
-      ``theta_example`` without its leading batch axis), else reverse.
+      ``theta_example`` without its leading batch axis), :data:`FORWARD_MODE_MAX_PARAMS_GPU` on a GPU, else
+      reverse (:func:`gradient_mode`).
 
     All three give the same gradient (a test checks it).
 
