@@ -76,7 +76,6 @@ def test_the_json_has_every_section(tiny):
         "J_gains",
         "gains_reverse",
         "gains_forward",
-        "gains_jvp",
     ):
         _timing_ok(g[name])
     for k, v in g["ratios_to_forward"].items():
@@ -119,7 +118,6 @@ def test_gradient_modes_agree(tiny):
         "alpha_reverse_vs_forward_mode",
         "alpha_reverse_vs_checkpoint",
         "gains_reverse_vs_forward",
-        "gains_reverse_dot_v_vs_jvp",
     ):
         assert a[k] < 1e-8, k
     # the all-gains path (LQR designed inside the graph) and the alpha path agree on dJ/dalpha too

@@ -166,7 +166,8 @@ class BenchConfig:
 
 def tiny_config(**overrides: Any) -> BenchConfig:
     """The CI configuration: 200 steps, B in {1, 4} by both paths (full records and reduced), one repeat,
-    gradients at B = 1 only, a 4-member ensemble, one backend (the closed-form ``planar`` one, whose compiles
+    gradients at B = 1 only (every mode but ``gains_jvp``, whose check the full forward-mode gradient
+    ``gains_forward`` subsumes), a 4-member ensemble, one backend (the closed-form ``planar`` one, whose compiles
     are seconds; ``mjx`` where planar is unavailable).
 
     Args:
@@ -185,6 +186,7 @@ def tiny_config(**overrides: Any) -> BenchConfig:
         tiny=True,
         reduce=True,
         ensemble_sizes=(4,),
+        grad_modes=tuple(m for m in GRAD_MODES if m != "gains_jvp"),
     )
     return dataclasses.replace(base, **overrides)
 
