@@ -19,7 +19,8 @@ A member is one :class:`~sts_jax.tuning.evaluator.Case` (controller, plant = its
 
 from __future__ import annotations
 
-import functools
+import hashlib
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -109,21 +110,31 @@ def member_calls(n: int, size: int) -> list[np.ndarray]:
 def wearer_torques(sim: Simulator, pop: Population, trajectory: Trajectory, qdd: Any) -> Array:
     """Each member's own torque along the reference (its effort fraction of its inverse dynamics), N m,
     (N, T, 6); ``qdd`` is the reference's acceleration, rad/s^2, (T, 6)."""
-    q, qd, qdd = trajectory.q, trajectory.qd, jnp.asarray(qdd)
+    batched = _member_torques(sim, trajectory.q, trajectory.qd, jnp.asarray(qdd))
     n = pop.effort_fraction.shape[0]
     rows = (pop.params, pop.effort_fraction)
     parts = [
-        _member_torques(*jax.tree.map(lambda x, idx=idx: x[idx], rows), q, qd, qdd, sim=sim)
-        for idx in member_calls(n, min(n, MEMBERS_PER_CALL))
+        batched(*jax.tree.map(lambda x, idx=idx: x[idx], rows)) for idx in member_calls(n, min(n, MEMBERS_PER_CALL))
     ]
     return jnp.concatenate(parts)[:n]
 
 
-@functools.partial(jax.jit, static_argnames=("sim",))
-def _member_torques(params: PlantParams, f: Array, q: Array, qd: Array, qdd: Array, *, sim: Simulator) -> Array:
-    """:func:`wearer_torques` of one call's members: one compile per simulator and shape (the reference is an
-    argument, so the training and test ensembles, and every study on the same simulator, share it)."""
-    return jax.vmap(lambda p, fi: wearer_mod.wearer_torque(sim, p, q, qd, qdd, fi))(params, f)
+_TORQUE_FNS: dict[tuple[Any, ...], Callable[..., Array]] = {}
+"""The compiled wearer-torque function of each (simulator, reference) seen, by the reference's bytes."""
+
+
+def _member_torques(sim: Simulator, q: Array, qd: Array, qdd: Array) -> Callable[..., Array]:
+    """The jitted, vmapped ``(params, fraction) -> tau_wearer`` along this reference: one per simulator and
+    reference (the training and test ensembles of a study share it). The reference stays a constant of the
+    program, as it always was: as an argument XLA folds it differently and the torques change in their last
+    bits, which a falling wearer amplifies."""
+    key = (sim, *(hashlib.sha1(np.ascontiguousarray(np.asarray(x)).tobytes()).hexdigest() for x in (q, qd, qdd)))
+    fn = _TORQUE_FNS.get(key)
+    if fn is None:
+        if len(_TORQUE_FNS) >= 16:
+            _TORQUE_FNS.pop(next(iter(_TORQUE_FNS)))
+        fn = _TORQUE_FNS[key] = jax.jit(jax.vmap(lambda p, f: wearer_mod.wearer_torque(sim, p, q, qd, qdd, f)))
+    return fn
 
 
 class Members(NamedTuple):
