@@ -1,4 +1,7 @@
-"""The loop's stages with known answers: control rate vs physics step, delay, encoder, motor, seeds."""
+"""The loop's stages with known answers: control rate vs physics step, delay, encoder, motor, seeds.
+
+The loop, not the backend, is under test here: every rollout runs on the closed-form planar backend (its
+dynamics equal MJX's to ~1e-10, tests/test_planar.py), whose programs compile in a fraction of MJX's time."""
 
 import dataclasses
 
@@ -22,7 +25,7 @@ DT = 1e-3
 @pytest.fixture(scope="module")
 def human():
     plant = load("human_exo")
-    return plant, simulator.make(plant), default_params(plant)
+    return plant, simulator.make(plant, "planar"), default_params(plant)
 
 
 def _hold_reference(q0, n, dt):
@@ -42,7 +45,7 @@ def _standing():
 
 def test_substeps_hold_the_command_and_sample_the_controller_at_the_control_rate(human):
     plant, _, params = human
-    fine = simulator.make(plant, timestep=DT / 10)
+    fine = simulator.make(plant, "planar", timestep=DT / 10)
     ref = _hold_reference(_standing(), 400, DT / 10)
     u_hold = linearize.holding_torque(fine, params, _standing())
     law = _recorder(lambda obs: u_hold + 5.0 * jnp.sin(obs.t * 20.0))  # a law of time only
@@ -59,7 +62,7 @@ def test_substeps_hold_the_command_and_sample_the_controller_at_the_control_rate
 
 def test_fine_physics_stays_close_to_the_1khz_loop(human):
     plant, sim, params = human
-    scn = scenario.build()
+    scn = scenario.build(config.from_dict({"scenario": {"backend": "planar"}}))
     lin = linearize.linearize(sim, params, scn.q_op)
     gains = HybridParams(
         jnp.asarray(0.65), presets.paper_pid("hybrid_pid"), linearize.design_lqr(lin, *presets.paper_lqr_weights())
@@ -83,7 +86,7 @@ def test_exo_alone_presets_are_stable_at_10khz_and_not_at_1khz():
         cfg = dataclasses.replace(
             base,
             loop=dataclasses.replace(base.loop, control_hz=hz),
-            scenario=dataclasses.replace(base.scenario, hold_s=short["scenario"]["hold_s"]),
+            scenario=dataclasses.replace(base.scenario, hold_s=short["scenario"]["hold_s"], backend="planar"),
         )
         scn = scenario.build(cfg)
         n = int(round(0.5 * hz))  # the first 0.5 s of the motion

@@ -170,8 +170,17 @@ def test_closed_loop_rollout_matches_mjx(sims):
     np.testing.assert_allclose(float(composite_cost(out, W1, W2)), float(composite_cost(ref_out, W1, W2)), rtol=1e-9)
 
 
-def test_alpha_gradient_matches_mjx(sims):
-    plant, mjx_sim, planar = sims
+@pytest.fixture(scope="module")
+def default_sims():
+    """The default plant's simulators (not parametrised over the exo alone: its rollouts are checked against
+    MJX's above, and the gradient runs through the same tree code)."""
+    plant = load("human_exo")
+    return plant, simulator.make(plant, "mjx"), simulator.make(plant, "planar")
+
+
+def test_alpha_gradient_matches_mjx(default_sims):
+    """d J / d alpha through a 0.5 s closed-loop rollout: reverse mode on both backends, forward mode on planar."""
+    plant, mjx_sim, planar = default_sims
     params = default_params(plant)
     ref = _reference(GRAD_STEPS[plant.name])
     gains = _hybrid_gains(mjx_sim, params)

@@ -30,8 +30,9 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def small_problem():
     """The first second of the sit-to-stand (1000 steps) with strong PID and inertia-scaled LQR gains:
-    a J(alpha) with an interior minimum."""
-    scn = scenario.build()
+    a J(alpha) with an interior minimum. On the planar backend (its dynamics equal MJX's to ~1e-10): the
+    tuners, not the backend, are under test."""
+    scn = scenario.build(config.from_dict({"scenario": {"backend": "planar"}}))
     full = scn.trajectory
     scn = dataclasses.replace(
         scn, trajectory=Trajectory(full.t[:1000], full.q[:1000], full.qd[:1000], full.t_motion_end)
@@ -208,8 +209,9 @@ def test_cli_rejects_bad_config(tmp_path, capsys):
 def test_paper_protocol_grid_and_gradient_descent_agree():
     """The paper protocol (Table 3 gains fixed, LQR from the paper's Q and R, tracking-first J): J(alpha) has
     an interior optimum, and gradient descent from both sides finds the grid's (the 21-point grid is this
-    test's, so "agree" means within its step)."""
+    test's, so "agree" means within its step). On the planar backend, as above."""
     cfg = config.load(Path(__file__).resolve().parent.parent / "tuning" / "paper.toml")
+    cfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, backend="planar"))
     scn = scenario.build(cfg)
     lin = L.linearize(scn.sim, scn.plant_params, scn.q_op)
     base = tuning.as_hybrid(0.5, presets.paper_pid("hybrid_pid"), L.design_lqr(lin, *presets.paper_lqr_weights()))
