@@ -40,7 +40,9 @@ Modules: :mod:`~sts_jax.bench.problem` (configuration and problem set-up), :mod:
 memory), :mod:`~sts_jax.bench.native` (the MuJoCo baselines), :mod:`~sts_jax.bench.drift` (float32 vs
 float64), :mod:`~sts_jax.bench.ensemble_cost` (the ensemble evaluation), :mod:`~sts_jax.bench.report` (the
 JSON document), :mod:`~sts_jax.bench.table` (the printed table), :mod:`~sts_jax.bench.cli` (the flags;
-``__main__`` calls its :func:`main`), :mod:`~sts_jax.bench.gpu` (the one-command GPU runner).
+``__main__`` calls its :func:`main`), :mod:`~sts_jax.bench.gpu` (the one-command GPU runner),
+:mod:`~sts_jax.bench.scaling` (``python -m sts_jax.bench.scaling``: the same batches over 1, 2, ... devices and
+processes, weak and strong scaling).
 """
 
 from sts_jax._exports import lazy
@@ -56,6 +58,7 @@ _EXPORTS = {
     "budget": "",
     "ensemble_cost": "",
     "gpu": "",
+    "scaling": "",
     "DTYPES": "problem",
     "N_GAINS": "problem",
     "GRAD_MODES": "problem",
