@@ -48,8 +48,8 @@ SCHEMA = "sts_jax.bench.scaling/1"
 MODES: tuple[str, ...] = ("one_process", "per_device")
 SCALINGS: tuple[str, ...] = ("weak", "strong")
 WORKLOADS: tuple[str, ...] = ("ensemble", "alpha_grid")
-FIELDS = {"ensemble": ("rmse_total", "effort", "diverged"), "alpha_grid": ("rmse_total", "effort", "diverged")}
-"""The result arrays of each workload that are compared across device counts."""
+FIELDS = ("rmse_total", "effort", "diverged")
+"""The result arrays of both workloads (one per rollout) that are compared across device counts."""
 GPU_ENV = {"NCCL_NVLS_ENABLE": "0", "TORCH_SYMM_MEM_DISABLE_MULTICAST": "1", "NVSHMEM_DISABLE_NVLS": "1"}
 """Set in every GPU worker: NVLink multicast stays off (the lent machines require it)."""
 DISTRIBUTED_ENV = ("STS_JAX_COORDINATOR", "STS_JAX_NUM_PROCESSES", "STS_JAX_PROCESS_ID", "STS_JAX_DISTRIBUTED")
@@ -142,7 +142,7 @@ def _case(problem: Any, workload: str, batch: int) -> Any:
 
         def run() -> dict[str, Any]:
             c = ensemble.evaluate(ev, ens, problem.base)
-            return {f: np.asarray(getattr(c, f)) for f in FIELDS[workload]}
+            return {f: np.asarray(getattr(c, f)) for f in FIELDS}
 
         return run
     ev = tuning.Evaluator(scn, hybrid(), chunk=batch)
@@ -150,7 +150,7 @@ def _case(problem: Any, workload: str, batch: int) -> Any:
 
     def grid() -> dict[str, Any]:
         c = tuning.alpha_grid_search(ev, problem.base, alphas)
-        return {f: np.asarray(getattr(c, f)) for f in FIELDS[workload]}
+        return {f: np.asarray(getattr(c, f)) for f in FIELDS}
 
     return grid
 
@@ -303,7 +303,8 @@ def _launch(cfg: ScalingConfig, platform_: str, mode: str, k: int, folder: Path)
 
 
 def _compare(a: Path, b: Path) -> dict[str, Any]:
-    """Whether two saved results are equal bit for bit, and their largest relative difference."""
+    """Whether two saved results are equal bit for bit (``equal_to_one_device``), and their largest relative
+    difference (``max_rel_diff``)."""
     import numpy as np
 
     with np.load(a) as x, np.load(b) as y:
@@ -315,7 +316,7 @@ def _compare(a: Path, b: Path) -> dict[str, Any]:
             if np.any(finite):
                 scale = np.maximum(np.abs(v[finite]), np.finfo(float).tiny)
                 rel = max(rel, float(np.max(np.abs(u[finite] - v[finite]) / scale)))
-    return {"equal": bool(equal), "max_rel_diff": rel}
+    return {"equal_to_one_device": bool(equal), "max_rel_diff": rel}
 
 
 def speedups(cfg: ScalingConfig, runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -422,12 +423,7 @@ def run(cfg: ScalingConfig, out: Path | None = None, echo: Any = print) -> dict[
                     if k == 1:
                         saved[(name, 1)] = folder / name
                     elif (name, 1) in saved:
-                        c.update(
-                            {
-                                f"{'equal_to_one_device' if key == 'equal' else key}": v
-                                for key, v in _compare(folder / name, saved[(name, 1)]).items()
-                            }
-                        )
+                        c.update(_compare(folder / name, saved[(name, 1)]))
                 doc["runs"].append(
                     {
                         "mode": mode,
@@ -471,7 +467,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=d.steps, help="physics steps per rollout (1 kHz)")
     p.add_argument("--repeats", type=int, default=d.repeats, help="warm calls timed")
     p.add_argument("--platform", default=d.platform, help="auto, cpu or gpu")
-    p.add_argument("--timeout", type=float, default=d.timeout_s, help="limit of one worker run (s)")
+    p.add_argument("--timeout", dest="timeout_s", type=float, default=d.timeout_s, help="limit of one worker run (s)")
     p.add_argument("--out", type=Path, default=None, help="the JSON file to write")
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     return p
@@ -484,20 +480,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(worker(json.loads(args.worker))))
         return 0
     try:
-        cfg = ScalingConfig(
-            devices=args.devices,
-            per_device_batch=args.per_device_batch,
-            total_batch=args.total_batch,
-            backends=args.backends,
-            workloads=args.workloads,
-            modes=args.modes,
-            scalings=args.scalings,
-            dtype=args.dtype,
-            steps=args.steps,
-            repeats=args.repeats,
-            platform=args.platform,
-            timeout_s=args.timeout,
-        )
+        cfg = ScalingConfig(**{f.name: getattr(args, f.name) for f in dataclasses.fields(ScalingConfig)})
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
