@@ -14,14 +14,16 @@ Contacts (explicit pairs, condim="3" friction="1 1 0.005 0.0001 0.0001"; spheres
 per foot on the floor plane; a rigid seat box (top 0.4731 m, 0.08 m below the hip joint centre at the seated pose) under two pelvis
 spheres (r 0.05 m, -0.06 and +0.1 m ahead of the hip there: they span the trunk's CoM) and one sphere per thigh
 (0.15 m from the hip); the pelvis, knee (r 0.05 m), shoulder and head (r 0.1 m) spheres also meet the floor, so a fall
-does not pass through it. Solver: Newton, 1 iteration (the MJX backend reruns it, unrolled, so that
-reverse-mode gradients and vmap work: sts_jax.plant.mjcf_build.CONTACT_OPTION), 4 line-search steps,
-pyramidal cone. Euler, 1 ms.
+does not pass through it. Solver: Newton, exactly 4 iterations (tolerance 0), 4 line-search steps,
+pyramidal cone, Euler, 1 ms: what the package runs (its MJX backend reruns one iteration 4 times, unrolled,
+so that reverse-mode gradients and vmap work: sts_jax.plant.mjcf_build.CONTACT_OPTION).
+Compiled with fusestatic: the welded bodies merge into their moving parents, as the package compiles every
+plant (on the unfused massless foot body the contacts would be about 16x softer).
 Keyframe `seated`: the seated pose with the feet flat on the floor and the pelvis on the seat.
 Geoms of group 2 (green) are the contact spheres; the rest is for the eye only.
 -->
-  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
-  <option timestep="0.001" gravity="0 0 -9.81" integrator="Euler" cone="pyramidal" solver="Newton" iterations="1" ls_iterations="4"/>
+  <compiler angle="radian" autolimits="true" inertiafromgeom="false" fusestatic="true"/>
+  <option timestep="0.001" gravity="0 0 -9.81" integrator="Euler" cone="pyramidal" solver="Newton" iterations="4" tolerance="0" ls_iterations="4"/>
   <default>
     <joint type="hinge" damping="0" armature="0" limited="false"/>
     <geom contype="0" conaffinity="0" group="1"/>

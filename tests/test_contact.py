@@ -311,7 +311,7 @@ def test_contact_forces_match_native_mujoco(world):
         d = jax.lax.fori_loop(0, 50, lambda _, d: sim.step(mx, d, tau), d)
         cold = jnp.where(kick[0] != 0, 0.0, d.qacc_warmstart)  # a kicked state also starts the solver cold
         d = d.replace(qvel=d.qvel + kick, ctrl=d.ctrl + 5.0 * kick[3:], qacc_warmstart=cold)
-        return d, contact.forward(mx, d)
+        return d, contact.forward(mx, d, sim.solver_iterations)
 
     kick = np.random.default_rng(0).normal(0.0, 0.05, m.nv)
     for q, k in ((SEATED, np.zeros(m.nv)), (np.zeros(6), np.zeros(m.nv)), (SEATED, kick)):
@@ -333,6 +333,66 @@ def test_contact_forces_match_native_mujoco(world):
         for pair, fn in ours.items():
             assert abs(fn - native.get(pair, 0.0)) < 1e-6, (pair, fn, native.get(pair))
         np.testing.assert_allclose(np.asarray(dj.qacc), nd.qacc, atol=1e-9)
+
+
+def _native_contacts(m: mujoco.MjModel, d: mujoco.MjData) -> dict[frozenset, tuple[float, float]]:
+    """Per active contact pair of a native state: (normal force N, penetration m)."""
+    out, f = {}, np.zeros(6)
+    for i in range(d.ncon):
+        mujoco.mj_contactForce(m, d, i, f)
+        out[frozenset((int(d.contact[i].geom1), int(d.contact[i].geom2)))] = (f[0], -d.contact[i].dist)
+    return out
+
+
+def test_shipped_file_loaded_natively_is_the_simulated_plant(world):
+    """The shipped MJCF as anyone opens it (``mujoco.MjModel.from_xml_path``, no package code) and the package's
+    simulator: seated and standing, the same contact normal forces and penetrations per pair from the same state
+    (1e-9 relative), and a second of a stiff standing PD hold (Kp 1000 N m/rad, Kd 5 N m s/rad) stepped by
+    native ``mj_step`` and by the MJX backend stays up in both, on the same trajectory to 1e-9 rad."""
+    plant, sim, params, W = world
+    m = mujoco.MjModel.from_xml_path(str(model.mjcf_path("human_exo_contact")))
+    np.testing.assert_array_equal(m.body_invweight0, plant.sim_model.body_invweight0)
+    assert (m.opt.iterations, m.opt.tolerance) == (sim.solver_iterations, 0.0)
+    mx, j, n = sim.prepare(params), sim.joints, 1000
+    kp, kd = 1000.0, 5.0
+
+    @jax.jit
+    def hold(q):
+        d0 = sim.init(mx, q, jnp.zeros(6))
+
+        def step(d, _):
+            tau = kp * (q - d.qpos[j.qpos] * j.sign) - kd * d.qvel[j.qvel] * j.sign
+            d1 = sim.step(mx, d, tau)
+            return d1, d1.qpos
+
+        return d0, jax.lax.scan(step, d0, None, length=n)[1]
+
+    for q in (_a(SEATED), _a(np.zeros(6))):
+        d0, qpos = hold(q)
+        nd = mujoco.MjData(m)
+        nd.qpos, nd.qvel, nd.qacc_warmstart = np.asarray(d0.qpos), np.asarray(d0.qvel), np.asarray(d0.qacc_warmstart)
+        mujoco.mj_forward(m, nd)
+        native = _native_contacts(m, nd)
+        c, efc = d0._impl.contact, np.asarray(d0._impl.efc_force)
+        for i in range(c.dist.shape[0]):
+            pair, a = frozenset(np.asarray(c.geom[i]).tolist()), int(c.efc_address[i])
+            depth = max(-float(c.dist[i]), 0.0)  # MJX lists every pair; native only those in contact
+            fn = efc[a : a + 4].sum() if a >= 0 and depth > 0 else 0.0
+            want = native.get(pair, (0.0, 0.0))
+            assert fn == pytest.approx(want[0], rel=1e-9, abs=1e-9), pair
+            assert depth == pytest.approx(want[1], rel=1e-9, abs=1e-12), pair
+        # The contacts carry the weight (standing with no torque yet: 0.97 x, the body starting to sink).
+        assert 0.95 * W < sum(f for f, _ in native.values()) < 1.01 * W
+        assert 0.0 < max(p for _, p in native.values()) < 2e-3  # penetration under 2 mm
+        ours = np.asarray(qpos)
+        for k in range(n):
+            qn = nd.qpos[j.qpos] * j.sign
+            nd.ctrl[j.actuator] = (kp * (np.asarray(q) - qn) - kd * nd.qvel[j.qvel] * j.sign) * j.sign
+            mujoco.mj_step(m, nd)
+            assert np.abs(nd.qpos - ours[k]).max() < 1e-9, k
+        base_z = sim.contacts.base[1]
+        assert abs(nd.qpos[base_z] - float(d0.qpos[base_z])) < 3e-3  # stands (seated: stays seated)
+        assert float(np.abs(nd.qpos[j.qpos] * j.sign - np.asarray(q)).max()) < np.deg2rad(1.0)
 
 
 # ---- gradients through contact -------------------------------------------------------------------------

@@ -13,8 +13,9 @@ welded plant's wearer and exoskeleton with the feet free: a sagittal floating ba
   20 ms. At the seated pose the pelvis and thighs then rest on the seat (seat + feet carry 1.0005 x the
   weight at t = 0). A pose that is no equilibrium starts with less (standing with no torque: 0.97 x, the body
   already accelerating down).
-* :meth:`ContactSimulator.step` runs :data:`SOLVER_ITERATIONS` Newton iterations of the constraint solver,
-  unrolled (the MJCF asks MJX for one: its settings are :data:`sts_jax.plant.mjcf_build.CONTACT_OPTION`).
+* :meth:`ContactSimulator.step` runs the MJCF's Newton iterations of the constraint solver (``iterations``,
+  with ``tolerance="0"``: no early stop), unrolled: MJX is given one and reruns it warm-started, so native
+  ``mj_step`` of the shipped file and this backend are the same plant (:data:`sts_jax.plant.mjcf_build.CONTACT_OPTION`).
 * :meth:`ContactSimulator.prepare` also moves the seat with the wearer: its top stays
   :data:`~sts_jax.plant.mjcf_build.SEAT_BELOW_HIP` below the hip joint centre at the seated pose
   (:data:`~sts_jax.plant.anthropometry.SEATED_POSE_DEG`), so a taller or shorter wearer sits on it too (a
@@ -46,8 +47,6 @@ from sts_jax.plant import anthropometry as anth
 from sts_jax.plant.mjx import MjxSimulator, apply_params, mjx
 from sts_jax.plant.model import Plant, PlantParams, base_qpos, default_params
 
-SOLVER_ITERATIONS = 4
-"""Newton iterations of the constraint solver per physics step (see :meth:`ContactSimulator.step`)."""
 SETTLE_ITERATIONS = 5
 """Forward passes of the secant search on the base height in :meth:`ContactSimulator.init`."""
 SETTLE_PROBE_M = 5e-4
@@ -137,11 +136,11 @@ def layout(m: mujoco.MjModel) -> ContactLayout:
     return ContactLayout(base, role, group, feet, np.array([body[s] for s in SIDES]), pelvis, hips, geom("seat"))
 
 
-def forward(model: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """``mjx.forward`` with :data:`SOLVER_ITERATIONS` Newton iterations, unrolled: MJX's own one, then its
-    solver rerun from each iterate (see :meth:`ContactSimulator.step`)."""
+def forward(model: mjx.Model, d: mjx.Data, iterations: int) -> mjx.Data:
+    """``mjx.forward`` with ``iterations`` Newton iterations, unrolled: MJX's own one (``model.opt.iterations``
+    is 1), then its solver rerun from each iterate (see :meth:`ContactSimulator.step`)."""
     d = mjx.forward(model, d)
-    for _ in range(SOLVER_ITERATIONS - 1):
+    for _ in range(iterations - 1):
         d = mjx.solve(model, d.replace(qacc_warmstart=d.qacc))
     return d
 
@@ -162,10 +161,12 @@ class ContactSimulator(MjxSimulator):
         contacts: Static indices (:class:`ContactLayout`).
         seated_hip_z: Hip joint centre height at the seated pose for the nominal parameters, m (the seat's
             reference, see :meth:`prepare`).
+        solver_iterations: Newton iterations per physics step, the MJCF's ``iterations`` (see :meth:`step`).
     """
 
     contacts: ContactLayout | None = None
     seated_hip_z: float = 0.0
+    solver_iterations: int = 1
     name: str = "mjx-contact"
 
     @classmethod
@@ -173,8 +174,15 @@ class ContactSimulator(MjxSimulator):
         """The simulator of a contact plant; ``timestep`` (s) replaces the MJCF's time step."""
         if not plant.floating_base:
             raise ValueError(f"plant {plant.name!r} has no floating base: simulate it with MjxSimulator")
+        opt = plant.sim_model.opt
+        if opt.solver != mujoco.mjtSolver.mjSOL_NEWTON or opt.tolerance != 0.0:
+            raise ValueError(
+                f"contact plant {plant.name!r}: the MJCF's <option> must ask for solver=\"Newton\" and "
+                'tolerance="0" (a fixed iteration count, which the MJX backend unrolls)'
+            )
         base = MjxSimulator.from_plant(plant, timestep)
-        sim = cls(plant, base.nominal, contacts=layout(plant.sim_model))
+        nominal = base.nominal.replace(opt=base.nominal.opt.replace(iterations=1))
+        sim = cls(plant, nominal, contacts=layout(plant.sim_model), solver_iterations=int(opt.iterations))
         nominal = apply_params(plant, default_params(plant), sim.nominal)
         hip_z = float(sim._seated_hip_z(nominal))
         return dataclasses.replace(sim, seated_hip_z=hip_z)
@@ -232,7 +240,7 @@ class ContactSimulator(MjxSimulator):
             # evaluation, by the secant through the last two after that. One forward pass in the loop body, so
             # the rollout compiles one more forward pass, not one per iteration.
             z_prev, f_prev, z, first, _ = carry
-            d = forward(model, d0.replace(qpos=qpos.at[bz].add(-z)))
+            d = forward(model, d0.replace(qpos=qpos.at[bz].add(-z)), self.solver_iterations)
             f = self._normal_total(d)
             slope = (f - f_prev) / jnp.where(z == z_prev, 1.0, z - z_prev)
             ok = (~first) & (slope > 0)
@@ -245,15 +253,19 @@ class ContactSimulator(MjxSimulator):
         return d.replace(qacc_warmstart=d.qacc)
 
     def step(self, model: mjx.Model, state: mjx.Data, tau: Array) -> mjx.Data:
-        """One Euler step with joint torques ``tau`` (N m), the contact forces from :data:`SOLVER_ITERATIONS`
-        Newton iterations. The MJCF asks MJX for one (``iterations="1"``: more would run MJX's solver in a
-        ``lax.while_loop``, which reverse mode cannot differentiate and ``vmap`` runs to the slowest lane);
-        the others rerun MJX's solver from the last iterate (``mjx.solve`` warm-started), unrolled. One
+        """One Euler step with joint torques ``tau`` (N m), the contact forces from :attr:`solver_iterations`
+        Newton iterations. MJX is given one (more would run its solver in a ``lax.while_loop``, which reverse
+        mode cannot differentiate and ``vmap`` runs to the slowest lane); the others rerun MJX's solver from the
+        last iterate (``mjx.solve`` warm-started), unrolled: native ``mj_step`` with the MJCF's fixed count does
+        the same iterations. One
         iteration alone is exact while the set of active contacts stays the same but not when it changes:
         there it left the solution off by up to ~150 N for a step, and in a hard landing on the feet the
         rollout blew up where the converged solver's did not."""
         j = self.joints
-        return mjx.euler(model, forward(model, state.replace(ctrl=state.ctrl.at[j.actuator].set(tau * j.sign))))
+        return mjx.euler(
+            model,
+            forward(model, state.replace(ctrl=state.ctrl.at[j.actuator].set(tau * j.sign)), self.solver_iterations),
+        )
 
     # ---- reading the contacts -------------------------------------------------------------------------
 

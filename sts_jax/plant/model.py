@@ -343,7 +343,11 @@ def _load(name: str, path: str, mtime_ns: int) -> Plant:
     del mtime_ns
     spec = mujoco.MjSpec.from_file(path)
     check_names(spec, Path(path).name)  # before MuJoCo compiles it: a renamed joint would stop there with a raw message
-    detailed = mujoco.MjModel.from_xml_path(path)
+    # The detailed model keeps every welded body (their parts are what a wearer's parameters scale), whatever the
+    # file's own compiler says; the simulated one fuses them (the contact MJCF asks for that itself).
+    spec.compiler.fusestatic = False
+    detailed = spec.compile()
+    spec = mujoco.MjSpec.from_file(path)
     spec.compiler.fusestatic = True
     fused = spec.compile()
     joints = joint_map(detailed)
