@@ -271,6 +271,87 @@ def test_export_refuses_parameters_of_another_kind(scn, params):
         export.build("MPC", "mpc", params["LQR"], scn)
 
 
+def _copy_export(src: Path, dst: Path, edit=None, edit_arrays=None) -> Path:
+    """A copy of the export ``src`` in ``dst`` with its JSON document and arrays edited in place."""
+    doc = json.loads(src.read_text())
+    with np.load(src.with_name(doc["arrays"]["file"])) as z:
+        arrays = {k: np.array(z[k]) for k in z.files}
+    if edit:
+        edit(doc)
+    if edit_arrays:
+        edit_arrays(arrays)
+    dst.mkdir(parents=True, exist_ok=True)
+    np.savez(dst / doc["arrays"]["file"], **arrays)
+    (dst / src.name).write_text(json.dumps(doc))
+    return dst / src.name
+
+
+def _set(*keys, value):
+    def edit(doc):
+        d = doc
+        for k in keys[:-1]:
+            d = d[k]
+        d[keys[-1]] = value
+
+    return edit
+
+
+def _drop(*keys):
+    def edit(doc):
+        d = doc
+        for k in keys[:-1]:
+            d = d[k]
+        del d[keys[-1]]
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("name", "edit", "edit_arrays", "message"),
+    [
+        ("LQR", _set("lqr", "K", value=[[float("nan")] * 12] * 6), None, "lqr.K is not finite"),
+        ("Hybrid", _set("alpha", value=5.0), None, "alpha must be in \\[0, 1\\], got 5"),
+        ("Hybrid", _set("alpha", value=float("nan")), None, "alpha is not finite"),
+        ("PID", _set("pid", "kp_Nm_per_rad", value=[-1.0] * 6), None, "pid.kp_Nm_per_rad must be >= 0"),
+        ("PID", _set("timing", "control_dt_s", value=0.0), None, "timing.control_dt_s must be > 0"),
+        ("LQR", _set("torque_limit_Nm", value=[-150.0] * 6), None, "torque_limit_Nm must be > 0"),
+        ("PID", None, lambda a: a.update(t=a["t"][:10]), "t has 10 samples, timing.samples says 400"),
+        ("Hybrid", _drop("lqr"), None, "missing field 'lqr'"),
+        ("PID", _drop("timing"), None, "missing field 'timing'"),
+        ("TVLQR", None, lambda a: a.update(K=a["K"][:, :, :6]), "K has shape"),
+        ("LQR", _set("lqr", "u_op_Nm", value=[1.0, 2.0]), None, "lqr.u_op_Nm has shape \\(2,\\)"),
+        ("PID", _set("safety", "max_speed_rad_s", value=-1.0), None, "safety.max_speed_rad_s must be > 0"),
+    ],
+)
+def test_runtime_refuses_a_bad_export_in_one_line(name, edit, edit_arrays, message, exported, tmp_path):
+    path = _copy_export(exported[name][1], tmp_path, edit, edit_arrays)
+    with pytest.raises(ValueError, match=message) as err:
+        runtime.load(path)
+    assert str(err.value).startswith(f"{path.name}: ") and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("name", list(KINDS))
+def test_runtime_never_emits_nan_and_one_bad_sample_costs_one_sample(name, exported):
+    """A NaN, inf or absurd reading returns the last good command, sets ``fault`` and leaves the integrator
+    alone: the controller then computes exactly what it would have without the bad sample."""
+    ctrl, twin = runtime.load(exported[name][1]), runtime.load(exported[name][1])
+    q, qd = ctrl.q_ref[5] + 0.01, ctrl.qd_ref[5] - 0.02
+    for k in range(5):
+        np.testing.assert_array_equal(ctrl.torque(k, q, qd), twin.torque(k, q, qd))
+    good = ctrl.last_torque.copy()
+    for bad_q, bad_qd in ((np.full(6, np.nan), qd), (q, np.full(6, np.inf)), (q, np.full(6, 1e308))):
+        tau = ctrl.torque(5, bad_q, bad_qd)
+        assert np.isfinite(tau).all() and ctrl.fault is not None and "sample 5" in ctrl.fault
+        np.testing.assert_array_equal(tau, good)
+    np.testing.assert_array_equal(ctrl.integral, twin.integral)
+    for k in range(5, 10):
+        np.testing.assert_array_equal(ctrl.torque(k, q, qd), twin.torque(k, q, qd))
+    assert ctrl.fault is None
+    assert ctrl.safety["max_speed_rad_s"] > 0 and ctrl.safety["joint_range_rad"].shape == (6, 2)
+    with pytest.raises(ValueError, match="must have shape \\(6,\\)"):
+        ctrl.torque(0, q[:3], qd)
+
+
 def test_the_reference_implementation_imports_only_numpy():
     code = (
         "import sys; import sts_jax.export.runtime as r; "
