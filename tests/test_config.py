@@ -162,3 +162,12 @@ def test_a_bad_set_gets_the_files_own_message_naming_the_key(tmp_path, text, tom
 def test_a_malformed_set_is_refused_as_it_is_parsed(text, message):
     with pytest.raises(config.ConfigError, match=message):
         config.parse_override(text)
+
+
+def test_backend_option_runs_the_configs_own_checks():
+    """``--backend`` is refused where the same key in the file or through ``--set`` is (the contact plant runs
+    on MJX only), so a summary's ``backend`` always says what ran."""
+    contact = config.load(config.config_dir() / "paper_contact.toml")
+    with pytest.raises(config.ConfigError, match=r"^--backend planar: scenario.contact = true runs on backend 'mjx'"):
+        config.with_seed(contact, None, "planar")
+    assert config.with_seed(config.load(config.config_dir() / "paper.toml"), 3, "planar").scenario.backend == "planar"

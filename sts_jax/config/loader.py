@@ -328,6 +328,10 @@ def with_seed(cfg: Config, seed: int | None, backend: str | None = None) -> Conf
         if backend not in BACKENDS:
             raise ConfigError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
         cfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, backend=backend))
+        try:  # the config's own checks, as for the same key in a file or through --set
+            _validate(cfg)
+        except ConfigError as e:
+            raise ConfigError(f"--backend {backend}: {e}") from None
     return cfg
 
 

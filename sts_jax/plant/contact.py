@@ -177,7 +177,7 @@ class ContactSimulator(MjxSimulator):
         opt = plant.sim_model.opt
         if opt.solver != mujoco.mjtSolver.mjSOL_NEWTON or opt.tolerance != 0.0:
             raise ValueError(
-                f"contact plant {plant.name!r}: the MJCF's <option> must ask for solver=\"Newton\" and "
+                f'contact plant {plant.name!r}: the MJCF\'s <option> must ask for solver="Newton" and '
                 'tolerance="0" (a fixed iteration count, which the MJX backend unrolls)'
             )
         base = MjxSimulator.from_plant(plant, timestep)
