@@ -222,6 +222,13 @@ def _run(args: argparse.Namespace) -> int:
     # posture figure and the rollout videos are rendered by MuJoCo itself (a stick figure is drawn either way).
     if "MUJOCO_GL" not in os.environ and "mujoco" not in sys.modules and ctypes.util.find_library("EGL"):
         os.environ["MUJOCO_GL"] = "egl"
+    from sts_jax import environment
+
+    try:
+        environment.check_mujoco_gl()
+        environment.check_jax_platforms()
+    except environment.EnvironmentFault as e:
+        return _error(e)
     import jax
 
     from sts_jax import compile_cache

@@ -69,6 +69,12 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if not args.speed > 0:
         return _fail(f"error: --speed must be > 0, got {args.speed}", 2)
+    from sts_jax import environment
+
+    try:
+        environment.check_mujoco_gl()
+    except environment.EnvironmentFault as e:
+        return _fail(f"error: {e}", 2)
     from sts_jax.report import replay, video
 
     results = args.results_dir

@@ -15,6 +15,7 @@ RANK = {
     "paper": 0,
     "fileio": 0,
     "compile_cache": 0,
+    "environment": 0,
     "config": 1,
     "plant": 2,
     "reference": 3,
