@@ -76,7 +76,18 @@ def main(argv: list[str] | None = None) -> int:
     except environment.EnvironmentFault as e:
         return _fail(f"error: {e}", 2)
     from sts_jax.report import replay, video
+    from sts_jax.report.write import OutputError, check_file_writable
 
+    if args.gif is not None:  # before any work: the video's format and folder
+        if args.gif.suffix.lower() not in (".gif", ".mp4"):
+            return _fail(
+                f"error: --gif {args.gif}: a video is written as .gif or .mp4, not {args.gif.suffix or 'no suffix'!r}",
+                2,
+            )
+        try:
+            check_file_writable(args.gif, "--gif")
+        except OutputError as e:
+            return _fail(f"error: {e}", 2)
     results = args.results_dir
     if not results.is_dir():
         return _fail(f"error: {results}: not a folder (give one study's results, e.g. results/paper)", 2)

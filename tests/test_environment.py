@@ -46,3 +46,31 @@ def test_cli_refuses_an_environment_it_cannot_honour_in_one_line(variable, value
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["sts_jax.view", "results/paper", "--gif", "OUT/x.avi"],
+            "--gif OUT/x.avi: a video is written as .gif or .mp4",
+        ),
+        (
+            ["sts_jax.view", "results/paper", "--gif", "FILE/x.gif"],
+            "--gif FILE/x.gif: its folder FILE: exists and is not",
+        ),
+        (["sts_jax.bench", "--tiny", "--out", "FILE/b.json"], "--out FILE/b.json: its folder FILE: exists and is not"),
+    ],
+)
+def test_cli_refuses_an_output_it_cannot_write_before_any_work(argv, message, tmp_path):
+    """A video of an unknown format, or an output under a file: one line, exit 2, nothing written."""
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    subs = {"OUT": str(tmp_path / "out"), "FILE": str(blocker)}
+    args = [a.replace("OUT", subs["OUT"]).replace("FILE", subs["FILE"]) for a in argv]
+    res = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 2, res.stderr[-2000:]
+    lines = res.stderr.strip().splitlines()
+    want = message.replace("OUT", subs["OUT"]).replace("FILE", subs["FILE"])
+    assert len(lines) == 1 and lines[0] == f"error: {lines[0][7:]}" and want in lines[0], lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

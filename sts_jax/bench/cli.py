@@ -201,6 +201,14 @@ def main(argv: list[str] | None = None) -> int:
         cfgs = {d: config_from_args(args, d) for d in dtypes}
     except ValueError as e:
         p.error(str(e))
+    if args.out is not None and args.drift_worker is None:
+        from sts_jax.report.write import OutputError, check_file_writable
+
+        try:  # before any work: a path under a file, or a folder that cannot be written
+            check_file_writable(args.out)
+        except OutputError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
     if args.drift_worker is not None:
         jax.config.update("jax_enable_x64", args.dtype == "float64")
         return drift_worker(args.drift_worker, cfgs[args.dtype], args.drift_gains)

@@ -67,6 +67,7 @@ _EXPORTS = {
     "OutputBusy": "write",
     "OutputError": "write",
     "check_writable": "write",
+    "check_file_writable": "write",
     "locked": "write",
     "recover": "write",
     "written_by": "write",

@@ -84,6 +84,19 @@ def check_writable(out_dir: Path) -> None:
                 p.rmdir()
 
 
+def check_file_writable(path: Path, option: str = "--out") -> None:
+    """Raise :class:`OutputError` (one line, naming ``option`` and ``path``) unless a file can be written at
+    ``path``: it is not a folder, and its folder is one or can be made (:func:`check_writable`). Nothing is
+    left behind."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{option} {path}: is a folder, not a file")
+    try:
+        check_writable(path.parent)
+    except OutputError as e:
+        raise OutputError(f"{option} {path}: its folder {path.parent}: {str(e).split(': ', 1)[-1]}") from None
+
+
 @contextlib.contextmanager
 def locked(out_dir: Path) -> Iterator[None]:
     """Hold the output folder's lock for the block; :class:`OutputBusy` if another process holds it."""
