@@ -70,3 +70,13 @@ def test_bad_options_are_one_line_before_any_worker(tmp_path, capsys, args, mess
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and message in err and "\n" not in err
     assert not out.exists()
+
+
+def test_a_batch_no_device_can_hold_is_refused_before_any_worker():
+    """``--total-batch 1000000000`` took every byte until the kernel killed the worker; now it is one line, exit
+    2, by the estimate that matches the measured footprint (1.0 MB per 4000-step float64 rollout)."""
+    assert scaling.batch_bytes(1, 4000, "float64") == pytest.approx(1.0e6, rel=0.2)
+    scaling.check_memory(scaling.ScalingConfig(), "cpu")  # the defaults fit this machine
+    with pytest.raises(ValueError, match=r"^batch 1000000000: 1000-step float32 rollouts need about"):
+        scaling.check_memory(scaling.ScalingConfig(total_batch=10**9, steps=1000, dtype="float32"), "cpu")
+    assert scaling.main(["--total-batch", str(10**9)]) == 2

@@ -224,6 +224,53 @@ def gpu_count() -> int:
     return sum(1 for line in listed.stdout.splitlines() if line.startswith("GPU "))
 
 
+BYTES_PER_STEP_STATE = 2 * 18
+"""Values a rollout holds per simulated step in the estimate of :func:`batch_bytes`: its records (q, qd, tau:
+18 per control sample) and as much again for the loop's working state. Measured against it: 1.0 MB per
+4000-step float64 rollout on the CPU (``results/bench/cpu_2core_float64.json``), 1.15 MB estimated."""
+
+
+def batch_bytes(batch: int, steps: int, dtype: str) -> int:
+    """Estimated memory of ``batch`` closed-loop rollouts of ``steps`` steps held at once, bytes."""
+    return batch * steps * BYTES_PER_STEP_STATE * (8 if dtype == "float64" else 4)
+
+
+def device_memory_bytes(platform_: str) -> int | None:
+    """Memory of one device: the host's physical memory for the CPU, the smallest GPU's ``memory.total``
+    from ``nvidia-smi`` for a GPU; ``None`` where it cannot be read."""
+    if platform_ == "cpu":
+        try:
+            return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+        except (ValueError, OSError, AttributeError):
+            return None
+    try:
+        out = subprocess.run(
+            ["nvidia-smi", "--query-gpu=memory.total", "--format=csv,noheader,nounits"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        )
+        mib = [int(x) for x in out.stdout.split()]
+    except (OSError, subprocess.SubprocessError, ValueError):
+        return None
+    return min(mib) * 2**20 if mib else None
+
+
+def check_memory(cfg: ScalingConfig, platform_: str) -> None:
+    """Raise ``ValueError`` (one line) if the largest batch one device runs cannot fit its memory by
+    :func:`batch_bytes`: the one-device run measures every batch, so the largest must fit one device."""
+    capacity = device_memory_bytes(platform_)
+    batch = max(cfg.all_batches())
+    need = batch_bytes(batch, cfg.steps, cfg.dtype)
+    if capacity is not None and need > capacity:
+        largest = capacity // batch_bytes(1, cfg.steps, cfg.dtype)
+        raise ValueError(
+            f"batch {batch}: {cfg.steps}-step {cfg.dtype} rollouts need about {need / 2**30:.3g} GiB on one device, "
+            f"which has {capacity / 2**30:.3g} GiB (at most about {largest} rollouts at once)"
+        )
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("localhost", 0))
@@ -376,7 +423,8 @@ def run(cfg: ScalingConfig, out: Path | None = None, echo: Any = print) -> dict[
     """Run every mode and device count of ``cfg``; write the JSON to ``out`` (atomically, after every run).
 
     Raises:
-        ValueError: More devices asked for than the machine has (GPUs), before any worker starts.
+        ValueError: More devices asked for than the machine has (GPUs), or a batch too large for one device's
+            memory (:func:`check_memory`), before any worker starts.
     """
     from sts_jax import fileio
 
@@ -384,6 +432,7 @@ def run(cfg: ScalingConfig, out: Path | None = None, echo: Any = print) -> dict[
     platform_ = cfg.platform if cfg.platform != "auto" else ("gpu" if available else "cpu")
     if platform_ == "gpu" and max(cfg.devices) > available:
         raise ValueError(f"devices: {max(cfg.devices)} asked for, {available} GPU(s) here")
+    check_memory(cfg, platform_)
     doc: dict[str, Any] = {
         "schema": SCHEMA,
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
