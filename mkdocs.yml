@@ -16,6 +16,8 @@ nav:
       - Your own data and models: guide/own-data.md
       - Use it as a library: guide/library.md
       - Quickstart notebook: guide/quickstart.md
+  - Research notes:
+      - Designing on the contact plant: notes/contact-design-findings.md
   - API reference:
       - sts_jax: api/top-level.md
       - plant: api/plant.md
