@@ -774,3 +774,14 @@ def test_opensim_model_signs_and_masses():
     assert seated[1] < -100.0 and seated[2] > 50.0  # knee extensors and ankle dorsiflexors hold the crouch
     limits = np.array([settings.torque_limits_nm[j] for j in ("hip", "knee", "ankle")])
     assert np.all(np.abs(seated) < limits)
+
+
+def test_a_trajectory_file_too_large_is_refused_before_it_is_read(tmp_path):
+    """A 174 MB file used to be parsed with 2 GB of memory; past the cap it is one line, read from its size."""
+    from sts_jax.reference import io as ref_io
+
+    big = tmp_path / "big.csv"
+    with big.open("wb") as f:  # sparse: the size is there, the bytes are not
+        f.truncate(100 * 2**20)
+    with pytest.raises(ref_io.ReferenceFileError, match=r"^big\.csv: 100.0 MiB, more than the 64 MiB a trajectory"):
+        ref_io.read_text(big)

@@ -161,15 +161,27 @@ def file_kind(path: str | os.PathLike) -> str:
     )
 
 
+MAX_FILE_BYTES = 64 * 2**20
+"""Largest trajectory file read, bytes (64 MiB: about 5 minutes of a 1 kHz table of every joint's q, q' and q''
+at 10 digits, 60 times the shipped reference's 4 s). A larger file is refused before it is read: parsing
+takes about 12 times its size in memory."""
+
+
 def read_text(path: str | os.PathLike) -> str:
     """The text of a trajectory file (UTF-8, optional byte-order mark).
 
     Raises:
         ReferenceFileError: no such file (``reference file not found: PATH``), a directory, unreadable,
-            binary or not UTF-8.
+            larger than :data:`MAX_FILE_BYTES`, binary or not UTF-8.
     """
     path = Path(path)
     try:
+        size = path.stat().st_size if path.is_file() else 0
+        if size > MAX_FILE_BYTES:
+            raise ReferenceFileError(
+                f"{path.name}: {size / 2**20:.1f} MiB, more than the {MAX_FILE_BYTES // 2**20} MiB a trajectory file "
+                "may hold; resample or cut it (the reference is resampled to the physics rate anyway)"
+            )
         raw = path.read_bytes()
     except FileNotFoundError:
         raise ReferenceFileError(f"reference file not found: {path}") from None
