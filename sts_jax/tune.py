@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import ctypes.util
+import errno
 import math
 import os
 import signal
@@ -268,7 +269,20 @@ def _run(args: argparse.Namespace) -> int:
         out = job.run(cfg, label, out_dir, progress, quick=args.quick, plan=plan)
     except OutputBusy as e:
         return _error(e)
+    except OSError as e:  # the disk filled, or the folder went away, while the results were written
+        if e.errno not in _WRITE_ERRNOS:
+            raise
+        print(
+            f"error: writing the results to {out_dir}: {e.strerror or e}; nothing of this run was kept "
+            f"(the results already there are as they were)",
+            file=sys.stderr,
+        )
+        return 1
     return _report(out, kind, out_dir, t0)
+
+
+_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.ENOENT, errno.EIO})
+"""Errors of writing the results that end the run in one line (exit 1) instead of a traceback."""
 
 
 _SHUTDOWN_TIMEOUT_S = 3600

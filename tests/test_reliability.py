@@ -467,3 +467,29 @@ def test_fuzzed_paths_give_exit_0_or_a_one_line_exit_2(tmp_path, capsys, monkeyp
     if code == 2:
         assert len(err) == 1 and err[0].startswith("error: "), err
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # the checks leave nothing behind
+
+
+def test_a_disk_that_fills_while_writing_is_one_line(tmp_path, capsys, monkeypatch):
+    """ENOSPC while the results are written (after the whole run): one line, exit 1, not a traceback; another
+    error of the run is not swallowed."""
+    import errno
+
+    from sts_jax import job
+
+    monkeypatch.setattr(job, "preflight", lambda *a, **k: [])
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(job, "run", full)
+    out = tmp_path / "out"
+    assert tune.main(["--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: writing the results to {out}: No space left on device")
+
+    def broken(*a, **k):
+        raise OSError(errno.EBADF, "Bad file descriptor")
+
+    monkeypatch.setattr(job, "run", broken)
+    with pytest.raises(OSError, match="Bad file descriptor"):
+        tune.main(["--out", str(out)])
