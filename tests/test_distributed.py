@@ -166,3 +166,35 @@ def test_the_environment_says_which_run_a_process_joins():
         with pytest.raises(ValueError, match=re.escape(says)):
             distributed.settings(bad)
     assert not distributed.initialize({})  # nothing asked: nothing started (one process)
+
+
+def test_a_process_that_cannot_reach_its_coordinator_stops_in_one_line(tmp_path):
+    """Process 1 of a run whose coordinator never answers: one line naming the address, exit 2, within the wait
+    STS_JAX_INIT_TIMEOUT_S sets (it used to outlive SIGTERM and die at about 310 s in an abort)."""
+    from sts_jax.tuning import distributed
+
+    with pytest.raises(ValueError, match=r"STS_JAX_INIT_TIMEOUT_S='0': must be a finite number"):
+        distributed.init_timeout({"STS_JAX_INIT_TIMEOUT_S": "0"})
+    assert distributed.init_timeout({}) == distributed.INIT_TIMEOUT_S
+    port = _free_port()  # nothing listens there
+    env = {
+        **os.environ,
+        "STS_JAX_COORDINATOR": f"localhost:{port}",
+        "STS_JAX_NUM_PROCESSES": "2",
+        "STS_JAX_PROCESS_ID": "1",
+        "STS_JAX_INIT_TIMEOUT_S": "2",
+        "JAX_PLATFORMS": "cpu",
+    }
+    t0 = time.monotonic()
+    res = subprocess.run(
+        [sys.executable, "-m", "sts_jax.tune", "--quick", "--no-video", "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    assert res.returncode == 2, res.stderr[-2000:]
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: STS_JAX_COORDINATOR=localhost:{port}: nothing answers")
+    assert time.monotonic() - t0 < 60 and not (tmp_path / "out").exists()

@@ -19,8 +19,13 @@ go through gloo.
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Mapping
+import signal
+import socket
+import threading
+import time
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import jax
@@ -32,6 +37,11 @@ NUM_PROCESSES_ENV = "STS_JAX_NUM_PROCESSES"
 """How many processes the run has."""
 PROCESS_ID_ENV = "STS_JAX_PROCESS_ID"
 """This process's id, ``0`` to ``STS_JAX_NUM_PROCESSES - 1`` (0 writes the results)."""
+INIT_TIMEOUT_ENV = "STS_JAX_INIT_TIMEOUT_S"
+"""How long a process waits for the run to assemble, s (default :data:`INIT_TIMEOUT_S`): a process other than
+0 first waits this long for the coordinator's port to answer, then refuses in one line; JAX is given as long."""
+INIT_TIMEOUT_S = 120
+"""Default of :data:`INIT_TIMEOUT_ENV`, s (JAX's own is 300 s, and ends in a crash dump)."""
 DETECT_ENV = "STS_JAX_DISTRIBUTED"
 """``1``: start ``jax.distributed`` with whatever JAX detects (SLURM, Open MPI, ...) for the unset values;
 ``0``: never start it, whatever else is set."""
@@ -95,9 +105,61 @@ def initialize(environ: Mapping[str, str] | None = None, **kwargs: Any) -> bool:
     if not any(k in kwargs for k in _WHO) and not requested(environ):
         return False
     args = {**settings(environ), **kwargs}
+    timeout = args.setdefault("initialization_timeout", init_timeout(environ))
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
-    jax.distributed.initialize(**args)
+    with _terminable():
+        if args.get("process_id", 0) != 0 and "coordinator_address" in args:
+            wait_for_coordinator(str(args["coordinator_address"]), float(timeout))
+        jax.distributed.initialize(**args)
     return jax.process_count() > 1
+
+
+def init_timeout(environ: Mapping[str, str] | None = None) -> int:
+    """:data:`INIT_TIMEOUT_ENV` in whole seconds (``ValueError`` naming it for a value that is not > 0)."""
+    env = os.environ if environ is None else environ
+    text = env.get(INIT_TIMEOUT_ENV, "").strip()
+    if not text:
+        return INIT_TIMEOUT_S
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{INIT_TIMEOUT_ENV}={text!r}: not a number of seconds") from None
+    if not value > 0 or value != value or value == float("inf"):
+        raise ValueError(f"{INIT_TIMEOUT_ENV}={text!r}: must be a finite number of seconds > 0")
+    return max(1, round(value))
+
+
+def wait_for_coordinator(address: str, timeout_s: float, poll_s: float = 0.5) -> None:
+    """Wait until something listens at ``address`` (``host:port``), at most ``timeout_s`` s; ``ValueError`` (one
+    line naming the address and :data:`COORDINATOR_ENV`) if nothing does. JAX's own wait cannot be stopped and
+    ends in an abort, so a process that is not the coordinator waits here first."""
+    host, _, port = address.rpartition(":")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with socket.create_connection((host.strip("[]") or "localhost", int(port)), timeout=min(poll_s, 5.0)):
+                return
+        except (OSError, ValueError):
+            if time.monotonic() >= deadline:
+                raise ValueError(
+                    f"{COORDINATOR_ENV}={address}: nothing answers there after {timeout_s:g} s (is process 0 "
+                    f"running, and the port open?); {INIT_TIMEOUT_ENV} sets the wait"
+                ) from None
+            time.sleep(poll_s)
+
+
+@contextlib.contextmanager
+def _terminable() -> Iterator[None]:
+    """SIGTERM's default action for the block: nothing is written yet, and a Python handler (the CLI's) cannot
+    run while JAX waits inside its C++ runtime, so the signal would otherwise be held until JAX gives up."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def multi_process() -> bool:
