@@ -285,3 +285,12 @@ def test_gpu_runner_stops_a_child_at_its_limit(tmp_path):
 
     rc, wall = gpu._run_child(["--tiny", "--out", str(tmp_path / "x.json")], 1.0)
     assert rc is None and wall < 60.0 and not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize(("field", "value"), [("alpha", float("nan")), ("alpha", 7.0), ("deadline_s", float("inf"))])
+def test_bench_refuses_a_value_out_of_range_before_any_work(field, value):
+    """``--alpha nan`` ran 38 s and crashed in the table writer; ``--alpha 7`` was accepted."""
+    from sts_jax.bench.problem import BenchConfig
+
+    with pytest.raises(ValueError, match=f"^{field} must be"):
+        BenchConfig(**{field: value})

@@ -80,3 +80,5 @@ def test_a_batch_no_device_can_hold_is_refused_before_any_worker():
     with pytest.raises(ValueError, match=r"^batch 1000000000: 1000-step float32 rollouts need about"):
         scaling.check_memory(scaling.ScalingConfig(total_batch=10**9, steps=1000, dtype="float32"), "cpu")
     assert scaling.main(["--total-batch", str(10**9)]) == 2
+    with pytest.raises(ValueError, match="timeout_s: a finite number of seconds > 0"):
+        scaling.ScalingConfig(timeout_s=-5.0)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import os
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -138,8 +139,10 @@ class BenchConfig:
         s = self.sections
         if "native" in s and "throughput" in s and s.index("native") < s.index("throughput"):
             raise ValueError("the native section replays the throughput section's records: put it after throughput")
-        if self.deadline_s is not None and self.deadline_s <= 0:
-            raise ValueError(f"deadline_s must be > 0, got {self.deadline_s}")
+        if self.deadline_s is not None and not (0 < self.deadline_s < math.inf):
+            raise ValueError(f"deadline_s must be a finite number > 0, got {self.deadline_s}")
+        if not 0.0 <= self.alpha <= 1.0:  # NaN fails too
+            raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
 
     def steps_for(self, B: int) -> int:
         """Steps per rollout at batch size ``B`` (``steps_at``'s, else ``steps``)."""

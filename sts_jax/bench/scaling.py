@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import platform
 import shutil
@@ -99,6 +100,7 @@ class ScalingConfig:
             (self.dtype in ("float32", "float64"), "dtype: float32 or float64"),
             (1 <= self.steps <= 4000, "steps: 1 to 4000"),
             (self.repeats >= 1, "repeats: >= 1"),
+            (0 < self.timeout_s < math.inf, "timeout_s: a finite number of seconds > 0"),
             (self.platform in ("auto", "cpu", "gpu"), "platform: auto, cpu or gpu"),
         ]
         for ok, what in bad:
