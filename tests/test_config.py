@@ -171,3 +171,11 @@ def test_backend_option_runs_the_configs_own_checks():
     with pytest.raises(config.ConfigError, match=r"^--backend planar: scenario.contact = true runs on backend 'mjx'"):
         config.with_seed(contact, None, "planar")
     assert config.with_seed(config.load(config.config_dir() / "paper.toml"), 3, "planar").scenario.backend == "planar"
+
+
+@pytest.mark.parametrize("name", ["../elsewhere", "/tmp/abs", "a/b", "..", "two words"])
+def test_scenario_name_cannot_aim_the_default_output_outside_results(name):
+    """``scenario.name`` names ``results/<name>``: one folder name, never a path (``--out`` writes anywhere)."""
+    with pytest.raises(config.ConfigError, match="must be one folder name"):
+        config.from_dict({"scenario": {"name": name}})
+    assert config.from_dict({"scenario": {"name": "my_study-2.1"}}).scenario.name == "my_study-2.1"

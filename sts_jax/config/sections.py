@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from typing import Self
 
 from sts_jax.config.base import Section, check_at_least_one, check_members, check_positive, check_seed, divides_unit
@@ -71,6 +72,11 @@ class Scenario(Section):
         check_positive("scenario.motion_duration_s", self.motion_duration_s, strict=False)
         if not self.name.strip():
             raise ConfigError("scenario.name must not be empty")
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", self.name) or ".." in self.name:
+            raise ConfigError(
+                f"scenario.name {self.name!r} must be one folder name (letters, digits, _ . -; no '/' or '..'): "
+                "it names the default output folder results/<name>; --out writes anywhere"
+            )
         check_members("scenario.reference_flip", self.reference_flip, ("hip", "knee", "ankle"), "joint")
         check_positive("scenario.reference_cutoff_hz", self.reference_cutoff_hz)
         if self.contact and self.model not in CONTACT_MODELS:
