@@ -47,7 +47,7 @@ def test_a_run_replaces_what_the_previous_run_owned_and_nothing_else(tmp_path):
     assert json.loads(tree["summary.json"]) == {"run": 2}
     assert "a.txt" not in tree and "paper/x.txt" not in tree  # the earlier study's files are gone
     assert tree["paper/fig.txt"] == b"g" and tree["b.txt"] == b"b" and tree["mine.txt"] == b"a user's own file"
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".r.") and p.name != ".r.lock"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".r.")]  # no staging folder, no lock file
 
 
 def test_a_failing_renderer_leaves_the_previous_tree_byte_for_byte(tmp_path):
@@ -67,6 +67,9 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path):
     out = tmp_path / "r"
     with write.locked(out), pytest.raises(write.OutputBusy, match="another run"):
         write.write_run(out, {}, {})
+    assert not (tmp_path / ".r.lock").exists()  # removed when the holder is done
+    with write.locked(out):  # and the next run takes it anew
+        assert (tmp_path / ".r.lock").read_text() == str(os.getpid())
 
 
 def test_a_second_run_is_refused_before_it_computes_anything(tmp_path, monkeypatch):

@@ -99,24 +99,39 @@ def check_file_writable(path: Path, option: str = "--out") -> None:
 
 @contextlib.contextmanager
 def locked(out_dir: Path) -> Iterator[None]:
-    """Hold the output folder's lock for the block; :class:`OutputBusy` if another process holds it."""
+    """Hold the output folder's lock for the block; :class:`OutputBusy` if another process holds it.
+
+    The lock is ``.<name>.lock`` beside the folder, removed when the block ends: it is unlinked while still held,
+    and a process that locked a file since unlinked (its path now names another, or none) takes the lock anew,
+    so two runs never both hold it."""
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     lock = _sibling(out_dir, "lock")
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             other = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
             raise OutputBusy(
                 f"--out {out_dir}: another run (pid {other}) is writing there; wait for it or choose another folder"
             ) from None
+        try:
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder before us removed this file: lock the one the path names now
+    try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
         yield
     finally:
-        os.close(fd)  # releases the flock; the lock file itself stays (removing it would race)
+        with contextlib.suppress(OSError):
+            os.unlink(lock)  # still held: nobody else can hold this file, and a newcomer makes a new one
+        os.close(fd)
 
 
 def _alive(pid: int) -> bool:
