@@ -4,7 +4,12 @@ for bit, in order (a batch of 3 pads to 4 on two devices). Each device count is 
 count is fixed when JAX starts); the planar backend, 30-step rollouts and one batch size keep it small: what is
 under test is how batches are laid out, and the benchmark's report of it. Speed is not asserted."""
 
+import contextlib
 import json
+import os
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -82,3 +87,29 @@ def test_a_batch_no_device_can_hold_is_refused_before_any_worker():
     assert scaling.main(["--total-batch", str(10**9)]) == 2
     with pytest.raises(ValueError, match="timeout_s: a finite number of seconds > 0"):
         scaling.ScalingConfig(timeout_s=-5.0)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_worker_dies_with_its_parent_and_a_dead_runs_folder_is_removed(tmp_path, monkeypatch):
+    """A benchmark killed with SIGKILL used to leave its workers running as orphans and its folder behind."""
+    code = (
+        "import subprocess, sys, time; from sts_jax.bench import scaling; "
+        "p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'], "
+        "preexec_fn=scaling._die_with_parent, start_new_session=True); print(p.pid, flush=True); time.sleep(60)"
+    )
+    with subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) as parent:
+        child = int(parent.stdout.readline())
+        parent.kill()
+        parent.wait()
+    deadline = time.monotonic() + 10
+    while scaling._pid_alive(child) and time.monotonic() < deadline:
+        with contextlib.suppress(ChildProcessError):
+            os.waitpid(child, os.WNOHANG)
+        time.sleep(0.1)
+    assert not scaling._pid_alive(child)
+    monkeypatch.setattr(scaling.tempfile, "gettempdir", lambda: str(tmp_path))
+    dead, alive = tmp_path / f"{scaling._TMP_PREFIX}{parent.pid}_x", tmp_path / f"{scaling._TMP_PREFIX}{os.getpid()}_y"
+    for d in (dead, alive):
+        (d / "sub").mkdir(parents=True)
+    scaling._remove_stale_folders()
+    assert not dead.exists() and alive.exists()

@@ -29,12 +29,14 @@ printed. Speed is reported, never asserted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
 import os
 import platform
 import shutil
+import signal
 import socket
 import statistics
 import subprocess
@@ -298,6 +300,38 @@ def _env(platform_: str, visible: str, processes: int, process: int, port: int) 
     return env
 
 
+def _die_with_parent() -> None:
+    """In a worker, before it runs: ask Linux to SIGKILL it when its parent dies (``PR_SET_PDEATHSIG``), so a
+    killed benchmark leaves no orphan running; elsewhere a no-op."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
+
+
+_TMP_PREFIX = "sts_jax_scaling_"
+"""Prefix of a run's temporary folder, ``<prefix><pid>_<random>``: a later run removes those of dead pids."""
+
+
+def _remove_stale_folders() -> None:
+    """Remove the temporary folders of benchmark runs whose process is gone (killed before it could clean up)."""
+    for path in Path(tempfile.gettempdir()).glob(f"{_TMP_PREFIX}*_*"):
+        pid = path.name[len(_TMP_PREFIX) :].split("_", 1)[0]
+        if pid.isdigit() and not _pid_alive(int(pid)):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _launch(cfg: ScalingConfig, platform_: str, mode: str, k: int, folder: Path) -> dict[str, Any]:
     """Start one run (1 or ``k`` worker processes), wait for all, return process 0's report."""
     batches = cfg.all_batches() if k == 1 else sorted({b for _, b in cfg.batches(k)})
@@ -326,6 +360,7 @@ def _launch(cfg: ScalingConfig, platform_: str, mode: str, k: int, folder: Path)
                 stderr=subprocess.PIPE,
                 text=True,
                 start_new_session=True,
+                preexec_fn=_die_with_parent,
             )
         )
     deadline = time.monotonic() + cfg.timeout_s
@@ -458,7 +493,8 @@ def run(cfg: ScalingConfig, out: Path | None = None, echo: Any = print) -> dict[
         if out is not None:
             fileio.write_text(out, json.dumps(doc, indent=1) + "\n")
 
-    with tempfile.TemporaryDirectory(prefix="sts_jax_scaling_") as tmp:
+    _remove_stale_folders()
+    with tempfile.TemporaryDirectory(prefix=f"{_TMP_PREFIX}{os.getpid()}_") as tmp:
         saved: dict[tuple[str, int], Path] = {}
         for mode in cfg.modes:
             for k in cfg.devices:
@@ -535,12 +571,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    # SIGTERM unwinds like Ctrl-C: the workers are killed and the temporary folder removed on the way out.
+    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
         run(cfg, args.out)
     except (ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2 if isinstance(e, ValueError) else 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def _exit_on_sigterm(signum: int, frame: Any) -> None:
+    raise SystemExit(128 + signum)
 
 
 if __name__ == "__main__":
