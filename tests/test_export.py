@@ -22,6 +22,8 @@ import mujoco
 import numpy as np
 import pytest
 import scipy.linalg
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from sts_jax import scenario
 from sts_jax.config import loader as config
@@ -431,3 +433,27 @@ def test_the_studies_list_their_exports(scn, params, package, tmp_path):
     k = timeseries.stride(package["LQR"].t)  # the files keep one row per 1 / RATE_HZ s
     assert k == 10 and back["t"].shape == package["LQR"].t[::k].shape
     np.testing.assert_allclose(back["tau"], package["LQR"].tau[::k], rtol=1e-9, atol=1e-9)
+
+
+_READING = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.floats(-3.0, 3.0)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    st.sampled_from(list(KINDS)),
+    st.lists(st.tuples(st.integers(-5, N + 5), st.lists(_READING, min_size=12, max_size=12)), min_size=1, max_size=8),
+)
+def test_runtime_fuzz_every_torque_is_finite_and_within_the_limits(exported, name, samples):
+    """Whatever the readings (NaN, inf, 1e308, out of range) and sample indices, every torque is finite and within
+    the limits, and a faulty sample leaves the integrator as it was."""
+    ctrl = runtime.load(exported[name][1])
+    for k, x in samples:
+        before = ctrl.integral.copy()
+        tau = ctrl.torque(k, np.asarray(x[:6]), np.asarray(x[6:]))
+        assert np.isfinite(tau).all() and (np.abs(tau) <= ctrl.tau_limit).all()
+        if ctrl.fault is not None:
+            np.testing.assert_array_equal(ctrl.integral, before)
+    q, qd = ctrl.q_ref[0].copy(), ctrl.qd_ref[0].copy()
+    q[1] = ctrl.safety["joint_range_rad"][1, 1] + 0.1  # a knee past its range
+    ctrl.torque(0, q, qd)
+    assert ctrl.fault is not None and "knee_r" in ctrl.fault and "outside its range" in ctrl.fault

@@ -27,8 +27,10 @@ Faults. :func:`load` checks the whole export before it returns (every field pres
 shape, finite, gains >= 0, alpha in [0, 1], dt and limits > 0, the reference's arrays of one length, a Hybrid
 with both its parts): a bad file is a one-line ``ValueError`` naming the file and the field. At run time a
 reading that is not finite, or a command that comes out non-finite (``qd = 1e308``), never reaches the motors
-nor the integrator: that sample returns the last good command (zero before the first), leaves the integrator
-as it was, and :attr:`ExportedController.fault` says why (``None`` on a good sample). The next good reading
+nor the integrator, and neither does a reading outside the export's ``safety`` block (a joint outside its range
+of motion, a speed past the bound: where the package counts a fall): that sample returns the last good command
+(zero before the first), leaves the integrator as it was, and :attr:`ExportedController.fault` says why
+(``None`` on a good sample). The next good reading
 computes from the state before the fault, so one bad sample costs one sample.
 """
 
@@ -121,6 +123,9 @@ class ExportedController:
         if not (np.isfinite(q).all() and np.isfinite(qd).all()):
             bad = [self.joints[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
             return self._faulty(f"sample {k}: non-finite reading on {', '.join(bad)}")
+        outside = self._outside_safety(q, qd)
+        if outside:
+            return self._faulty(f"sample {k}: {outside} (the export's safety block)")
         e = self.q_ref[k] - q
         e_dot = self.qd_ref[k] - qd
         with np.errstate(over="ignore", invalid="ignore"):
@@ -145,6 +150,20 @@ class ExportedController:
     def _faulty(self, why: str) -> np.ndarray:
         self.fault = why
         return self.last_torque.copy()
+
+    def _outside_safety(self, q: np.ndarray, qd: np.ndarray) -> str | None:
+        """What of a finite reading lies outside the ``safety`` block's joint range or speed bound, or ``None``."""
+        rng = self.safety.get("joint_range_rad")
+        if rng is not None:
+            out = np.flatnonzero((q <= rng[:, 0]) | (q >= rng[:, 1]))
+            if out.size:
+                i = int(out[0])
+                return f"{self.joints[i]} at {q[i]:.4g} rad, outside its range [{rng[i, 0]:.4g}, {rng[i, 1]:.4g}]"
+        bound = self.safety.get("max_speed_rad_s")
+        if bound is not None and (np.abs(qd) >= bound).any():
+            i = int(np.argmax(np.abs(qd)))
+            return f"{self.joints[i]} at {qd[i]:.4g} rad/s, past the speed bound {bound:g}"
+        return None
 
 
 def _array(value: object) -> np.ndarray:
