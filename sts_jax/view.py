@@ -106,9 +106,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"no display: not opening the viewer; this study's video is {gif}")
             return 0
         return _fail(
-            f"error: {results}: no {replay.ROLLOUT_DIR}/<controller>.csv or .sto to replay (results written before "
-            "rollouts were saved: regenerate them with `python -m sts_jax.tune`)",
-            2,
+            f"error: {results}: no {replay.ROLLOUT_DIR}/<controller>.csv or .sto to replay ({_why_none(results)})", 2
         )
     names = {n.lower(): n for n in tables}
     chosen = args.controller
@@ -160,6 +158,17 @@ def main(argv: list[str] | None = None) -> int:
     what = "no display: not opening the viewer; " if headless and args.gif is None else ""
     print(f"{what}wrote {out} ({', '.join(c.name for c in clips)}; reference ghost: {reference is not None})")
     return 0
+
+
+def _why_none(results: Path) -> str:
+    """Why a folder holds no rollouts: a study that writes none (its summary names it), benchmark results, or
+    results written before rollouts were saved."""
+    study = (_summary(results) or {}).get("study")
+    if isinstance(study, str) and study:
+        return f"its study, {study}, writes tables and figures, not rollouts; replay one that does, e.g. results/paper"
+    if any(p.suffix == ".json" for p in results.iterdir()) and not (results / "summary.json").exists():
+        return "these are benchmark results, not rollouts; replay a study folder, e.g. results/paper"
+    return "results written before rollouts were saved: regenerate them with `python -m sts_jax.tune`"
 
 
 def _shipped_reference(summary: dict[str, Any] | None, clip: Any) -> Any:

@@ -230,3 +230,17 @@ def test_the_replay_loop_opens_at_the_keyframe_and_plays_the_clip(motion):
     assert min(v.ghost_geoms[1:]) > 10  # the ghost's moving geoms are in the user scene
     with pytest.raises(ValueError, match="speed"):
         replay.replay(plant.mj_model, plant.joints, video.Clip("x", t, q), speed=0.0, launch=launch)
+
+
+def test_a_folder_without_rollouts_says_why(tmp_path, headless, capsys):
+    """A realism study writes no rollouts, a benchmark folder holds none: neither is told to regenerate them."""
+    realism, bench = tmp_path / "realism", tmp_path / "bench"
+    realism.mkdir()
+    bench.mkdir()
+    (realism / "summary.json").write_text('{"study": "realism"}')
+    (bench / "cpu_2core_float64.json").write_text("{}")
+    assert view.main([str(realism)]) == 2
+    err = capsys.readouterr().err
+    assert "its study, realism, writes tables and figures, not rollouts" in err and "regenerate" not in err
+    assert view.main([str(bench)]) == 2
+    assert "these are benchmark results, not rollouts" in capsys.readouterr().err
