@@ -211,6 +211,7 @@ def test_reference_implementation_matches_the_package_law_through_saturation(nam
     limits: the clip and the conditional-integration anti-windup, which the short rollouts do not reach."""
     ctrl = runtime.load(exported[name][1])
     ctrl.tau_limit = np.full(6, 20.0)
+    ctrl.safety = {}  # the law itself, not the safety layer (these observations leave the joints' range)
     law, p = C.hybrid(), params[name]
     state = law.init(p)
     rng = np.random.default_rng(0)

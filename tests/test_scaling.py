@@ -89,14 +89,20 @@ def test_a_batch_no_device_can_hold_is_refused_before_any_worker():
         scaling.ScalingConfig(timeout_s=-5.0)
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 def test_a_worker_dies_with_its_parent_and_a_dead_runs_folder_is_removed(tmp_path, monkeypatch):
     """A benchmark killed with SIGKILL used to leave its workers running as orphans and its folder behind."""
-    code = (
-        "import subprocess, sys, time; from sts_jax.bench import scaling; "
-        "p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'], "
-        "preexec_fn=scaling._die_with_parent, start_new_session=True); print(p.pid, flush=True); time.sleep(60)"
+    ready, child_py, parent_py = tmp_path / "ready", tmp_path / "child.py", tmp_path / "parent.py"
+    child_py.write_text(
+        "import sys, time\nfrom sts_jax.bench import scaling\n"
+        "scaling.exit_with_parent(0.1)\nopen(sys.argv[1], 'w').close()\ntime.sleep(60)\n"
     )
+    parent_py.write_text(
+        "import os, subprocess, sys, time\n"
+        "p = subprocess.Popen([sys.executable, sys.argv[1], sys.argv[2]], start_new_session=True)\n"
+        "while not os.path.exists(sys.argv[2]):\n    time.sleep(0.05)\n"
+        "print(p.pid, flush=True)\ntime.sleep(60)\n"
+    )
+    code = f"import runpy, sys; sys.argv = ['p', {str(child_py)!r}, {str(ready)!r}]; runpy.run_path({str(parent_py)!r})"
     with subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) as parent:
         child = int(parent.stdout.readline())
         parent.kill()

@@ -29,7 +29,6 @@ printed. Speed is reported, never asserted.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
 import math
@@ -42,6 +41,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -300,14 +300,19 @@ def _env(platform_: str, visible: str, processes: int, process: int, port: int) 
     return env
 
 
-def _die_with_parent() -> None:
-    """In a worker, before it runs: ask Linux to SIGKILL it when its parent dies (``PR_SET_PDEATHSIG``), so a
-    killed benchmark leaves no orphan running; elsewhere a no-op."""
-    if sys.platform.startswith("linux"):
-        import ctypes
+def exit_with_parent(poll_s: float = 0.5) -> None:
+    """In a worker: exit as soon as the process that started it is gone (a daemon thread polls the parent pid),
+    so a killed benchmark leaves no orphan running. A thread, not ``preexec_fn``: that would make every launch a
+    ``fork`` of a process JAX runs threads in."""
+    parent = os.getppid()
 
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 _TMP_PREFIX = "sts_jax_scaling_"
@@ -360,7 +365,6 @@ def _launch(cfg: ScalingConfig, platform_: str, mode: str, k: int, folder: Path)
                 stderr=subprocess.PIPE,
                 text=True,
                 start_new_session=True,
-                preexec_fn=_die_with_parent,
             )
         )
     deadline = time.monotonic() + cfg.timeout_s
@@ -564,6 +568,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2: a bad option, before any worker starts)."""
     args = parser().parse_args(argv)
     if args.worker is not None:
+        exit_with_parent()
         print(json.dumps(worker(json.loads(args.worker))))
         return 0
     try:
