@@ -91,6 +91,8 @@ def test_a_batch_no_device_can_hold_is_refused_before_any_worker():
 
 def test_a_worker_dies_with_its_parent_and_a_dead_runs_folder_is_removed(tmp_path, monkeypatch):
     """A benchmark killed with SIGKILL used to leave its workers running as orphans and its folder behind."""
+    from sts_jax.report.write import pid_alive
+
     ready, child_py, parent_py = tmp_path / "ready", tmp_path / "child.py", tmp_path / "parent.py"
     child_py.write_text(
         "import sys, time\nfrom sts_jax.bench import scaling\n"
@@ -108,11 +110,11 @@ def test_a_worker_dies_with_its_parent_and_a_dead_runs_folder_is_removed(tmp_pat
         parent.kill()
         parent.wait()
     deadline = time.monotonic() + 10
-    while scaling._pid_alive(child) and time.monotonic() < deadline:
+    while pid_alive(child) and time.monotonic() < deadline:
         with contextlib.suppress(ChildProcessError):
             os.waitpid(child, os.WNOHANG)
         time.sleep(0.1)
-    assert not scaling._pid_alive(child)
+    assert not pid_alive(child)
     monkeypatch.setattr(scaling.tempfile, "gettempdir", lambda: str(tmp_path))
     dead, alive = tmp_path / f"{scaling._TMP_PREFIX}{parent.pid}_x", tmp_path / f"{scaling._TMP_PREFIX}{os.getpid()}_y"
     for d in (dead, alive):

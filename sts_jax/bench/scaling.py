@@ -320,21 +320,13 @@ _TMP_PREFIX = "sts_jax_scaling_"
 
 
 def _remove_stale_folders() -> None:
+    from sts_jax.report.write import pid_alive
+
     """Remove the temporary folders of benchmark runs whose process is gone (killed before it could clean up)."""
     for path in Path(tempfile.gettempdir()).glob(f"{_TMP_PREFIX}*_*"):
         pid = path.name[len(_TMP_PREFIX) :].split("_", 1)[0]
-        if pid.isdigit() and not _pid_alive(int(pid)):
+        if pid.isdigit() and not pid_alive(int(pid)):
             shutil.rmtree(path, ignore_errors=True)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _launch(cfg: ScalingConfig, platform_: str, mode: str, k: int, folder: Path) -> dict[str, Any]:
