@@ -473,3 +473,29 @@ def test_init_starts_at_rest_with_the_feet_still(world):
     np.testing.assert_allclose(omega, 0.0, atol=1e-9)
     np.testing.assert_allclose(v_ankle, 0.0, atol=1e-9)
     assert float(jnp.abs(d.qvel[sim.contacts.base]).max()) > 0.01  # the base does move
+
+
+def test_linearized_step_matches_central_differences(world):
+    """ContactSimulator.linearize (jacfwd of one step, floating base and contacts included) equals central
+    differences of the step itself, A and B, at a standing state from init: its warm start is the solution of
+    its own forward pass at zero torque, the case where jacfwd of the step alone loses the contacts' part."""
+    _, sim, params, _ = world
+    mx = sim.prepare(params)
+    d = jax.jit(sim.init)(mx, _a(np.deg2rad([10.0, 15.0, 5.0] * 2)), _a(np.zeros(6)))
+    tau = _a(np.zeros(6))
+    A, B = jax.jit(sim.linearize)(mx, d, tau)
+    nq = mx.nq
+
+    def f(z):
+        x, u = z[: 2 * nq], z[2 * nq :]
+        out = sim.step(mx, d.replace(qpos=x[:nq], qvel=x[nq:]), u)
+        return jnp.concatenate([out.qpos, out.qvel])
+
+    z0 = jnp.concatenate([d.qpos, d.qvel, tau])
+    h = 1e-5
+    E = h * jnp.eye(z0.size)
+    J = np.asarray(jax.jit(jax.vmap(lambda e: (f(z0 + e) - f(z0 - e)) / (2 * h)))(E)).T
+    A_fd, B_fd = J[:, : 2 * nq], J[:, 2 * nq :]
+    assert np.abs(A_fd - np.eye(2 * nq)).max() > 1.0  # the contacts do act on the velocities
+    np.testing.assert_allclose(np.asarray(A), A_fd, rtol=0, atol=1e-4 * np.abs(A_fd - np.eye(2 * nq)).max())
+    np.testing.assert_allclose(np.asarray(B), B_fd, rtol=0, atol=1e-4 * np.abs(B_fd).max())

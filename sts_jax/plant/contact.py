@@ -25,10 +25,12 @@ welded plant's wearer and exoskeleton with the feet free: a sagittal floating ba
   (:func:`sts_jax.loop.rollout.rollout_observed`), :mod:`sts_jax.loop.contact_outcomes` turns the records into
   seat-off and a fall.
 
-The controllers' design (linearisation, holding torques) stays on the welded plant: this backend refuses
+The shipped controllers are designed on the welded plant (linearisation, holding torques): this backend refuses
 ``forward_dynamics``, ``holding_torque`` and ``mass_matrix`` (a floating base has no single joint-space
-model). ``observe`` reads MJX's JAX implementation's contact list (``Data._impl.contact``), fixed in size: one
-contact per ``<pair>`` here.
+model). A design on the contact plant itself linearises its discrete step, floating base and active contacts
+included, with :meth:`ContactSimulator.linearize` (``jax.jacfwd``, checked against central differences).
+``observe`` reads MJX's JAX implementation's contact list (``Data._impl.contact``), fixed in size: one contact
+per ``<pair>`` here.
 """
 
 from __future__ import annotations
@@ -53,6 +55,9 @@ SETTLE_PROBE_M = 5e-4
 """The secant search's second depth, m (the first is 0: the feet just touching)."""
 MAX_SETTLE_M = 0.005
 """Largest static penetration :meth:`ContactSimulator.init` lowers the base by, m."""
+LINEARIZE_WARMSTART_OFFSET = 1.0
+"""Offset added to every component of the warm start before :meth:`ContactSimulator.linearize` differentiates
+a step, rad/s^2 or m/s^2 (see there: a warm start that is already the solution has no derivative)."""
 
 _NONE, _SEAT, _FLOOR = 0, 1, 2  # role of a world geom in a contact pair
 _FOOT_R, _FOOT_L, _OTHER = 0, 1, 2  # group of a body geom in a floor contact
@@ -266,6 +271,36 @@ class ContactSimulator(MjxSimulator):
             model,
             forward(model, state.replace(ctrl=state.ctrl.at[j.actuator].set(tau * j.sign)), self.solver_iterations),
         )
+
+    def linearize(self, model: mjx.Model, state: mjx.Data, tau: Array) -> tuple[Array, Array]:
+        """The step's Jacobians at ``(state, tau)`` by ``jax.jacfwd``: ``A = d x' / d x`` ((nx, nx)) and
+        ``B = d x' / d tau`` ((nx, 6), per N m of canonical joint torque), x = [qpos, qvel] in the MJCF's
+        coordinates (the floating base included), x' the state :meth:`step` returns (traceable).
+
+        The solver's line search keeps its start when it cannot lower the constraint cost, and then passes no
+        derivative on (MJX ``solver._linesearch``: ``qacc = start + improved * alpha * search`` with
+        ``improved`` false). A warm start that already is the solution, as in a state whose forward pass has
+        converged, therefore gives ``jax.jacfwd`` of :meth:`step` no dependence of the contact forces on the
+        state or the torque at all (B = 0 through the contacts; A off by orders of magnitude), while a finite
+        difference, whose perturbed states no longer start at their solution, sees it. Here the warm start
+        is moved off by :data:`LINEARIZE_WARMSTART_OFFSET` first: the Newton iterations come back to the
+        same solution (x' differs from :meth:`step`'s by ~1e-14) and their derivative is the solution's.
+        ``tests/test_contact.py`` checks A and B against central differences of :meth:`step` itself.
+
+        Linearise at states from :meth:`init` or a rollout, not at a pose with a contact exactly touching
+        (:meth:`base_pose` puts the lowest foot sphere at distance 0): MuJoCo takes a contact into the
+        solver only once its distance is below zero, so there the step jumps and no derivative exists.
+        """
+        nq = model.nq
+        start = jax.lax.stop_gradient(state.qacc_warmstart) + LINEARIZE_WARMSTART_OFFSET
+
+        def f(x: Array, u: Array) -> Array:
+            d = self.step(model, state.replace(qpos=x[:nq], qvel=x[nq:], qacc_warmstart=start), u)
+            return jnp.concatenate([d.qpos, d.qvel])
+
+        x = jnp.concatenate([state.qpos, state.qvel])
+        A, B = jax.jacfwd(f, argnums=(0, 1))(x, jnp.asarray(tau, x.dtype))
+        return A, B
 
     # ---- reading the contacts -------------------------------------------------------------------------
 
