@@ -492,9 +492,11 @@ def test_linearized_step_matches_central_differences(world):
         return jnp.concatenate([out.qpos, out.qvel])
 
     z0 = jnp.concatenate([d.qpos, d.qvel, tau])
-    h = 1e-5
-    E = h * jnp.eye(z0.size)
-    J = np.asarray(jax.jit(jax.vmap(lambda e: (f(z0 + e) - f(z0 - e)) / (2 * h)))(E)).T
+    # Steps: 1e-5 in the state; 1e-3 N m in the torque (a torque step of 1e-5 N m or less can stay inside the
+    # solver's line-search acceptance threshold, and the step then returns its warm start: no difference).
+    h = jnp.concatenate([jnp.full(2 * nq, 1e-5), jnp.full(6, 1e-3)])
+    E = jnp.diag(h)
+    J = np.asarray(jax.jit(jax.vmap(lambda e, hi: (f(z0 + e) - f(z0 - e)) / (2 * hi)))(E, h)).T
     A_fd, B_fd = J[:, : 2 * nq], J[:, 2 * nq :]
     assert np.abs(A_fd - np.eye(2 * nq)).max() > 1.0  # the contacts do act on the velocities
     np.testing.assert_allclose(np.asarray(A), A_fd, rtol=0, atol=1e-4 * np.abs(A_fd - np.eye(2 * nq)).max())
