@@ -476,14 +476,16 @@ def test_init_starts_at_rest_with_the_feet_still(world):
 
 
 def test_linearized_step_matches_central_differences(world):
-    """ContactSimulator.linearize (jacfwd of one step, floating base and contacts included) equals central
-    differences of the step itself, A and B, at a standing state from init: its warm start is the solution of
-    its own forward pass at zero torque, the case where jacfwd of the step alone loses the contacts' part."""
+    """ContactSimulator.linearize (jacfwd of one step, floating base and contacts included), through
+    linearize_along at two samples, equals central differences of the step itself, A and B: a standing state
+    from init at zero torque (its warm start is the solution of its own forward pass, the case where jacfwd of
+    the step alone loses the contacts' part) and the same state pushed by 20 N m at the knees."""
     _, sim, params, _ = world
     mx = sim.prepare(params)
     d = jax.jit(sim.init)(mx, _a(np.deg2rad([10.0, 15.0, 5.0] * 2)), _a(np.zeros(6)))
-    tau = _a(np.zeros(6))
-    A, B = jax.jit(sim.linearize)(mx, d, tau)
+    taus = _a(np.stack([np.zeros(6), [0.0, 20.0, 0.0, 0.0, 20.0, 0.0]]))
+    x0 = jnp.concatenate([d.qpos, d.qvel])
+    As, Bs = jax.jit(sim.linearize_along)(mx, d, jnp.stack([x0, x0]), jnp.stack([d.qacc_warmstart] * 2), taus)
     nq = mx.nq
 
     def f(z):
@@ -491,13 +493,14 @@ def test_linearized_step_matches_central_differences(world):
         out = sim.step(mx, d.replace(qpos=x[:nq], qvel=x[nq:]), u)
         return jnp.concatenate([out.qpos, out.qvel])
 
-    z0 = jnp.concatenate([d.qpos, d.qvel, tau])
     # Steps: 1e-5 in the state; 1e-3 N m in the torque (a torque step of 1e-5 N m or less can stay inside the
     # solver's line-search acceptance threshold, and the step then returns its warm start: no difference).
     h = jnp.concatenate([jnp.full(2 * nq, 1e-5), jnp.full(6, 1e-3)])
     E = jnp.diag(h)
-    J = np.asarray(jax.jit(jax.vmap(lambda e, hi: (f(z0 + e) - f(z0 - e)) / (2 * hi)))(E, h)).T
-    A_fd, B_fd = J[:, : 2 * nq], J[:, 2 * nq :]
-    assert np.abs(A_fd - np.eye(2 * nq)).max() > 1.0  # the contacts do act on the velocities
-    np.testing.assert_allclose(np.asarray(A), A_fd, rtol=0, atol=1e-4 * np.abs(A_fd - np.eye(2 * nq)).max())
-    np.testing.assert_allclose(np.asarray(B), B_fd, rtol=0, atol=1e-4 * np.abs(B_fd).max())
+    z0s = jnp.concatenate([jnp.stack([x0, x0]), taus], axis=1)
+    fd = jax.jit(jax.vmap(lambda z0: jax.vmap(lambda e, hi: (f(z0 + e) - f(z0 - e)) / (2 * hi))(E, h).T))
+    for A, B, J in zip(np.asarray(As), np.asarray(Bs), np.asarray(fd(z0s)), strict=True):
+        A_fd, B_fd = J[:, : 2 * nq], J[:, 2 * nq :]
+        assert np.abs(A_fd - np.eye(2 * nq)).max() > 1.0  # the contacts do act on the velocities
+        np.testing.assert_allclose(A, A_fd, rtol=0, atol=1e-4 * np.abs(A_fd - np.eye(2 * nq)).max())
+        np.testing.assert_allclose(B, B_fd, rtol=0, atol=1e-4 * np.abs(B_fd).max())

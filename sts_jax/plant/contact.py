@@ -302,6 +302,27 @@ class ContactSimulator(MjxSimulator):
         A, B = jax.jacfwd(f, argnums=(0, 1))(x, jnp.asarray(tau, x.dtype))
         return A, B
 
+    def linearize_along(
+        self, model: mjx.Model, state: mjx.Data, x: Array, warmstart: Array, tau: Array
+    ) -> tuple[Array, Array]:
+        """:meth:`linearize` at each of N states (a trajectory's samples): ``x`` (N, nq + nv) = [qpos, qvel],
+        ``warmstart`` (N, nv) their ``qacc_warmstart``, ``tau`` (N, 6) N m; ``state`` gives everything else
+        (the model's contact list, time). Returns A (N, nx, nx) and B (N, nx, 6) (traceable).
+
+        The samples run one after another (``lax.map``), not under ``vmap``: on the CPU, jaxlib < 0.11 spreads
+        a batched Cholesky factor or triangular solve (the Newton step's) over its intra-op thread pool and
+        waits for it there, and two such solves that the derivative's independent branches start at once can
+        wait on each other for ever (seen as a hang with idle threads under ``jax.vmap`` of this function for
+        50 samples or more). One sample at a time has no batch to spread; it costs about 3 ms per sample.
+        """
+        nq = model.nq
+
+        def one(args: tuple[Array, Array, Array]) -> tuple[Array, Array]:
+            xi, wi, ui = args
+            return self.linearize(model, state.replace(qpos=xi[:nq], qvel=xi[nq:], qacc_warmstart=wi), ui)
+
+        return jax.lax.map(one, (x, warmstart, tau))
+
     # ---- reading the contacts -------------------------------------------------------------------------
 
     def _body_forces(self, state: mjx.Data) -> tuple[Array, Array, Array, Array]:

@@ -1,0 +1,128 @@
+"""A time-varying LQG law about a nominal trajectory, for a loop with command delay and motor lag.
+
+Designed by :func:`design` from the plant's linearisation along a nominal (states ``X``, delivered torques
+``U``) with the pieces of :mod:`sts_jax.controllers.lqg`; run one control sample at a time by :func:`step`::
+
+    state = init(params)
+    command, state = step(params, state, k, y)    # y: the measurement at sample k, as C x
+
+Per sample k: the Kalman update of the deviation estimate from the measurement's deviation
+``y - C X_k``; the command ``c_ff,k - K_k z_k`` with z the estimate extended by the law's own memory (the
+torque its model delivered last sample and the commands still in the delay); then the prediction to k + 1
+through the model's delivered torque. The command is not clipped here: the loop saturates it, and the
+model's delivered torque is then off by what was clipped (the law assumes its command was applied).
+
+Everything is a traced array (vmap over wearers or noise levels, grad through the design); units those of
+the linearisation (SI).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from sts_jax.controllers import lqg
+
+
+class LQGParams(NamedTuple):
+    """The designed law (N control samples; nx plant states, nu torques, ny measurements, d delay samples).
+
+    Attributes:
+        K: Gains on z = [dx, dtau_prev, held commands], (N, nu, nx + nu (1 + d)), N m per unit of z.
+        L: Kalman gains, (N, nx, ny).
+        A: Plant state Jacobians of one sample, (N, nx, nx).
+        B: Plant Jacobians with respect to the delivered torque, (N, nx, nu), per N m.
+        X: Nominal states, (N, nx).
+        U: Nominal delivered torques, (N, nu), N m.
+        command: Nominal commands aligned with U, (N, nu), N m: ``command[k]`` is the command whose delivery
+            (d samples after it was issued) through the lag gives ``U[k]`` from ``U[k - 1]``
+            (:func:`sts_jax.controllers.lqg.feedforward_commands` with no delay); the law issues
+            ``command[k + d]`` at sample k, and before sample 0 the drive held ``U[0]``.
+        C: Measurement matrix, (ny, nx).
+        a: Lag coefficient per joint, (nu,) (1: no lag).
+    """
+
+    K: Array
+    L: Array
+    A: Array
+    B: Array
+    X: Array
+    U: Array
+    command: Array
+    C: Array
+    a: Array
+
+
+class LQGState(NamedTuple):
+    """The law's memory between samples.
+
+    Attributes:
+        prior: Estimate of dx_k before sample k's measurement, (nx,).
+        tau_prev: Torque the model delivered over the previous sample, (nu,), N m.
+        held: Commands issued but not yet delivered, oldest first, (d, nu), N m.
+    """
+
+    prior: Array
+    tau_prev: Array
+    held: Array
+
+
+def design(
+    A: Array,
+    B: Array,
+    X: Array,
+    U: Array,
+    *,
+    delay: int,
+    a: Array,
+    Q: Array,
+    R: Array,
+    C: Array,
+    W: Array,
+    V: Array,
+    P0: Array,
+    hold_factor: float | None = 5.0,
+) -> LQGParams:
+    """The law for z's weights ``Q`` ((nz, nz), :func:`sts_jax.controllers.lqg.augmented_size`) and the
+    command's ``R`` ((nu, nu)), the process and measurement covariances ``W`` ((nx, nx)) and ``V`` ((ny, ny))
+    of the measurement ``y = C x`` and the prior covariance ``P0`` of the first state. ``hold_factor``:
+    gains larger than that many times the median sample's are held at the last normal one
+    (:func:`sts_jax.controllers.lqg.hold_outliers`); ``None`` keeps them."""
+    a = jnp.broadcast_to(jnp.asarray(a, B.dtype), U.shape[-1:])
+    F, G = lqg.augment(A, B, delay, a)
+    K = lqg.lqr_gains(F, G, Q, R)
+    if hold_factor is not None:
+        K = lqg.hold_outliers(K, hold_factor)
+    L = lqg.kalman_gains(A, C, W, V, P0)
+    return LQGParams(K, L, A, B, X, U, lqg.feedforward_commands(U, 0, a), C, a)
+
+
+def delay_of(params: LQGParams) -> int:
+    """The command delay, in samples, that the law was designed for (static: from the gains' shape)."""
+    nx, nu = params.B.shape[1:]
+    return (params.K.shape[2] - nx) // nu - 1
+
+
+def init(params: LQGParams) -> LQGState:
+    """The memory at sample 0: no deviation expected, the drive at the nominal's first torque, the delay
+    holding the nominal's commands for samples 0 ... d - 1."""
+    return LQGState(jnp.zeros(params.X.shape[1]), params.U[0], params.command[: delay_of(params)])
+
+
+def step(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array, LQGState]:
+    """The command at sample ``k`` (N m, unclipped) for the measurement ``y`` ((ny,)), and the memory at
+    k + 1 (see the module docstring). Past the last sample the last sample's arrays are used."""
+    n = params.X.shape[0]
+    k = jnp.clip(k, 0, n - 1)
+    d = delay_of(params)
+    post = state.prior + params.L[k] @ (y - params.C @ params.X[k] - params.C @ state.prior)
+    held_nominal = params.command[jnp.minimum(k + jnp.arange(d), n - 1)]  # issued at k - d ... k - 1
+    dtau_prev = state.tau_prev - params.U[jnp.maximum(k - 1, 0)]
+    z = jnp.concatenate([post, dtau_prev, (state.held - held_nominal).reshape(-1)])
+    command = params.command[jnp.minimum(k + d, n - 1)] - params.K[k] @ z
+    queue = jnp.concatenate([state.held, command[None]])
+    tau = (1.0 - params.a) * state.tau_prev + params.a * queue[0]
+    prior = params.A[k] @ post + params.B[k] @ (tau - params.U[k])
+    return command, LQGState(prior, tau, queue[1:])
