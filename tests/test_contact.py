@@ -504,3 +504,21 @@ def test_linearized_step_matches_central_differences(world):
         assert np.abs(A_fd - np.eye(2 * nq)).max() > 1.0  # the contacts do act on the velocities
         np.testing.assert_allclose(A, A_fd, rtol=0, atol=1e-4 * np.abs(A_fd - np.eye(2 * nq)).max())
         np.testing.assert_allclose(B, B_fd, rtol=0, atol=1e-4 * np.abs(B_fd).max())
+
+
+def test_base_from_heels_is_the_legs_kinematics(world):
+    """The base position from the measured joints and pitch with the heels held where they were: exact at
+    the heels' own state, and from a seated state's heels it finds a standing state's base (which lies 0.3 m
+    higher) to within the feet's settling into the floor."""
+    _, sim, params, _ = world
+    mx = sim.prepare(params)
+    init = jax.jit(sim.init)
+    seated = init(mx, _a(np.deg2rad([88.0, 98.0, 15.0] * 2)), _a(np.zeros(6)))
+    standing = init(mx, _a(np.deg2rad([2.0, 3.0, 1.0] * 2)), _a(np.zeros(6)))
+    base = np.asarray(sim.contacts.base[:2])
+    heels = jax.jit(sim.heel_points)(mx, seated.qpos)
+    find = jax.jit(sim.base_from_heels)
+    np.testing.assert_allclose(np.asarray(find(mx, seated.qpos, heels)), np.asarray(seated.qpos)[base], atol=1e-12)
+    true = np.asarray(standing.qpos)[base]
+    assert true[1] - float(seated.qpos[base[1]]) > 0.2
+    np.testing.assert_allclose(np.asarray(find(mx, standing.qpos, heels)), true, rtol=0, atol=2e-3)

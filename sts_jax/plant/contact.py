@@ -213,6 +213,25 @@ class ContactSimulator(MjxSimulator):
         dx = -jnp.mean(d.xpos[c.foot_bodies, 0])
         return qpos.at[c.base[0]].set(dx).at[c.base[1]].set(-jnp.min(bottom))
 
+    def heel_points(self, model: mjx.Model, qpos: Array) -> Array:
+        """World (x, z) of the heel spheres' centres at ``qpos`` (MJCF coordinates), m, (2 sides, 2),
+        rows in SIDES order (traceable; kinematics only)."""
+        d = mjx.kinematics(model, mjx.make_data(model).replace(qpos=qpos))
+        return d.geom_xpos[self._layout.feet[:, 0]][:, jnp.array([0, 2])]
+
+    def base_from_heels(self, model: mjx.Model, qpos: Array, heels: Array) -> Array:
+        """The base position (x, z, m) that the legs' kinematics give while the heels stay where they were:
+        the joint angles and base pitch of ``qpos`` (as measured: encoders and a pelvis IMU; its base x, z
+        are ignored) and the heels' world (x, z) ``heels`` ((2, 2), from :meth:`heel_points` of a state with
+        the feet flat), the mean of the two sides' answers (traceable).
+
+        The base's slides are world x and z ahead of its pitch, so each heel is ``base + h(pitch, joints)``
+        and the answer is ``heels - h`` exactly, with no iteration; its error is how far the heels moved
+        (their sinking into the floor, a slip), and the joints' and pitch's noise times the leg's length."""
+        c = self._layout
+        h = self.heel_points(model, qpos.at[c.base[0]].set(0.0).at[c.base[1]].set(0.0))
+        return jnp.mean(heels - h, axis=0)
+
     def _seated_hip_z(self, model: mjx.Model) -> Array:
         q = jnp.deg2rad(jnp.array([anth.SEATED_POSE_DEG[jt] for jt in ("hip", "knee", "ankle")] * len(SIDES)))
         d = mjx.kinematics(model, mjx.make_data(model).replace(qpos=self.base_pose(model, q * self.joints.sign)))
