@@ -62,11 +62,13 @@ class LQGState(NamedTuple):
         prior: Estimate of dx_k before sample k's measurement, (nx,).
         tau_prev: Torque the model delivered over the previous sample, (nu,), N m.
         held: Commands issued but not yet delivered, oldest first, (d, nu), N m.
+        estimate: The last sample's estimate of its dx after its measurement, (nx,).
     """
 
     prior: Array
     tau_prev: Array
     held: Array
+    estimate: Array
 
 
 def design(
@@ -108,7 +110,8 @@ def delay_of(params: LQGParams) -> int:
 def init(params: LQGParams) -> LQGState:
     """The memory at sample 0: no deviation expected, the drive at the nominal's first torque, the delay
     holding the nominal's commands for samples 0 ... d - 1."""
-    return LQGState(jnp.zeros(params.X.shape[1]), params.U[0], params.command[: delay_of(params)])
+    zero = jnp.zeros(params.X.shape[1], params.X.dtype)
+    return LQGState(zero, params.U[0], params.command[: delay_of(params)], zero)
 
 
 def step(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array, LQGState]:
@@ -125,4 +128,4 @@ def step(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array,
     queue = jnp.concatenate([state.held, command[None]])
     tau = (1.0 - params.a) * state.tau_prev + params.a * queue[0]
     prior = params.A[k] @ post + params.B[k] @ (tau - params.U[k])
-    return command, LQGState(prior, tau, queue[1:])
+    return command, LQGState(prior, tau, queue[1:], post)
