@@ -27,6 +27,8 @@ import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
+from sts_jax.controllers.riccati import dlqr_terms
+
 
 def lag_coefficient(dt: ArrayLike, time_constant_s: ArrayLike) -> Array:
     """``a = 1 - exp(-dt / T)``, the share of a step in the command that a first-order lag of time constant
@@ -58,20 +60,19 @@ def augment(A: Array, B: Array, delay: int, a: ArrayLike) -> tuple[Array, Array]
     nz = augmented_size(nx, nu, delay)
     a = jnp.broadcast_to(jnp.asarray(a, B.dtype), (nu,))
     keep, take = jnp.diag(1.0 - a), jnp.diag(a)
-    # the torque delivered over sample k in terms of z_k (S) and v_k (H): (1 - a) dtau_{k-1} + a dc_{k-d}
+    # the torque delivered over sample k in terms of z_k (S) and v_k (H): (1 - a) dtau_{k-1} + a dc_{k-d};
+    # the held commands move up by one (shift) and the newest is v_k (feed)
     S = jnp.zeros((nu, nz), B.dtype).at[:, nx : nx + nu].set(keep)
-    H = jnp.zeros((nu, nu), B.dtype)
-    if delay:
-        S = S.at[:, nx + nu : nx + 2 * nu].set(take)
-    else:
-        H = take
-    shift = jnp.zeros((nz - nx - nu, nz), B.dtype)  # the held commands move up by one; the newest is v_k
-    if delay:
-        rows = jnp.arange((delay - 1) * nu)
-        shift = shift.at[rows, nx + 2 * nu + rows].set(1.0)
+    shift = jnp.zeros((nz - nx - nu, nz), B.dtype)
     feed = jnp.zeros((nz - nx - nu, nu), B.dtype)
     if delay:
+        S = S.at[:, nx + nu : nx + 2 * nu].set(take)
+        H = jnp.zeros((nu, nu), B.dtype)
+        rows = jnp.arange((delay - 1) * nu)
+        shift = shift.at[rows, nx + 2 * nu + rows].set(1.0)
         feed = feed.at[(delay - 1) * nu :, :].set(jnp.eye(nu, dtype=B.dtype))
+    else:
+        H = take
 
     def one(Ak: Array, Bk: Array) -> tuple[Array, Array]:
         top = jnp.concatenate([Ak, jnp.zeros((nx, nz - nx), B.dtype)], axis=1) + Bk @ S
@@ -101,8 +102,8 @@ def lqr_gains(F: Array, G: Array, Q: Array, R: Array, Q_final: Array | None = No
 
     def back(P: Array, FG: tuple[Array, Array]) -> tuple[Array, Array]:
         Fk, Gk = FG
-        K = jnp.linalg.solve(R + Gk.T @ P @ Gk, Gk.T @ P @ Fk)
-        P = Q + Fk.T @ P @ (Fk - Gk @ K)
+        K, closed = dlqr_terms(Fk, Gk, R, P)
+        P = Q + Fk.T @ P @ closed
         return 0.5 * (P + P.T), K
 
     return jax.lax.scan(back, Q if Q_final is None else Q_final, (F, G), reverse=True)[1]

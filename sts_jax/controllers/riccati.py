@@ -255,8 +255,10 @@ def _stein_solve(lu_piv, C: jax.Array) -> jax.Array:
     return lu_solve(lu_piv, C.reshape(n * n)).reshape(n, n)
 
 
-def _dlqr_terms(A, B, R, P):
-    """``K = (R + B^T P B)^-1 B^T P A`` and ``A_cl = A - B K`` for symmetric ``R``, ``P``."""
+def dlqr_terms(A: jax.Array, B: jax.Array, R: jax.Array, P: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """One discrete Riccati step's gain ``K = (R + B^T P B)^-1 B^T P A`` and ``A_cl = A - B K``, for
+    symmetric ``R`` and cost-to-go ``P`` (also the time-varying recursion's, :func:`sts_jax.controllers.lqg.
+    lqr_gains`)."""
     PB = P @ B
     K = jnp.linalg.solve(_sym(R + B.T @ PB), PB.T @ A)
     return K, A - B @ K
@@ -299,7 +301,7 @@ def _dare_forward(A, B, Q, R):
     # Newton (Hewer) in correction form: with K optimal for P, the DARE residual is
     # Res = Q + K^T R K + A_cl^T P A_cl - P, and the Newton update solves dP - A_cl^T dP A_cl = Res.
     for _ in range(_POLISH_STEPS):
-        K, Acl = _dlqr_terms(A, B, R, P)
+        K, Acl = dlqr_terms(A, B, R, P)
         res = _sym(Q + K.T @ R @ K + Acl.T @ P @ Acl - P)
         P = _sym(P + _stein_solve(_stein_factor(Acl), res))
     return P
@@ -315,7 +317,7 @@ def _dare_jvp(primals, tangents):
     A, B, Q, R = primals
     dA, dB, dQ, dR = tangents
     P = _dare(A, B, Q, R)
-    K, Acl = _dlqr_terms(A, B, _sym(R), P)
+    K, Acl = dlqr_terms(A, B, _sym(R), P)
     # P = A_cl^T P A_cl + Q + K^T R K is stationary in K at the optimal K, so K's tangent drops out and
     # dP - A_cl^T dP A_cl = E + E^T + dQ + K^T dR K with E = A_cl^T P (dA - dB K).
     E = Acl.T @ P @ (dA - dB @ K)
