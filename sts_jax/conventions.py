@@ -103,6 +103,7 @@ STUDIES: dict[str, str] = {
     "tvlqr": "time-varying LQR along the reference with inverse-dynamics feed-forward",
     "phase_alpha": "one alpha per sit-to-stand phase, tuned by gradient",
     "wearer_effort": "alpha* and the metrics against the wearer's share of the torque",
+    "contact_design": "an LQG law designed on the contact plant about a nominal found by shooting",
 }
 """Every study kind, each one module ``sts_jax.studies.<kind>`` with ``run(...) -> Output``: the one table
 the dispatcher (:mod:`sts_jax.studies`) and the config's choices read."""

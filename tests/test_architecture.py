@@ -12,7 +12,7 @@ from mujoco import mjx
 from sts_jax import controllers, reference, scenario
 from sts_jax.config import loader as config
 from sts_jax.controllers import linearize as L
-from sts_jax.controllers import presets, registry
+from sts_jax.controllers import lqg_law, presets, registry
 from sts_jax.controllers.base import Controller, Observation
 from sts_jax.loop import actuation, sensing
 from sts_jax.loop.rollout import Loop, LoopParams, Trajectory, rollout_closed_loop
@@ -184,11 +184,12 @@ def test_one_registry_of_controller_names():
 
 
 def test_the_registry_knows_every_law_and_each_one_steps():
-    """Six laws, each with a one-line description, a parameter type and a factory whose Controller computes one
-    torque on a zero observation (zero gains: zero torque, the right shape; no rollout)."""
+    """Eight laws, each with a one-line description, a parameter type and a factory whose Controller computes one
+    torque on a zero observation (zero gains: zero torque, the right shape; no rollout); the contact LQG reads
+    the exoskeleton's sensors (a Reading), the others the joint-level Observation."""
     from sts_jax.report import figures
 
-    assert registry.names() == ("PID", "LQR", "Hybrid", "TVLQR", "TVLQR-Hybrid", "LQI", "Phase-Hybrid")
+    assert registry.names() == ("PID", "LQR", "Hybrid", "TVLQR", "TVLQR-Hybrid", "LQI", "Phase-Hybrid", "Contact-LQG")
     assert registry.CONTROLLER_NAMES == tuple(n for n in registry.names() if registry.entry(n).paper)
     assert set(figures.LAW_COLORS) == set(registry.names())
     z6, z = jnp.zeros(6), jnp.zeros(())
@@ -206,7 +207,19 @@ def test_the_registry_knows_every_law_and_each_one_steps():
         "Phase-Hybrid": controllers.PhaseHybridParams(
             jnp.full(3, 0.5), jnp.array([1.0, 2.0]), jnp.asarray(0.1), pid, lqr
         ),
+        "Contact-LQG": lqg_law.LQGParams(
+            jnp.zeros((2, 6, 24)),
+            jnp.zeros((2, 18, 10)),
+            jnp.zeros((2, 18, 18)),
+            jnp.zeros((2, 18, 6)),
+            jnp.zeros((2, 18)),
+            jnp.zeros((2, 6)),
+            jnp.zeros((2, 6)),
+            jnp.zeros((10, 18)),
+            jnp.ones(6),
+        ),
     }
+    reading = lqg_law.Reading(jnp.asarray(0), jnp.zeros(10), jnp.full(6, 100.0))
     for name in registry.names():
         e = registry.entry(name)
         assert e.description and "\n" not in e.description
@@ -214,7 +227,7 @@ def test_the_registry_knows_every_law_and_each_one_steps():
         assert isinstance(p, e.params), name
         ctrl = e.factory()
         assert isinstance(ctrl, Controller) and ctrl is registry.get(name)
-        tau, _ = ctrl.torque(p, ctrl.init(p), obs)
+        tau, _ = ctrl.torque(p, ctrl.init(p), reading if e.observes == "sensors" else obs)
         np.testing.assert_array_equal(np.asarray(tau), np.zeros(6), err_msg=name)
     with pytest.raises(ValueError, match="already registered"):
         registry.register("PID", controllers.pid, "another PID", controllers.PIDParams)

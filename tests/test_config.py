@@ -63,7 +63,8 @@ def test_missing_file_is_a_clear_error(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "study", ["paper", "retuned", "full_gain", "cmaes", "robust", "tvlqr", "phase_alpha", "wearer_effort"]
+    "study",
+    ["paper", "retuned", "full_gain", "cmaes", "robust", "tvlqr", "phase_alpha", "wearer_effort", "contact_design"],
 )
 def test_committed_results_were_made_with_the_shipped_configs(study):
     summary = json.loads((ROOT / "results" / study / "summary.json").read_text())

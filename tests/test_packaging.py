@@ -21,7 +21,7 @@ def test_non_editable_install_runs_outside_the_checkout(tmp_path):
         "from sts_jax.plant import model\n"
         f"assert pathlib.Path(sts_jax.__file__).is_relative_to(pathlib.Path(r'{target}')), sts_jax.__file__\n"
         "names = sorted(p.name for p in job.config_dir().glob('*.toml'))\n"
-        "assert names == ['cmaes.toml', 'full_gain.toml', 'paper.toml', 'paper_contact.toml', 'paper_exo.toml', "
+        "assert names == ['cmaes.toml', 'contact_design.toml', 'full_gain.toml', 'paper.toml', 'paper_contact.toml', 'paper_exo.toml', "
         "'phase_alpha.toml', 'realism.toml', 'retuned.toml', 'robust.toml', 'tvlqr.toml', 'wearer_effort.toml'], "
         "names\n"
         "assert config.load(job.config_dir() / 'paper.toml').scenario.name == 'paper'\n"

@@ -44,6 +44,7 @@ _EXPORTS = {
     "TVLQR": "loader",
     "PhaseAlpha": "loader",
     "WearerEffort": "loader",
+    "ContactDesign": "loader",
     "Ensemble": "loader",
     "Config": "loader",
     "SECTIONS": "loader",

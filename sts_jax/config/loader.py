@@ -45,6 +45,7 @@ from sts_jax.config.studies import (
     FULL_GAIN_METHODS,
     ROBUST_GROUPS,
     TVLQR,
+    ContactDesign,
     Experiment,
     FullGain,
     PhaseAlpha,
@@ -78,6 +79,7 @@ __all__ = [
     "TVLQR",
     "PhaseAlpha",
     "WearerEffort",
+    "ContactDesign",
     "Ensemble",
     "Config",
     "SECTIONS",
@@ -128,6 +130,7 @@ class Config:
     tvlqr: TVLQR = TVLQR()
     phase_alpha: PhaseAlpha = PhaseAlpha()
     wearer_effort: WearerEffort = WearerEffort()
+    contact_design: ContactDesign = ContactDesign()
     ensemble: Ensemble = Ensemble()
 
 

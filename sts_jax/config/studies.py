@@ -234,3 +234,85 @@ class WearerEffort(Section):
         for v in self.fractions:
             if not 0.0 <= v <= 1.0:
                 raise ConfigError(f"wearer_effort.fractions values must lie in [0, 1], got {v}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactDesign(Section):
+    """``[contact_design]``: the law designed on the contact plant (:mod:`sts_jax.studies.contact_design`).
+
+    The nominal: the seat-consistent re-plan (``seat_allowance_m``, ``replan_margin_m``, ``smoothing_s``) and
+    the shooting search of a stiff PD's target offsets at ``free_knots_s`` (CMA-ES: ``generations`` x
+    ``population``, initial ``std_deg``, a penalty of ``margin_penalty_per_m`` per metre of CoM margin short
+    of ``margin_goal_m``). The LQG about it: Q on the joint angles, the base pitch and every velocity, R on
+    the torques, the process noise of an unmodelled acceleration; the realistic loop's IMU noise (the encoder
+    noise, delay and motor lag are ``experiment.realistic_loop``'s) and its noise seeds."""
+
+    seat_allowance_m: float = 3.0e-4  # seat spheres may sink this far into the seat in the re-plan
+    replan_margin_m: float = 0.06  # re-plan: CoM this far ahead of the heels once over the feet
+    smoothing_s: float = 0.02  # Gaussian smoothing (std) of the re-plan's change to the reference
+    kp_Nm_per_rad: float = 1500.0  # the shooting search's joint PD
+    kd_Nms_per_rad: float = 10.0
+    hold_until_s: float = 0.4  # offsets zero up to here (the seated start is the reference's)
+    free_knots_s: tuple[float, ...] = (0.6, 0.85, 1.1, 1.35, 1.6, 1.85, 2.1, 2.35, 2.6)
+    generations: int = 40
+    population: int = 16
+    std_deg: float = 1.0  # CMA-ES initial std of the knots' offsets
+    margin_goal_m: float = 0.05
+    margin_penalty_per_m: float = 200.0
+    seated_foot_penalty: float = 0.0  # fitness per unit share of seated samples with a foot lifted
+    joint_weight_per_rad2: float = 1.0e3  # Q: joint angles
+    pitch_weight_per_rad2: float = 1.0e2  # Q: base pitch
+    velocity_weight: float = 1.0  # Q: every velocity, per (rad/s)^2 or (m/s)^2
+    torque_weight_per_N2m2: float = 1.0e-2  # R
+    accel_noise_rad_s2: float = 1.0  # process noise: an unmodelled acceleration of this std on every velocity
+    imu_pitch_noise_deg: float = 0.1  # realistic loop: pelvis IMU pitch noise (std per sample)
+    imu_rate_noise_deg_s: float = 0.5  # and its pitch-rate noise
+    seeds: int = 10  # realistic loop: noise seeds of the nominal wearer
+    mismatch_body_mass_kg: tuple[float, ...] = (60.0, 90.0)  # other wearers the nominal design is run on
+    horizon_s: float = math.inf  # design and roll out over the reference's first horizon_s (inf: all of it)
+
+    INFINITE = frozenset({"horizon_s"})
+    QUICK = {"generations": 2, "population": 4, "seeds": 1, "mismatch_body_mass_kg": (90.0,), "horizon_s": 1.0}
+
+    def check(self) -> None:
+        for key in (
+            "replan_margin_m",
+            "smoothing_s",
+            "kp_Nm_per_rad",
+            "std_deg",
+            "margin_goal_m",
+            "joint_weight_per_rad2",
+            "pitch_weight_per_rad2",
+            "velocity_weight",
+            "torque_weight_per_N2m2",
+            "accel_noise_rad_s2",
+        ):
+            check_positive(f"contact_design.{key}", getattr(self, key))
+        for key in (
+            "seat_allowance_m",
+            "kd_Nms_per_rad",
+            "margin_penalty_per_m",
+            "hold_until_s",
+            "seated_foot_penalty",
+        ):
+            check_positive(f"contact_design.{key}", getattr(self, key), strict=False)
+        for key in ("imu_pitch_noise_deg", "imu_rate_noise_deg_s"):
+            check_positive(f"contact_design.{key}", getattr(self, key), strict=False)
+        for key in ("generations", "seeds"):
+            check_at_least_one(f"contact_design.{key}", getattr(self, key))
+        if self.population < 4:
+            raise ConfigError(f"contact_design.population must be >= 4 (CMA-ES), got {self.population}")
+        knots = (self.hold_until_s, *self.free_knots_s)
+        if any(b <= a for a, b in zip(knots, knots[1:])):
+            raise ConfigError(
+                f"contact_design.free_knots_s must increase and start after hold_until_s = {self.hold_until_s}, "
+                f"got {list(self.free_knots_s)}"
+            )
+        for m in self.mismatch_body_mass_kg:
+            if not m > 0:
+                raise ConfigError(f"contact_design.mismatch_body_mass_kg values must be > 0, got {m}")
+        if not self.free_knots_s[0] < self.horizon_s:
+            raise ConfigError(
+                f"contact_design.horizon_s = {self.horizon_s} leaves no free knot (the first is at "
+                f"{self.free_knots_s[0]} s)"
+            )

@@ -18,12 +18,14 @@ the linearisation (SI).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax.numpy as jnp
 from jax import Array
 
 from sts_jax.controllers import lqg
+from sts_jax.controllers.base import Controller
 
 
 class LQGParams(NamedTuple):
@@ -129,3 +131,32 @@ def step(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array,
     tau = (1.0 - params.a) * state.tau_prev + params.a * queue[0]
     prior = params.A[k] @ post + params.B[k] @ (tau - params.U[k])
     return command, LQGState(prior, tau, queue[1:], post)
+
+
+class Reading(NamedTuple):
+    """What the law reads at one control sample (its observation, in place of the joint-level
+    :class:`~sts_jax.controllers.base.Observation` of the welded laws).
+
+    Attributes:
+        step: Index k of the control sample (integer scalar).
+        y: The measurement, (ny,) (:mod:`sts_jax.loop.estimated`: joint encoders, pelvis IMU, kinematic base).
+        tau_limit: Motor torque limits, N m, (nu,).
+    """
+
+    step: Array
+    y: Array
+    tau_limit: Array
+
+
+def torque(params: LQGParams, state: LQGState, obs: Reading) -> tuple[Array, LQGState]:
+    """:func:`step`'s command clipped at ``obs.tau_limit`` (N m), and the next memory (whose model assumes the
+    command unclipped, as the loop's drive delivers it)."""
+    command, state = step(params, state, obs.step, obs.y)
+    return jnp.clip(command, -obs.tau_limit, obs.tau_limit), state
+
+
+@functools.cache
+def contact_lqg() -> Controller[LQGParams, LQGState]:
+    """The law as a :class:`~sts_jax.controllers.base.Controller`: ``init`` and :func:`torque` (a
+    :class:`Reading` as its observation)."""
+    return Controller(init, torque)  # type: ignore[arg-type]

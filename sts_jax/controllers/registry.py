@@ -5,7 +5,7 @@ Every law the package knows is registered here, by name, with its factory (retur
 
     >>> from sts_jax.controllers import registry
     >>> registry.names()
-    ('PID', 'LQR', 'Hybrid', 'TVLQR', 'TVLQR-Hybrid', 'LQI', 'Phase-Hybrid')
+    ('PID', 'LQR', 'Hybrid', 'TVLQR', 'TVLQR-Hybrid', 'LQI', 'Phase-Hybrid', 'Contact-LQG')
     >>> ctrl = registry.get("Hybrid")                  # the Controller (cached: one instance per law)
     >>> registry.entry("TVLQR").params                 # its parameter type, TVLQRParams
 
@@ -51,6 +51,11 @@ class Entry:
         factory_ref: The factory, or ``"module:attribute"`` naming it (imported on first use).
         params_ref: The parameter type (a pytree class), or ``"module:attribute"`` naming it.
         paper: One of the paper's three laws (:data:`CONTROLLER_NAMES`).
+        observes: What its ``torque`` reads: ``"joints"``, the joint-level
+            :class:`~sts_jax.controllers.base.Observation` (the welded plant's loop,
+            :mod:`sts_jax.loop.rollout`); ``"sensors"``, a
+            :class:`~sts_jax.controllers.lqg_law.Reading` of an exoskeleton's encoders, IMU and kinematic base
+            (the contact plant's loop, :mod:`sts_jax.loop.estimated`).
     """
 
     name: str
@@ -58,6 +63,7 @@ class Entry:
     factory_ref: Factory | str = dataclasses.field(repr=False)
     params_ref: type | str = dataclasses.field(repr=False)
     paper: bool = False
+    observes: str = "joints"
 
     @functools.cached_property
     def factory(self) -> Factory:
@@ -161,6 +167,14 @@ for _entry in (
         "Hybrid with one alpha per sit-to-stand phase, smoothly switched (alpha(t))",
         "sts_jax.controllers.phase_hybrid:phase_hybrid",
         "sts_jax.controllers.phase_hybrid:PhaseHybridParams",
+    ),
+    Entry(
+        "Contact-LQG",
+        "time-varying LQG about a contact-plant nominal: Kalman estimate from encoders and IMU, "
+        "command(t) - K(t) z, delay and motor lag in the model",
+        "sts_jax.controllers.lqg_law:contact_lqg",
+        "sts_jax.controllers.lqg_law:LQGParams",
+        observes="sensors",
     ),
 ):
     _add(_entry)

@@ -232,6 +232,16 @@ class ContactSimulator(MjxSimulator):
         h = self.heel_points(model, qpos.at[c.base[0]].set(0.0).at[c.base[1]].set(0.0))
         return jnp.mean(heels - h, axis=0)
 
+    def base_from_com(self, model: mjx.Model, qpos: Array, com: Array) -> Array:
+        """The base position (x, z, m) at which the whole plant's centre of mass is at ``com`` ((2,), world
+        x, z, m, as :meth:`observe` records it), with the joint angles and base pitch of ``qpos`` (its base x,
+        z ignored): exact, as for :meth:`base_from_heels` (the CoM moves with the base's slides one for one).
+        For drawing a recorded rollout, whose records hold the joints, the pitch and the CoM (traceable)."""
+        c = self._layout
+        zero = qpos.at[c.base[0]].set(0.0).at[c.base[1]].set(0.0)
+        d = mjx.com_pos(model, mjx.kinematics(model, mjx.make_data(model).replace(qpos=zero)))
+        return com - d.subtree_com[0][jnp.array([0, 2])]
+
     def _seated_hip_z(self, model: mjx.Model) -> Array:
         q = jnp.deg2rad(jnp.array([anth.SEATED_POSE_DEG[jt] for jt in ("hip", "knee", "ankle")] * len(SIDES)))
         d = mjx.kinematics(model, mjx.make_data(model).replace(qpos=self.base_pose(model, q * self.joints.sign)))

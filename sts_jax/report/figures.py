@@ -36,6 +36,7 @@ OTHER_CONTROLLER_COLORS = {
     "TVLQR-Hybrid": "tab:orange",
     "LQI": "tab:pink",
     "Phase-Hybrid": "tab:brown",
+    "Contact-LQG": "tab:olive",
 }
 """Colours of the registry's other laws (:func:`sts_jax.controllers.registry.names`)."""
 LAW_COLORS = {**CONTROLLER_COLORS, **OTHER_CONTROLLER_COLORS}

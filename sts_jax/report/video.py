@@ -60,12 +60,15 @@ class Clip(NamedTuple):
         t: Time stamps, s, (N,), increasing.
         q: Joint angles, rad, (N, 6) canonical order, flexion/dorsiflexion positive.
         note: Extra label (e.g. ``"fell at 0.84 s"``), "" for none.
+        base: On a model with a floating base (the contact plant), its ``qpos`` values (base x, z in m,
+            pitch in rad, in the model's own coordinates), (N, 3); None: the base stays at ``qpos0``.
     """
 
     name: str
     t: np.ndarray
     q: np.ndarray
     note: str = ""
+    base: np.ndarray | None = None
 
 
 class Video(NamedTuple):
@@ -208,6 +211,7 @@ class TileRenderer:
         width: Tile width, px.
         height: Tile height, px.
         camera_name: The model's camera (:func:`camera`).
+        base_qpos: ``qpos`` indices of a floating base (x, z, pitch) that clips may pose, None for none.
     """
 
     def __init__(
@@ -218,9 +222,11 @@ class TileRenderer:
         width: int = TILE_WIDTH,
         height: int = TILE_HEIGHT,
         camera_name: str = CAMERA,
+        base_qpos: np.ndarray | None = None,
     ) -> None:
         import mujoco
 
+        self._base_qpos = base_qpos
         self.width, self.height, self.tiles = int(width), int(height), int(tiles)
         self._joints = joints
         self.model = _render_model(mj_model, self.width * self.tiles, self.height)
@@ -242,19 +248,28 @@ class TileRenderer:
         flags = mujoco.mjtRndFlag
         self._off = (flags.mjRND_SHADOW, flags.mjRND_REFLECTION, flags.mjRND_HAZE)
 
-    def _pose(self, data: mujoco.MjData, q: np.ndarray) -> None:
+    def _pose(self, data: mujoco.MjData, q: np.ndarray, base: np.ndarray | None = None) -> None:
         import mujoco
 
         data.qpos[:] = self.model.qpos0
         data.qpos[self._joints.qpos] = np.asarray(q, float) * self._joints.sign
+        if base is not None:
+            if self._base_qpos is None:
+                raise ValueError("a clip poses a floating base, but the renderer was given no base_qpos")
+            data.qpos[self._base_qpos] = base
         mujoco.mj_kinematics(self.model, data)
         mujoco.mj_camlight(self.model, data)
 
     def render(
-        self, qs: Sequence[np.ndarray], ghost: np.ndarray | None = None, labels: Sequence[tuple[str, str]] = ()
+        self,
+        qs: Sequence[np.ndarray],
+        ghost: np.ndarray | None = None,
+        labels: Sequence[tuple[str, str]] = (),
+        bases: Sequence[np.ndarray | None] = (),
     ) -> np.ndarray:
-        """One frame: tile ``i`` posed at ``qs[i]`` (rad, canonical order), the ghost at ``ghost`` in every tile,
-        ``labels[i]`` = (top-left, bottom-left) text of tile ``i``. Returns RGB ``(height, tiles x width, 3)``."""
+        """One frame: tile ``i`` posed at ``qs[i]`` (rad, canonical order) and its floating base at ``bases[i]``
+        (where given), the ghost at ``ghost`` in every tile, ``labels[i]`` = (top-left, bottom-left) text of
+        tile ``i``. Returns RGB ``(height, tiles x width, 3)``."""
         import mujoco
 
         if len(qs) != self.tiles:
@@ -263,7 +278,7 @@ class TileRenderer:
         if ghost is not None:
             self._pose(self._ghost, ghost)
         for i, q in enumerate(qs):
-            self._pose(self._data, q)
+            self._pose(self._data, q, bases[i] if i < len(bases) else None)
             mujoco.mjv_updateScene(
                 self.model,
                 self._data,
@@ -319,6 +334,7 @@ def render_frames(
     width: int = TILE_WIDTH,
     height: int = TILE_HEIGHT,
     camera_name: str = CAMERA,
+    base_qpos: np.ndarray | None = None,
 ) -> np.ndarray:
     """Frames of the clips side by side (one tile each, left to right), the reference ghost in every tile.
 
@@ -334,12 +350,18 @@ def render_frames(
     t1 = max(float(np.asarray(c.t)[-1]) for c in clips)
     times = frame_times(t1, fps, t0)
     qs = [at_times(c.t, c.q, times) for c in clips]
+    bases = [None if c.base is None else at_times(c.t, c.base, times) for c in clips]
     ghost = None if reference is None else at_times(reference.t, reference.q, times)
     frames = np.empty((len(times), height, width * len(clips), 3), np.uint8)
-    with TileRenderer(mj_model, joints, len(clips), width, height, camera_name) as r:
+    with TileRenderer(mj_model, joints, len(clips), width, height, camera_name, base_qpos) as r:
         for k, t in enumerate(times):
             labels = [_labels(c, t) for c in clips]
-            frames[k] = r.render([q[k] for q in qs], None if ghost is None else ghost[k], labels)
+            frames[k] = r.render(
+                [q[k] for q in qs],
+                None if ghost is None else ghost[k],
+                labels,
+                [None if b is None else b[k] for b in bases],
+            )
     return frames
 
 
@@ -427,6 +449,7 @@ def rollout_video(
     fps: float = FPS,
     width: int = TILE_WIDTH,
     height: int = TILE_HEIGHT,
+    base_qpos: np.ndarray | None = None,
 ) -> Video:
     """The clips as one GIF (:func:`render_frames` at :func:`gif_fps`, so it plays in real time;
     :func:`encode_gif`), or the reason there is none: switched
@@ -442,7 +465,7 @@ def rollout_video(
         return Video(None, reason, tiles=names)
     t0, rate = time.perf_counter(), gif_fps(fps)  # frames at the rate the GIF plays: real time
     try:
-        frames = render_frames(mj_model, joints, clips, reference, rate, width, height)
+        frames = render_frames(mj_model, joints, clips, reference, rate, width, height, base_qpos=base_qpos)
         data = encode_gif(frames, rate)
     except Exception as e:  # a GL backend that loads but cannot make a context (no EGL device, ...)
         return Video(None, "rendering failed: " + " ".join(f"{type(e).__name__}: {e}".split()), tiles=names)
