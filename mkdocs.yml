@@ -15,6 +15,7 @@ nav:
       - Running studies: guide/running.md
       - Your own data and models: guide/own-data.md
       - Use it as a library: guide/library.md
+      - Designing on the contact plant: guide/contact-design.md
       - Quickstart notebook: guide/quickstart.md
   - Research notes:
       - Designing on the contact plant: notes/contact-design-findings.md

@@ -76,6 +76,11 @@ def test_committed_results_were_made_with_the_shipped_configs(study):
     # they ran, bit for bit. Results written since carry it.
     if "contact" not in summary["config"]["scenario"] and shipped["scenario"].get("contact") is False:
         del shipped["scenario"]["contact"]
+    # A section added after these results (e.g. [contact_design]) is left out of them; at its defaults it
+    # changes nothing these studies run.
+    defaults = report.to_jsonable(config.to_dict(config.Config()))
+    for name in set(shipped) - set(summary["config"]):
+        assert shipped.pop(name) == defaults[name], name
     assert summary["config"] == shipped  # as written: inf is null in strict JSON
     assert summary["config_file"] == f"tuning/{study}.toml" and summary["quick"] is False
 

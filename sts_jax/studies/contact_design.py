@@ -24,7 +24,8 @@ The realistic loop here runs the physics at the control rate and has no encoder 
 limit or rotor inertia (the alpha studies' realistic loop has them); the summary says so.
 
 Reported per rollout: stood, fall time, seat-off, the smallest CoM margin after seat-off, joint RMSE against
-the nominal it tracks and against the Moco reference (over the motion, the hold excluded), the share of
+the nominal it tracks and against the Moco reference (over the motion, the hold excluded; up to the fall
+for a fall), the share of
 torque samples at a limit, the peak torque over its limit, and (LQG) the joint estimate's RMS error. The
 nominal's own distance from the Moco reference is reported beside. Files: ``tables.md``, ``rollouts.csv``,
 ``contact_design.png`` (tracking and CoM margin), ``rollouts.gif`` (the contact-designed law standing the
