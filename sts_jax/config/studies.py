@@ -254,7 +254,7 @@ class ContactDesign(Section):
     kd_Nms_per_rad: float = 10.0
     hold_until_s: float = 0.4  # offsets zero up to here (the seated start is the reference's)
     free_knots_s: tuple[float, ...] = (0.6, 0.85, 1.1, 1.35, 1.6, 1.85, 2.1, 2.35, 2.6)
-    generations: int = 40
+    generations: int = 60
     population: int = 16
     std_deg: float = 1.0  # CMA-ES initial std of the knots' offsets
     margin_goal_m: float = 0.05
