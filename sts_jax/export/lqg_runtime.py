@@ -125,6 +125,7 @@ class NativeMap(NamedTuple):
     actuator: np.ndarray
     sign: np.ndarray
     base: np.ndarray
+    pitch_dof: int
     heels: np.ndarray
 
 
@@ -146,8 +147,9 @@ def native_map(doc: dict[str, Any], m: Any) -> NativeMap:
     actuator = np.array([ident(mujoco.mjtObj.mjOBJ_ACTUATOR, j["actuator"]) for j in doc["joints"]])
     sign = np.array([float(j["sign"]) for j in doc["joints"]])
     base = np.array([m.jnt_qposadr[ident(J, n)] for n in ("base_x", "base_z", "base_pitch")])
+    pitch_dof = int(m.jnt_dofadr[ident(J, "base_pitch")])
     heels = np.array([ident(mujoco.mjtObj.mjOBJ_GEOM, f"heel_{s}") for s in ("r", "l")])
-    return NativeMap(qpos, qvel, joint_qpos, actuator, sign, base, heels)
+    return NativeMap(qpos, qvel, joint_qpos, actuator, sign, base, pitch_dof, heels)
 
 
 def measure(m: Any, d: Any, nm: NativeMap, heels: np.ndarray, scratch: Any) -> np.ndarray:
@@ -161,9 +163,7 @@ def measure(m: Any, d: Any, nm: NativeMap, heels: np.ndarray, scratch: Any) -> n
     mujoco.mj_kinematics(m, scratch)
     h = scratch.geom_xpos[nm.heels][:, [0, 2]]
     xz = np.mean(heels - h, axis=0)
-    pitch = nm.base[2]
-    dof_pitch = m.jnt_dofadr[int(np.flatnonzero(m.jnt_qposadr == pitch)[0])]
-    return np.concatenate([d.qpos[nm.joint_qpos], [d.qpos[pitch], d.qvel[dof_pitch]], xz])
+    return np.concatenate([d.qpos[nm.joint_qpos], [d.qpos[nm.base[2]], d.qvel[nm.pitch_dof]], xz])
 
 
 class Replay(NamedTuple):

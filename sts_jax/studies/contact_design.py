@@ -45,10 +45,8 @@ import mujoco.mjx as mjx
 import numpy as np
 
 from sts_jax import scenario
-from sts_jax.config import loader as config_mod
 from sts_jax.config.loader import Config
 from sts_jax.controllers import linearize, lqg, lqg_law
-from sts_jax.conventions import FS_HZ, MOTION_DURATION_S
 from sts_jax.loop import contact_outcomes, estimated
 from sts_jax.plant.contact import ContactSimulator
 from sts_jax.report.clock import Clock
@@ -79,7 +77,7 @@ class LoopSpec(NamedTuple):
 class Run(NamedTuple):
     """One closed-loop rollout's records (numpy) and its wearer: ``x`` states [qpos, qvel] per sample,
     ``tau`` delivered torques (canonical, N m), ``obs`` the contact observations, ``estimate_error`` (LQG
-    only), ``mass_kg`` the wearer's body mass, ``limit`` the torque limits."""
+    only), ``mass_kg`` the wearer's body mass, ``weight_N`` the whole plant's weight."""
 
     x: np.ndarray
     tau: np.ndarray
@@ -140,6 +138,12 @@ def design(
     )
 
 
+@functools.partial(jax.jit, static_argnames=("sim",))
+def _start(model: mjx.Model, q: Any, qd: Any, *, sim: ContactSimulator) -> mjx.Data:
+    """The seated start at joint angles ``q`` (rad) and velocities ``qd`` (one compile per simulator)."""
+    return sim.init(model, q, qd)
+
+
 @functools.partial(jax.jit, static_argnames=("sim", "delay"))
 def _estimated(
     model: mjx.Model,
@@ -172,7 +176,7 @@ def run_lqg(
     pp = scenario.wearer_params(scn.plant, wearer)
     model = sim.prepare(pp)
     qt, qdt = jnp.asarray(nominal.q_target[0]), jnp.asarray(nominal.qd_target[0])
-    start = jax.jit(sim.init)(model, qt, qdt)
+    start = _start(model, qt, qdt, sim=sim)
     rec = _estimated(
         model,
         law,
@@ -210,7 +214,7 @@ def metrics(
     n = run.x.shape[0]
     t = np.arange(n) * sim.dt
     out = contact_outcomes.summary(t, run.obs, run.weight_N, False)
-    motion = min(n, int(round(MOTION_DURATION_S * FS_HZ)))
+    motion = contact_nominal.motion_samples(n)
     if np.isfinite(out["fall_s"]):  # scored up to the fall: a fallen body's angles are not tracking
         motion = min(motion, max(1, int(round(out["fall_s"] / sim.dt))))
     jq, sign = np.asarray(sim.joints.qpos), np.asarray(sim.joints.sign)
@@ -235,12 +239,9 @@ def metrics(
 def horizon(scn: scenario.Scenario, seconds: float) -> scenario.Scenario:
     """``scn`` with its trajectory cut to its first ``seconds`` (s; ``inf``: unchanged)."""
     traj = scn.trajectory
-    n = len(np.asarray(traj.t))
-    keep = (
-        n
-        if not np.isfinite(seconds)
-        else min(n, int(round(seconds / float(np.asarray(traj.t)[1] - np.asarray(traj.t)[0]))))
-    )
+    t = np.asarray(traj.t)
+    n = len(t)
+    keep = n if not np.isfinite(seconds) else min(n, int(round(seconds / float(t[1] - t[0]))))
     if keep == n:
         return scn
     cut = jax.tree.map(lambda a: a[:keep] if np.ndim(a) >= 1 and np.shape(a)[0] == n else a, traj)
@@ -309,7 +310,7 @@ def run(
     clock.mark("nominal_search_s")
 
     progress("linearising along the nominal", 0, 1)
-    start = jax.jit(sim.init)(model, jnp.asarray(nominal.q_target[0]), jnp.asarray(nominal.qd_target[0]))
+    start = _start(model, jnp.asarray(nominal.q_target[0]), jnp.asarray(nominal.qd_target[0]), sim=sim)
     A, B = jax.jit(sim.linearize_along)(
         model, start, jnp.asarray(nominal.X), jnp.asarray(nominal.warmstart), jnp.asarray(nominal.U)
     )
@@ -361,5 +362,4 @@ def run(
     files = report.files(sim, scn, model, nominal, q_moco, lqg_runs, welded_runs, laws, rows, summary, start)
     summary["wall_time_s"] = clock.wall_times()
     summary["stage_times_s"] = clock.stage_times()
-    summary["config"] = config_mod.to_dict(cfg)
     return Output(summary, files)

@@ -78,7 +78,7 @@ def summary_fields(
 ) -> dict[str, Any]:
     """The study's results for ``summary.json``: the nominal, the loops, every rollout, the targets."""
     jq, sign = np.asarray(sim.joints.qpos), np.asarray(sim.joints.sign)
-    motion = min(len(q_moco), 3000)
+    motion = contact_nominal.motion_samples(len(q_moco))
     q_nom = nominal.X[:, jq] * sign
     per_joint = np.rad2deg(np.sqrt(np.mean((q_nom[:motion] - q_moco[:motion]) ** 2, axis=0)))
     nominal_part = {

@@ -125,6 +125,11 @@ class Nominal(NamedTuple):
     wall_s: float
 
 
+def motion_samples(n: int) -> int:
+    """How many of ``n`` samples (at :data:`FS_HZ`) are the motion: the RMSE window, the hold excluded."""
+    return min(n, int(round(MOTION_DURATION_S * FS_HZ)))
+
+
 def _seat_spheres(sim: ContactSimulator) -> np.ndarray:
     m = sim.plant.sim_model
     ids = [int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)) for n in SEAT_SPHERES]
@@ -264,7 +269,7 @@ def fitness(
     o, od = knots.offsets(theta_deg, t)
     _, _, _, q, obs = pd_rollout(sim, model, plan_q + o, plan_qd + od, kp, kd, limit)
     out = contact_outcomes.outcome(t, obs, weight_N, False)
-    motion = min(n, int(round(MOTION_DURATION_S * FS_HZ)))
+    motion = motion_samples(n)
     rmse = jnp.rad2deg(jnp.sqrt(jnp.mean((q[:motion] - q_ref[:motion]) ** 2)))
     t_end = n * dt
     fall = jnp.where(jnp.isfinite(out.fall_s), out.fall_s, t_end)
@@ -328,13 +333,14 @@ def search(
 
     batch: Callable[[Array], Array] = jax.jit(jax.vmap(score))
     theta0 = jnp.zeros(knots.free * 3, dtype=pq.dtype)
+    # the zero offsets scored by the batch's own compiled program (one compile for the whole search)
+    best = float(batch(jnp.broadcast_to(theta0, (population, theta0.shape[0])))[0])
     es = CMA_ES(population_size=population, solution=theta0)
     params = es.default_params.replace(std_init=jnp.asarray(std_deg))
     key = jax.random.key(seed)
     key, k0 = jax.random.split(key)
     state = es.init(k0, theta0, params)
     best_theta = np.zeros(knots.free * 3)
-    best = float(jax.jit(score)(theta0))
     history = []
     for g in range(generations):
         key, k_ask, k_tell = jax.random.split(key, 3)
