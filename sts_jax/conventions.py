@@ -104,6 +104,7 @@ STUDIES: dict[str, str] = {
     "phase_alpha": "one alpha per sit-to-stand phase, tuned by gradient",
     "wearer_effort": "alpha* and the metrics against the wearer's share of the torque",
     "contact_design": "an LQG law designed on the contact plant about a nominal found by shooting",
+    "contact_robust": "one law for the population on the contact plant: the LQG blended with a PD tuned over wearers",
 }
 """Every study kind, each one module ``sts_jax.studies.<kind>`` with ``run(...) -> Output``: the one table
 the dispatcher (:mod:`sts_jax.studies`) and the config's choices read."""

@@ -384,7 +384,7 @@ def _tqdm_progress() -> ProgressFn:
     def progress(stage: str, done: int, total: int, best_J: float | None = None) -> None:
         bar = bars.get(stage)
         if bar is None:
-            unit = "step" if stage.startswith("gradient") else "rollout"
+            unit = "step" if stage.startswith("gradient") else "generation" if "search" in stage else "rollout"
             bar = bars[stage] = tqdm(
                 total=total, desc=stage, unit=unit, leave=True, file=sys.stderr, dynamic_ncols=True
             )

@@ -64,7 +64,18 @@ def test_missing_file_is_a_clear_error(tmp_path):
 
 @pytest.mark.parametrize(
     "study",
-    ["paper", "retuned", "full_gain", "cmaes", "robust", "tvlqr", "phase_alpha", "wearer_effort", "contact_design"],
+    [
+        "paper",
+        "retuned",
+        "full_gain",
+        "cmaes",
+        "robust",
+        "tvlqr",
+        "phase_alpha",
+        "wearer_effort",
+        "contact_design",
+        "contact_robust",
+    ],
 )
 def test_committed_results_were_made_with_the_shipped_configs(study):
     summary = json.loads((ROOT / "results" / study / "summary.json").read_text())

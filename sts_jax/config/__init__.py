@@ -45,6 +45,7 @@ _EXPORTS = {
     "PhaseAlpha": "loader",
     "WearerEffort": "loader",
     "ContactDesign": "loader",
+    "ContactRobust": "loader",
     "Ensemble": "loader",
     "Config": "loader",
     "SECTIONS": "loader",

@@ -46,6 +46,7 @@ from sts_jax.config.studies import (
     ROBUST_GROUPS,
     TVLQR,
     ContactDesign,
+    ContactRobust,
     Experiment,
     FullGain,
     PhaseAlpha,
@@ -80,6 +81,7 @@ __all__ = [
     "PhaseAlpha",
     "WearerEffort",
     "ContactDesign",
+    "ContactRobust",
     "Ensemble",
     "Config",
     "SECTIONS",
@@ -131,6 +133,7 @@ class Config:
     phase_alpha: PhaseAlpha = PhaseAlpha()
     wearer_effort: WearerEffort = WearerEffort()
     contact_design: ContactDesign = ContactDesign()
+    contact_robust: ContactRobust = ContactRobust()
     ensemble: Ensemble = Ensemble()
 
 

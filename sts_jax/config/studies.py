@@ -316,3 +316,43 @@ class ContactDesign(Section):
                 f"contact_design.horizon_s = {self.horizon_s} leaves no free knot (the first is at "
                 f"{self.free_knots_s[0]} s)"
             )
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactRobust(Section):
+    """``[contact_robust]``: one law for the population on the contact plant
+    (:mod:`sts_jax.studies.contact_robust`, :mod:`sts_jax.tuning.contact_robust`).
+
+    The PD part of the blend (knots' offsets, gain factors, feed-forward share) searched by CMA-ES over the
+    first ``train_members`` of the training ensemble (``generations`` x ``population``, initial std
+    ``std_deg``, ``std_log_gain``, ``std_feedforward`` per kind of entry), the objective
+    ``10 x (1 - stand rate) + 0.1 x CVaR_level(score)``; the blend's weight on the LQG on ``alpha_grid``;
+    every controller then on the held-out test ensemble (``[ensemble]``'s test members) in the ideal and the
+    realistic loop."""
+
+    train_members: int = 12  # training members the search sees (the first of [ensemble]'s training ensemble)
+    generations: int = 10
+    population: int = 10
+    std_deg: float = 1.0  # CMA-ES initial std of the knots' offsets, deg
+    std_log_gain: float = 0.25  # of the gain factors' natural logarithms
+    std_feedforward: float = 0.25  # of the feed-forward share
+    cvar_level: float = 0.75
+    alpha_grid: tuple[float, ...] = (0.0, 0.1, 0.3, 0.5, 1.0)  # the blend's weight on the LQG
+    search_loops: tuple[str, ...] = ("ideal", "realistic")  # the loops a robust PD is searched for
+
+    QUICK = {"train_members": 2, "generations": 1, "population": 4, "alpha_grid": (0.0, 1.0)}
+
+    def check(self) -> None:
+        check_at_least_one("contact_robust.train_members", self.train_members)
+        check_at_least_one("contact_robust.generations", self.generations)
+        if self.population < 4:
+            raise ConfigError(f"contact_robust.population must be >= 4 (CMA-ES), got {self.population}")
+        for key in ("std_deg", "std_log_gain", "std_feedforward"):
+            check_positive(f"contact_robust.{key}", getattr(self, key))
+        if not 0.0 <= self.cvar_level < 1.0:
+            raise ConfigError(f"contact_robust.cvar_level must lie in [0, 1), got {self.cvar_level}")
+        if not self.alpha_grid or any(not 0.0 <= a <= 1.0 for a in self.alpha_grid):
+            raise ConfigError(f"contact_robust.alpha_grid values must lie in [0, 1], got {list(self.alpha_grid)}")
+        for loop in self.search_loops:
+            if loop not in ("ideal", "realistic"):
+                raise ConfigError(f"contact_robust.search_loops values must be 'ideal' or 'realistic', got {loop!r}")

@@ -116,9 +116,10 @@ def init(params: LQGParams) -> LQGState:
     return LQGState(zero, params.U[0], params.command[: delay_of(params)], zero)
 
 
-def step(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array, LQGState]:
-    """The command at sample ``k`` (N m, unclipped) for the measurement ``y`` ((ny,)), and the memory at
-    k + 1 (see the module docstring). Past the last sample the last sample's arrays are used."""
+def command(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array, Array]:
+    """The law's command at sample ``k`` (N m, unclipped) for the measurement ``y`` ((ny,)), and its estimate
+    of the state's deviation dx_k after that measurement (the filter's posterior). Past the last sample the
+    last sample's arrays are used."""
     n = params.X.shape[0]
     k = jnp.clip(k, 0, n - 1)
     d = delay_of(params)
@@ -126,11 +127,26 @@ def step(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array,
     held_nominal = params.command[jnp.minimum(k + jnp.arange(d), n - 1)]  # issued at k - d ... k - 1
     dtau_prev = state.tau_prev - params.U[jnp.maximum(k - 1, 0)]
     z = jnp.concatenate([post, dtau_prev, (state.held - held_nominal).reshape(-1)])
-    command = params.command[jnp.minimum(k + d, n - 1)] - params.K[k] @ z
-    queue = jnp.concatenate([state.held, command[None]])
+    return params.command[jnp.minimum(k + d, n - 1)] - params.K[k] @ z, post
+
+
+def advance(params: LQGParams, state: LQGState, k: Array, post: Array, issued: Array) -> LQGState:
+    """The memory at k + 1 after the command ``issued`` at sample ``k`` (N m; the law's own command, or
+    whatever the loop issued in its place, as a blend does) from the posterior ``post``: the issued command
+    joins the delay queue, the model's drive delivers the oldest through its lag, and the filter predicts
+    dx_{k+1} with that delivered torque."""
+    k = jnp.clip(k, 0, params.X.shape[0] - 1)
+    queue = jnp.concatenate([state.held, issued[None]])
     tau = (1.0 - params.a) * state.tau_prev + params.a * queue[0]
     prior = params.A[k] @ post + params.B[k] @ (tau - params.U[k])
-    return command, LQGState(prior, tau, queue[1:], post)
+    return LQGState(prior, tau, queue[1:], post)
+
+
+def step(params: LQGParams, state: LQGState, k: Array, y: Array) -> tuple[Array, LQGState]:
+    """The command at sample ``k`` (N m, unclipped) for the measurement ``y`` ((ny,)), and the memory at
+    k + 1 (see the module docstring): :func:`command`, then :func:`advance` with that command."""
+    c, post = command(params, state, k, y)
+    return c, advance(params, state, k, post, c)
 
 
 class Reading(NamedTuple):

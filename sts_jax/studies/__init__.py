@@ -5,7 +5,8 @@ summary and the files that render it; :func:`sts_jax.report.write.write_run` wri
 The kinds and their modules are one table, :data:`sts_jax.conventions.STUDIES` (the config's
 ``experiment.kind`` choices derive from it): ``default`` (the paper and retuned studies side by side),
 ``alpha`` (one alpha study), ``realism``, and the research studies ``full_gain``, ``robust``, ``tvlqr``,
-``phase_alpha``, ``wearer_effort``. :func:`kind_of` says which kind a config is; :func:`run` dispatches.
+``phase_alpha``, ``wearer_effort``, and on the contact plant ``contact_design`` and ``contact_robust``.
+:func:`kind_of` says which kind a config is; :func:`run` dispatches.
 """
 
 from __future__ import annotations

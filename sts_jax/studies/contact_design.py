@@ -252,20 +252,48 @@ def _rmse_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.rad2deg(np.sqrt(np.mean((a - b) ** 2))))
 
 
-def run(
-    cfg: Config,
-    config_path: Path,
+class Designed(NamedTuple):
+    """The design pipeline's products (steps 1-3 of the module docstring) for a scenario's nominal wearer.
+
+    Attributes:
+        sim: The contact simulator.
+        model: Its ``mjx.Model`` for the nominal wearer.
+        limit: Torque limits, N m, (6,) (numpy).
+        q_moco: The Moco reference's joint angles, rad, (N, 6) (numpy).
+        weight_N: The whole plant's weight, N.
+        plan: The seat-consistent re-plan.
+        knots: The search's knots.
+        nominal: The search's best rollout.
+        start: The nominal's seated start (physics state).
+        specs: The ideal and the realistic loop.
+        laws: The LQG law designed for each loop, by loop name.
+    """
+
+    sim: ContactSimulator
+    model: mjx.Model
+    limit: np.ndarray
+    q_moco: np.ndarray
+    weight_N: Any
+    plan: contact_nominal.Plan
+    knots: contact_nominal.Knots
+    nominal: contact_nominal.Nominal
+    start: mjx.Data
+    specs: tuple[LoopSpec, LoopSpec]
+    laws: dict[str, lqg_law.LQGParams]
+
+
+def designed(
+    scn: scenario.Scenario,
     progress: tuning.ProgressFn = tuning.no_progress,
-    quick: bool = False,
-    plan: Any = None,
-) -> Output:
-    """Run the study (see the module docstring); returns its summary and files (``plan`` is not used)."""
-    del plan
-    if not cfg.scenario.contact:
-        raise ValueError("the contact_design study needs the contact plant: set [scenario] contact = true")
-    clock = Clock()
+    clock: Clock | None = None,
+    offsets_deg: Any = None,
+) -> Designed:
+    """Re-plan, shooting search, linearisation and the two LQG designs for ``scn``'s wearer (its config's
+    ``[contact_design]``); ``clock`` (if given) marks each stage. With ``offsets_deg`` (the knots' offsets a
+    search found, deg) the search is skipped and the nominal is the PD's rollout with them."""
+    cfg = scn.config
     cd = cfg.contact_design
-    scn = horizon(scenario.build(cfg), cd.horizon_s)
+    clock = clock or Clock()
     sim = scn.contact_sim
     assert isinstance(sim, ContactSimulator)
     model = sim.prepare(scn.plant_params)
@@ -288,25 +316,37 @@ def run(
     t_end = len(t) * sim.dt
     free = [k for k in cd.free_knots_s if k < t_end]
     knots = contact_nominal.Knots(np.array([0.0, cd.hold_until_s, *free, max(t_end, free[-1] + sim.dt)]))
-    nominal = contact_nominal.search(
-        sim,
-        model,
-        replanned,
-        q_moco,
-        knots,
-        kp=cd.kp_Nm_per_rad,
-        kd=cd.kd_Nms_per_rad,
-        limit=jnp.asarray(limit),
-        weight_N=weight,
-        generations=cd.generations,
-        population=cd.population,
-        std_deg=cd.std_deg,
-        margin_goal_m=cd.margin_goal_m,
-        margin_penalty=cd.margin_penalty_per_m,
-        foot_penalty=cd.seated_foot_penalty,
-        seed=cfg.run.seed,
-        progress=progress,
-    )
+    if offsets_deg is not None:
+        nominal = contact_nominal.nominal_of(
+            sim,
+            model,
+            replanned,
+            knots,
+            offsets_deg,
+            kp=cd.kp_Nm_per_rad,
+            kd=cd.kd_Nms_per_rad,
+            limit=jnp.asarray(limit),
+        )
+    else:
+        nominal = contact_nominal.search(
+            sim,
+            model,
+            replanned,
+            q_moco,
+            knots,
+            kp=cd.kp_Nm_per_rad,
+            kd=cd.kd_Nms_per_rad,
+            limit=jnp.asarray(limit),
+            weight_N=weight,
+            generations=cd.generations,
+            population=cd.population,
+            std_deg=cd.std_deg,
+            margin_goal_m=cd.margin_goal_m,
+            margin_penalty=cd.margin_penalty_per_m,
+            foot_penalty=cd.seated_foot_penalty,
+            seed=cfg.run.seed,
+            progress=progress,
+        )
     clock.mark("nominal_search_s")
 
     progress("linearising along the nominal", 0, 1)
@@ -320,6 +360,27 @@ def run(
     specs = loops(cfg, sim.dt)
     laws = {s.name: design(sim, model, nominal, A, B, cfg, s) for s in specs}
     clock.mark("design_s")
+
+    return Designed(sim, model, limit, q_moco, weight, replanned, knots, nominal, start, specs, laws)
+
+
+def run(
+    cfg: Config,
+    config_path: Path,
+    progress: tuning.ProgressFn = tuning.no_progress,
+    quick: bool = False,
+    plan: Any = None,
+) -> Output:
+    """Run the study (see the module docstring); returns its summary and files (``plan`` is not used)."""
+    del plan
+    if not cfg.scenario.contact:
+        raise ValueError("the contact_design study needs the contact plant: set [scenario] contact = true")
+    clock = Clock()
+    cd = cfg.contact_design
+    scn = horizon(scenario.build(cfg), cd.horizon_s)
+    got = designed(scn, progress, clock)
+    sim, model, limit, q_moco, weight = got.sim, got.model, got.limit, got.q_moco, got.weight_N
+    replanned, knots, nominal, start, specs, laws = got.plan, got.knots, got.nominal, got.start, got.specs, got.laws
 
     mass = cfg.wearer.body_mass_kg
     ideal, real = specs

@@ -352,18 +352,38 @@ def search(
             best, best_theta = float(f[i]), np.asarray(pop[i])
         history.append(best)
         progress("nominal search", g + 1, generations, best)
+    return nominal_of(sim, model, plan, knots, best_theta, kp=kp, kd=kd, limit=limit)._replace(
+        fitness=best, history=np.asarray(history), wall_s=time.perf_counter() - t0
+    )
+
+
+def nominal_of(
+    sim: ContactSimulator,
+    model: mjx.Model,
+    plan: Plan,
+    knots: Knots,
+    theta_deg: ArrayLike,
+    *,
+    kp: float,
+    kd: float,
+    limit: Array,
+) -> Nominal:
+    """The :class:`Nominal` of the knots' offsets ``theta_deg`` (deg): the PD's rollout about ``plan`` with
+    them (what :func:`search` returns for its best; fitness NaN, no history, here)."""
+    pq, pqd = jnp.asarray(plan.q), jnp.asarray(plan.qd)
     n = pq.shape[0]
-    o, od = knots.offsets(jnp.asarray(best_theta, pq.dtype), jnp.arange(n) * sim.dt)
+    theta = np.asarray(theta_deg, dtype=float)
+    o, od = knots.offsets(jnp.asarray(theta, pq.dtype), jnp.arange(n) * sim.dt)
     qt, qdt = pq + o, pqd + od
     x, tau, ws, _, _ = jax.jit(pd_rollout, static_argnums=(0,))(sim, model, qt, qdt, kp, kd, limit)
     return Nominal(
-        best_theta,
+        theta,
         np.asarray(qt),
         np.asarray(qdt),
         np.asarray(x),
         np.asarray(tau),
         np.asarray(ws),
-        best,
-        np.asarray(history),
-        time.perf_counter() - t0,
+        float("nan"),
+        np.zeros(0),
+        0.0,
     )

@@ -1,0 +1,171 @@
+"""The population law on the contact plant: the blend's loop against the LQG's own, the law re-expressed for
+another body's legs, the search's objective and design vector, the torque headroom, the config's checks."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sts_jax import scenario
+from sts_jax.config import loader
+from sts_jax.config.errors import ConfigError
+from sts_jax.loop import estimated
+from sts_jax.plant.contact import ContactSimulator
+from sts_jax.studies import contact_design
+from sts_jax.studies import contact_robust as study
+from sts_jax.tuning import contact_nominal
+from sts_jax.tuning import contact_robust as robust
+
+jax.config.update("jax_enable_x64", True)
+
+N = 60
+"""Samples of the small law the loop tests design (a seated hold)."""
+
+
+@pytest.fixture(scope="module")
+def small_law():
+    """A contact LQG about a 60-sample seated hold under the search's PD (delay 1, a motor lag), as the
+    contact design makes one."""
+    cfg = loader.load(loader.config_dir() / "contact_robust.toml")
+    scn = scenario.build(cfg)
+    sim = scn.contact_sim
+    assert isinstance(sim, ContactSimulator)
+    model = sim.prepare(scn.plant_params)
+    limit = jnp.asarray(scn.plant_params.torque_limit)
+    q0 = jnp.broadcast_to(jnp.asarray(scn.trajectory.q)[0], (N, 6))
+    qd0 = jnp.zeros((N, 6))
+    x, tau, ws, _, _ = jax.jit(contact_nominal.pd_rollout, static_argnums=0)(sim, model, q0, qd0, 1500.0, 10.0, limit)
+    nom = contact_nominal.Nominal(
+        np.zeros(3),
+        np.asarray(q0),
+        np.asarray(qd0),
+        np.asarray(x),
+        np.asarray(tau),
+        np.asarray(ws),
+        0.0,
+        np.zeros(1),
+        0.0,
+    )
+    start = sim.init(model, q0[0], qd0[0])
+    A, B = jax.jit(sim.linearize_along)(model, start, jnp.asarray(x), jnp.asarray(ws), jnp.asarray(tau))
+    noise = estimated.Sensors(jnp.deg2rad(0.05), jnp.deg2rad(0.1), jnp.deg2rad(0.5))
+    spec = contact_design.LoopSpec("test", 1, 0.4, noise)
+    law = contact_design.design(sim, model, nom, A, B, cfg, spec)
+    return scn, sim, model, law, spec, start, limit, q0
+
+
+def test_the_blend_at_alpha_one_is_the_lqg_loop_sample_for_sample(small_law):
+    """With all weight on the LQG the blend's loop (its own measurement, estimate, delay queue and lag) is
+    the contact LQG's loop: the same states and torques, whatever the PD part holds."""
+    _, sim, model, law, spec, start, limit, q0 = small_law
+    key = jax.random.key(3)
+    ref = jax.jit(
+        lambda: estimated.rollout(
+            sim, model, law, start, tau_limit=limit, delay=1, a=jnp.asarray(spec.a), sensors=spec.sensors, key=key
+        )
+    )()
+    pd = robust.PD(q0 + 0.1, jnp.zeros((N, 6)), jnp.full(6, 900.0), jnp.full(6, 9.0), jnp.full((N, 6), 5.0))
+
+    def blend(alpha):
+        return robust.rollout(
+            sim,
+            model,
+            law,
+            pd,
+            alpha,
+            start,
+            tau_limit=limit,
+            delay=1,
+            a=jnp.asarray(spec.a),
+            sensors=spec.sensors,
+            key=key,
+        )
+
+    run = jax.jit(blend)
+    one = run(jnp.asarray(1.0))
+    np.testing.assert_allclose(np.asarray(one.x), np.asarray(ref.x), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(one.tau), np.asarray(ref.tau), rtol=0, atol=1e-9)
+    # all weight on the PD: its command is the target offset times the stiffness plus the feed-forward
+    zero = run(jnp.asarray(0.0))
+    assert not np.allclose(np.asarray(zero.tau), np.asarray(ref.tau), atol=1.0)
+    assert np.all(np.abs(np.asarray(zero.tau)) <= np.asarray(limit) + 1e-9)
+
+
+def test_member_law_puts_the_base_where_the_members_heels_match_the_nominals(small_law):
+    scn, sim, model, law, *_ = small_law
+    same = robust.member_law(sim, model, model, law)
+    np.testing.assert_array_equal(np.asarray(same.X), np.asarray(law.X))
+    longer = scn.plant_params._replace(segment_length_scale=jnp.asarray(scn.plant_params.segment_length_scale) * 1.05)
+    member = sim.prepare(longer)
+    moved = robust.member_law(sim, model, member, law)
+    nq = model.nq
+    for k in (0, N // 2, N - 1):
+        np.testing.assert_allclose(
+            np.asarray(sim.heel_points(member, moved.X[k, :nq])),
+            np.asarray(sim.heel_points(model, law.X[k, :nq])),
+            rtol=0,
+            atol=1e-9,
+        )
+    base = np.asarray(sim.contacts.base)  # type: ignore[union-attr]
+    assert float(moved.X[0, base[1]] - law.X[0, base[1]]) > 0.01  # longer legs lift the pelvis by centimetres
+    np.testing.assert_array_equal(np.asarray(moved.X[:, base[2]]), np.asarray(law.X[:, base[2]]))  # pitch kept
+
+
+def test_risk_counts_falls_before_scores():
+    stood = jnp.array([True, True, False, True])
+    score = jnp.array([0.0, 1.0, 12.0, 3.0])
+    assert float(robust.risk(stood, score, 0.5)) == pytest.approx(10 * 0.25 + 0.1 * (12 + 3) / 2)
+    better = robust.risk(jnp.ones(4, bool), jnp.array([5.0, 5.0, 5.0, 5.0]), 0.5)
+    assert float(better) < float(robust.risk(stood, score, 0.5))
+
+
+def test_design_vector_round_trips_and_the_feedforward_share_is_clipped():
+    knots = contact_nominal.Knots(np.array([0.0, 0.4, 0.6, 1.0, 2.0]))
+    assert robust.size(knots) == 2 * 3 + 3 + 1
+    theta = jnp.arange(10.0)
+    d = robust.unpack(theta, knots)
+    assert float(d.feedforward) == 1.0  # 9 clipped to the share's upper end
+    np.testing.assert_array_equal(np.asarray(robust.pack(d))[:9], np.arange(9.0))
+    assert float(robust.mass_stature_scale(90.0, 1.75, 75.0, 1.75)) == pytest.approx(1.2)
+
+
+def test_headroom_grows_with_the_body_and_study_alpha_star_prefers_standing(small_law):
+    scn = small_law[0]
+    cfg = scn.config
+    plan = contact_nominal.Plan(np.asarray(scn.trajectory.q), np.asarray(scn.trajectory.qd), np.zeros(1), np.zeros(1))
+    got = contact_design.Designed(*([None] * 5), plan, *([None] * 5))  # type: ignore[arg-type]
+    got = got._replace(sim=small_law[1])
+    light, heavy = (dataclasses.replace(cfg.wearer, body_mass_kg=m) for m in (55.0, 105.0))
+    params = jax.tree.map(
+        lambda a, b: jnp.stack([a, b]),
+        scenario.wearer_params(scn.plant, light),
+        scenario.wearer_params(scn.plant, heavy),
+    )
+    members = study.Members(params, [55.0, 105.0], [1.75, 1.75], jax.random.split(jax.random.key(0), 2))
+    need = study.headroom(scn, got, members, 1.2)
+    assert need.shape == (2, 6)
+    assert np.all(need[1] > need[0]) and 0.2 < need[0].max() < need[1].max()
+    rows = [
+        {"stand_rate": 0.5, "objective": 1.0},
+        {"stand_rate": 0.75, "objective": 9.0},
+        {"stand_rate": 0.75, "objective": 3.0},
+    ]
+    assert study.best_alpha([0.0, 0.5, 1.0], rows) == 1.0
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("alpha_grid", [0.0, 1.5], "contact_robust.alpha_grid"),
+        ("search_loops", ["noisy"], "contact_robust.search_loops"),
+        ("population", 3, "contact_robust.population"),
+        ("cvar_level", 1.0, "contact_robust.cvar_level"),
+    ],
+)
+def test_bad_contact_robust_keys_name_themselves(key, value, message):
+    with pytest.raises(ConfigError, match=message):
+        loader.from_dict({"contact_robust": {key: value}})
