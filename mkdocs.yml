@@ -16,6 +16,7 @@ nav:
       - Your own data and models: guide/own-data.md
       - Use it as a library: guide/library.md
       - Designing on the contact plant: guide/contact-design.md
+      - One law for the population: guide/contact-robust.md
       - Quickstart notebook: guide/quickstart.md
   - Research notes:
       - Designing on the contact plant: notes/contact-design-findings.md

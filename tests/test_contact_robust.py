@@ -169,3 +169,71 @@ def test_headroom_grows_with_the_body_and_study_alpha_star_prefers_standing(smal
 def test_bad_contact_robust_keys_name_themselves(key, value, message):
     with pytest.raises(ConfigError, match=message):
         loader.from_dict({"contact_robust": {key: value}})
+
+
+def test_report_writes_tables_csv_and_figure_and_names_a_missed_target(tmp_path):
+    """The study's report from outcomes of its shape: the held-out table with stand rates over all and over
+    the members that fit, the targets (one reached, one missed: a failure the CLI reports), every file."""
+    from sts_jax import job
+    from sts_jax.report.write import write_run
+    from sts_jax.studies import contact_robust_report as report
+    from sts_jax.studies.contract import Output
+
+    cfg = loader.load(loader.config_dir() / "contact_robust.toml")
+    knots = contact_nominal.Knots(np.array([0.0, 0.4, *cfg.contact_design.free_knots_s, 4.0]))
+    n = 4
+    test = study.Members(None, np.array([55.0, 70.0, 90.0, 108.0]), np.array([1.6, 1.7, 1.8, 1.9]), None)
+    need = np.full((n, 6), 0.8)
+    need[3, 1] = 1.05  # the heaviest needs more than the knee's limit
+
+    def outcome(stood):
+        s = np.asarray(stood, bool)
+        f = np.where(s, np.nan, 1.2)
+        return {
+            "stood": s,
+            "fell": ~s,
+            "fall_s": f,
+            "seat_off_s": np.full(n, 0.9),
+            "reseated": np.zeros(n, bool),
+            "min_com_margin_m": np.full(n, 0.05),
+            "saturated_share": np.zeros(n),
+            "peak_torque_over_limit": np.ones(n),
+            "rmse_vs_target_deg": np.ones(n),
+            "rmse_vs_moco_deg": np.full(n, 2.0),
+            "score": np.zeros(n),
+        }
+
+    theta = np.zeros(robust.size(knots))
+    controllers = {"Robust PD (ideal)": ("ideal", theta, 0.0), "Contact LQG (realistic)": ("realistic", theta, 1.0)}
+    outcomes = {"Robust PD (ideal)": outcome([1, 1, 1, 0]), "Contact LQG (realistic)": outcome([1, 0, 0, 0])}
+    nominal = {k: {"stood": True, "seat_off_s": 0.9} for k in controllers}
+    found = {"ideal": robust.Found(theta, 0.1, 1.0, np.array([0.5, 0.1]), 1.0)}
+    grid = {"ideal": [{"alpha": 0.0, "stand_rate": 1.0, "objective": 0.1}]}
+    grad = {
+        "ideal": {
+            "alpha": 0.05,
+            "J": 3.0,
+            "dJ_dalpha_autodiff": 1.0,
+            "dJ_dalpha_central": 1.0,
+            "reliable": True,
+            "reason": "",
+        }
+    }
+    welded = {"LQR (welded)": np.array([False, True, False, False])}
+    fields = report.summary_fields(
+        cfg, knots, theta, test, need, 0.9, controllers, outcomes, nominal, welded, found, grid, {"ideal": 0.0}, grad
+    )
+    held = fields["held_out"]
+    assert held["Robust PD (ideal)"]["stand_rate"] == 0.75 and held["Robust PD (ideal)"]["stand_rate_feasible"] == 1.0
+    assert held["LQR (welded)"]["stand_rate_feasible"] == pytest.approx(1 / 3)
+    assert fields["headroom"]["feasible_members"] == 3
+    assert fields["targets"]["ideal"]["reached"] and not fields["targets"]["realistic"]["reached"]
+    assert fields["targets"]["realistic"]["missed_by"] == pytest.approx(0.9 - 1 / 3)
+    out = Output(fields, report.files(fields, test, need, outcomes, welded))
+    assert job.failures(out) == fields["failures"] and len(fields["failures"]) == 1
+    assert "realistic loop" in fields["failures"][0]
+    write_run(tmp_path, fields, out.files)
+    assert {p.name for p in tmp_path.iterdir()} >= {"tables.md", "members.csv", "contact_robust.png", "summary.json"}
+    assert "missed by 57 points" in (tmp_path / "tables.md").read_text()
+    rows = (tmp_path / "members.csv").read_text().splitlines()
+    assert len(rows) == n + 1 and "fits_limits" in rows[0]

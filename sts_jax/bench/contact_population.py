@@ -44,7 +44,7 @@ def controllers(summary: dict[str, Any], theta_nominal: np.ndarray) -> dict[str,
             continue
         theta = vector(found["design"])
         out[f"Robust PD ({loop})"] = (loop, theta, 0.0)
-        a = summary["alpha"]["alpha_star"].get(loop)
+        a = summary["blend_alpha"]["alpha_star"].get(loop)
         if a is not None and 0.0 < a < 1.0:
             out[f"Hybrid alpha* {a:g} ({loop})"] = (loop, theta, float(a))
     return out
@@ -71,6 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", type=Path, default=loader.config_dir() / "contact_robust.toml")
     p.add_argument("--summary", type=Path, default=Path("results/contact_robust/summary.json"))
     p.add_argument("--out", type=Path, default=Path("results/bench/contact_population.json"))
+    p.add_argument(
+        "--controllers",
+        default="",
+        help="only the controllers whose name contains one of these comma-separated words (default: all)",
+    )
     args = p.parse_args(argv)
     if args.members < 1 or args.chunk < 1:
         p.error(f"--members and --chunk must be >= 1, got {args.members} and {args.chunk}")
@@ -93,7 +98,18 @@ def main(argv: list[str] | None = None) -> int:
     fits = report.feasible(need)
     benches = {s.name: study.Bench(got, s, scn) for s in got.specs}
     rows: dict[str, Any] = {}
-    for name, (loop, theta, a) in controllers(summary, theta_nominal).items():
+    result = {
+        "schema": SCHEMA,
+        "device": str(jax.devices()[0].device_kind),
+        "members": args.members,
+        "chunk": args.chunk,
+        "feasible_members": int(fits.sum()),
+        "design_s": design_s,
+        "controllers": rows,
+    }
+    words = [w.strip() for w in args.controllers.split(",") if w.strip()]
+    chosen = {k: v for k, v in controllers(summary, theta_nominal).items() if not words or any(w in k for w in words)}
+    for name, (loop, theta, a) in chosen.items():
         stood, times = [], []
         for lo, part in zip(range(0, args.members, args.chunk), parts):
             t1 = time.perf_counter()
@@ -115,15 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             f"that fit), {sum(times):7.1f} s",
             flush=True,
         )
-    result = {
-        "schema": SCHEMA,
-        "device": str(jax.devices()[0].device_kind),
-        "members": args.members,
-        "chunk": args.chunk,
-        "feasible_members": int(fits.sum()),
-        "design_s": design_s,
-        "controllers": rows,
-    }
+        write_text(args.out, json.dumps(result, indent=2) + "\n")  # after each one: a stopped run keeps them
     write_text(args.out, json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.out}")
     return 0

@@ -158,7 +158,7 @@ def summary_fields(
             }
             for name, f in found.items()
         },
-        "alpha": {
+        "blend_alpha": {
             "note": "tau = alpha c_LQG + (1 - alpha) PD (the robust PD of that loop); alpha* the most training "
             "members standing, then the lowest objective",
             "welded_alpha_star": WELDED_ALPHA_STAR,
@@ -174,7 +174,27 @@ def summary_fields(
             k: {kk: _f(vv) if isinstance(vv, float) else vv for kk, vv in v.items()} for k, v in nominal_rows.items()
         },
         "targets": targets,
+        "headline": headline(held, targets),
+        "failures": [
+            f"{loop} loop: {100 * t['stand_rate_feasible']:.0f} % of the held-out members that fit stand "
+            f"(best: {t['best_controller']}), short of the {100 * t['goal_stand_rate_feasible']:.0f} % target"
+            for loop, t in targets.items()
+            if not t["reached"]
+        ],
     }
+
+
+def headline(held: dict[str, dict[str, Any]], targets: dict[str, dict[str, Any]]) -> list[str]:
+    """The lines the CLI prints: every controller's held-out stand rate, then each loop's target."""
+    lines = [
+        f"{k}: {r['stood']}/{r['members']} held-out members stand ({100 * (r['stand_rate_feasible'] or 0):.0f} % "
+        "of those that fit)"
+        for k, r in held.items()
+    ]
+    for loop, t in targets.items():
+        state = "reached" if t["reached"] else f"missed by {100 * t['missed_by']:.0f} points"
+        lines.append(f"target, {loop} loop ({100 * t['goal_stand_rate_feasible']:.0f} % of those that fit): {state}")
+    return lines
 
 
 def markdown(summary: dict[str, Any]) -> str:
@@ -207,17 +227,23 @@ def markdown(summary: dict[str, Any]) -> str:
         "",
         "## The paper's question on the contact plant",
         "",
-        f"{summary['alpha']['note']}; the welded plant's alpha* is {summary['alpha']['welded_alpha_star']}.",
+        f"{summary['blend_alpha']['note']}; the welded plant's alpha* is "
+        f"{summary['blend_alpha']['welded_alpha_star']}.",
         "",
     ]
-    for loop, grid in summary["alpha"]["grid"].items():
+    for loop, grid in summary["blend_alpha"]["grid"].items():
         lines += [
-            f"**{loop} loop** (alpha* {summary['alpha']['alpha_star'][loop]:g})",
+            f"**{loop} loop** (alpha* {summary['blend_alpha']['alpha_star'][loop]:g})",
             "",
             tables.markdown_table(grid, float_fmt=".3g"),
             "",
         ]
-    lines += ["## Targets", ""]
+    for loop, g in summary["blend_alpha"]["gradient_check"].items():
+        lines.append(
+            f"- {loop} loop, dJ/dalpha at {g['alpha']:g}: autodiff {g['dJ_dalpha_autodiff']:.4g}, central differences "
+            f"{g['dJ_dalpha_central']:.4g}: {'reliable' if g['reliable'] else g['reason']}."
+        )
+    lines += ["", f"({summary['blend_alpha']['gradient_note']}.)", "", "## Targets", ""]
     for loop, t in summary["targets"].items():
         state = "reached" if t["reached"] else f"missed by {100 * t['missed_by']:.0f} points"
         lines.append(
