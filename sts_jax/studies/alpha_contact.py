@@ -93,7 +93,12 @@ def check_alpha_gradient(ev: tuning.Evaluator, base: HybridParams, alpha: float,
     def J(a: jax.Array) -> jax.Array:
         return _alpha_cost(a, base, w1, w2, *scene, static=ev.static)
 
-    chk = gradient_check.check_gradient(J, jnp.asarray([alpha], dtype), mode="forward")
+    return gradient_row(alpha, gradient_check.check_gradient(J, jnp.asarray([alpha], dtype), mode="forward"))
+
+
+def gradient_row(alpha: float, chk: gradient_check.GradientCheck) -> dict[str, Any]:
+    """A summary's record of an alpha-gradient check at ``alpha``: J, the autodiff and central-difference
+    slopes, and whether the gradient is reliable (with the reason)."""
     return {
         "alpha": float(alpha),
         "J": float(chk.value),

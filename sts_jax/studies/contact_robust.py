@@ -37,7 +37,7 @@ from sts_jax import scenario
 from sts_jax.config.loader import Config
 from sts_jax.controllers import linearize
 from sts_jax.report.clock import Clock
-from sts_jax.studies import alpha, common, contact_design
+from sts_jax.studies import alpha, alpha_contact, common, contact_design
 from sts_jax.studies import contact_robust_report as report
 from sts_jax.studies.contract import Output
 from sts_jax.tuning import contact_nominal, ensemble, gradient_check
@@ -114,16 +114,7 @@ class Bench:
             out = self._one(jnp.asarray(theta), a[0], *(jax.tree.map(lambda x: x[0], v) for v in args))
             return out.rmse_vs_moco_deg + 10.0 * out.fell
 
-        chk = gradient_check.check_gradient(J, jnp.asarray([alpha]), mode="forward")
-        return {
-            "alpha": float(alpha),
-            "J": float(chk.value),
-            "dJ_dalpha_autodiff": float(chk.ad[0]),
-            "dJ_dalpha_central": float(chk.fd[0]),
-            "dJ_dalpha_central_half_step": float(chk.fd_half[0]),
-            "reliable": bool(chk.reliable),
-            "reason": chk.reason,
-        }
+        return alpha_contact.gradient_row(alpha, gradient_check.check_gradient(J, jnp.asarray([alpha]), mode="forward"))
 
 
 class Members:

@@ -43,7 +43,7 @@ from jax import Array
 
 from sts_jax.controllers import lqg_law
 from sts_jax.loop import contact_outcomes, estimated
-from sts_jax.plant.contact import ContactObservation, ContactSimulator
+from sts_jax.plant.contact import ContactSimulator
 from sts_jax.tuning import evaluator as tuning
 from sts_jax.tuning.contact_nominal import Knots, Plan
 
@@ -127,16 +127,6 @@ def member_law(sim: ContactSimulator, nominal: mjx.Model, member: mjx.Model, law
     return law._replace(X=X)
 
 
-class Records(NamedTuple):
-    """Per control sample of :func:`rollout`: the contact observation after it, the state before it
-    ([qpos, qvel]), the delivered torque (N m, canonical) and the joint estimate's error (rad, canonical)."""
-
-    obs: ContactObservation
-    x: Array
-    tau: Array
-    estimate_error: Array
-
-
 def rollout(
     sim: ContactSimulator,
     model: mjx.Model,
@@ -150,7 +140,7 @@ def rollout(
     a: Array,
     sensors: estimated.Sensors,
     key: Array,
-) -> Records:
+) -> estimated.Records:
     """The blend (module docstring) with weight ``alpha`` on the LQG (a scalar, or one per sample (N,)) in
     the loop of :func:`sts_jax.loop.estimated.rollout` (``delay`` command samples, static; lag coefficient
     ``a``; ``sensors``' noise), from ``start``; commands clipped at ``tau_limit`` (N m). Traceable."""
@@ -161,7 +151,7 @@ def rollout(
     d_law = lqg_law.delay_of(law)
     weight = jnp.broadcast_to(jnp.asarray(alpha, law.U.dtype), (law.X.shape[0],))
 
-    def body(carry: tuple, k: Array) -> tuple[tuple, Records]:
+    def body(carry: tuple, k: Array) -> tuple[tuple, estimated.Records]:
         d, memory, held, tau_prev, key = carry
         key, sub = jax.random.split(key)
         y = estimated.measure(sim, model, d, heels[k], sensors, sub)
@@ -179,8 +169,7 @@ def rollout(
         tau = (1.0 - a) * tau_prev + a * queue[0]
         x = jnp.concatenate([d.qpos, d.qvel])
         nxt = sim.step(model, d, tau)
-        error = (xh - x)[jq] * sign
-        return (nxt, memory, queue[1:], tau, key), Records(sim.observe(model, nxt), x, tau, error)
+        return (nxt, memory, queue[1:], tau, key), estimated.Records(sim.observe(model, nxt), x, tau, xh - x)
 
     carry = (start, lqg_law.init(law), law.command[:delay], law.U[0], key)
     return jax.lax.scan(body, carry, jnp.arange(law.X.shape[0]))[1]
@@ -203,7 +192,13 @@ class Outcome(NamedTuple):
 
 
 def outcome(
-    rec: Records, sim: ContactSimulator, weight_N: Array, tau_limit: Array, q_target: Array, q_moco: Array, motion: int
+    rec: estimated.Records,
+    sim: ContactSimulator,
+    weight_N: Array,
+    tau_limit: Array,
+    q_target: Array,
+    q_moco: Array,
+    motion: int,
 ) -> Outcome:
     """The rollout's :func:`~sts_jax.loop.contact_outcomes.outcome` and its tracking (joint RMSE over the
     first ``motion`` samples, or up to the fall, against the PD's targets and the Moco reference, deg),
