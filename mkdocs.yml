@@ -15,6 +15,7 @@ nav:
       - Running studies: guide/running.md
       - Your own data and models: guide/own-data.md
       - Use it as a library: guide/library.md
+      - Taking a controller to hardware: guide/hardware.md
       - Designing on the contact plant: guide/contact-design.md
       - One law for the population: guide/contact-robust.md
       - Quickstart notebook: guide/quickstart.md
