@@ -422,3 +422,41 @@ class Ensemble(Section):
         check_positive("ensemble.fall_penalty", self.fall_penalty, strict=False)
         if not 1e-3 <= self.alpha_step <= 1 or not divides_unit(self.alpha_step):
             raise ConfigError(f"ensemble.alpha_step must divide [0, 1] evenly and be >= 1e-3, got {self.alpha_step}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Hardware(Section):
+    """``[hardware]``: the exoskeleton's limits that an exported controller's runtime enforces (the export's
+    ``safety`` and ``start`` blocks; the torque limits are the plant's own).
+
+    ``joint_range_margin_deg``: how far inside each MJCF joint range the runtime stops, deg;
+    ``max_speed_deg_s``: the joints' speed limit, deg/s (a hardware figure: 360 deg/s = 60 rpm at the joint,
+    the top of geared exoskeleton actuators' rated output speeds and about 3x the fastest joint of the
+    package's rollouts, not the 50 rad/s fall detector); ``torque_rate_limit_Nm_per_s``: the largest change
+    of command between samples, N m/s (5000: the knee's 200 N m in 40 ms; the package's rollouts reach about
+    1500); ``safe_state``: what the motors get once the runtime trips, ``"hold"`` (the last good command) or
+    ``"zero"`` (no torque); ``trip_after_samples``: consecutive faulty samples (each answered with the last good
+    command) that trip the runtime into its safe state until reset; ``start_trigger``: what starts the law,
+    ``"command"`` (an explicit start) or ``"trunk_lean"`` (the trunk's pitch from the joints, hip - knee +
+    ankle, rising ``start_lean_deg`` deg above the reference's seated value).
+    """
+
+    joint_range_margin_deg: float = 5.0
+    max_speed_deg_s: float = 360.0
+    torque_rate_limit_Nm_per_s: float = 5000.0
+    safe_state: str = "hold"
+    trip_after_samples: int = 5
+    start_trigger: str = "command"
+    start_lean_deg: float = 5.0
+
+    CHOICES = {"safe_state": ("hold", "zero"), "start_trigger": ("command", "trunk_lean")}
+
+    def check(self) -> None:
+        if not 0.0 <= self.joint_range_margin_deg < 45.0:
+            raise ConfigError(
+                f"hardware.joint_range_margin_deg must lie in [0, 45) deg, got {self.joint_range_margin_deg}"
+            )
+        check_positive("hardware.max_speed_deg_s", self.max_speed_deg_s)
+        check_positive("hardware.torque_rate_limit_Nm_per_s", self.torque_rate_limit_Nm_per_s)
+        check_at_least_one("hardware.trip_after_samples", self.trip_after_samples)
+        check_positive("hardware.start_lean_deg", self.start_lean_deg)

@@ -21,8 +21,10 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from sts_jax import conventions
+from sts_jax.config.sections import Hardware
 from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, PIDParams
 from sts_jax.controllers.tvlqr import TVLQRHybridParams, TVLQRParams
+from sts_jax.export import limits
 from sts_jax.export.schema import KINDS, LAW, LAW_TERMS, SCHEMA, SECTIONS
 from sts_jax.fileio import write_bytes
 from sts_jax.report.tables import write_json
@@ -31,7 +33,7 @@ from sts_jax.report.write import Renderer
 if TYPE_CHECKING:
     from sts_jax.scenario import Scenario
 
-QD_BOUND_RAD_S = 50.0
+QD_BOUND_RAD_S = limits.QD_FALL_RAD_S
 """Joint speed beyond which the package counts a fall (``rollout_closed_loop``'s default ``qd_bound``), rad/s."""
 
 
@@ -111,7 +113,9 @@ def build(
         kind: One of :data:`~sts_jax.export.schema.KINDS`.
         params: Its parameters: ``HybridParams`` (PID at alpha = 0, LQR at alpha = 1, Hybrid) or its own
             ``PIDParams`` / ``LQRParams``; ``TVLQRHybridParams`` at alpha = 1 or ``TVLQRParams`` for TVLQR.
-        scn: The scenario it was tuned on (rates, reference, limits, joint range, loop, wearer).
+        scn: The scenario it was tuned on (rates, reference, limits, joint range, loop, wearer); its config's
+            ``[hardware]`` section (the defaults where the config has none) gives the ``safety`` and ``start``
+            blocks (:mod:`sts_jax.export.limits`).
         stem: File name stem of the pair (default ``name``); the JSON names ``<stem>.npz``.
         design: How the LQR or TVLQR gains were made (method and weights), put under the law's section.
         source: Extra provenance (e.g. the study's config file).
@@ -192,12 +196,9 @@ def build(
     }
     doc["arrays"] = {"file": f"{stem}.npz", "format": "numpy .npz (numpy.load), float64", "entries": entries}
     cfg = scn.config
-    doc["safety"] = {
-        "joint_range_rad": _f64(scn.sim.joint_range),
-        "max_speed_rad_s": QD_BOUND_RAD_S,
-        "note": "the package counts a fall (and stops scoring) when a joint leaves its range or a speed exceeds "
-        "the bound; a hardware loop should stop the motors there",
-    }
+    hardware = getattr(cfg, "hardware", None) or Hardware()
+    doc["safety"] = limits.safety_block(hardware, scn.sim.joint_range, QD_BOUND_RAD_S)
+    doc["start"] = limits.start_block(hardware, q_ref)
     doc["provenance"] = {
         "sts_jax_version": __import__("sts_jax").__version__,
         "study": cfg.scenario.name,

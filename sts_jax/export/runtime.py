@@ -23,15 +23,26 @@ e_dot = qd_ref[k] - qd::
 With the ideal loop the package tunes in (the exact state read at the start of the sample, the torque applied
 over the whole period) this reproduces the package's rollouts on native MuJoCo to round-off (``tests/test_export.py``).
 
-Faults. :func:`load` checks the whole export before it returns (every field present, every array of its
-shape, finite, gains >= 0, alpha in [0, 1], dt and limits > 0, the reference's arrays of one length, a Hybrid
-with both its parts): a bad file is a one-line ``ValueError`` naming the file and the field. At run time a
-reading that is not finite, or a command that comes out non-finite (``qd = 1e308``), never reaches the motors
-nor the integrator, and neither does a reading outside the export's ``safety`` block (a joint outside its range
-of motion, a speed past the bound: where the package counts a fall): that sample returns the last good command
-(zero before the first), leaves the integrator as it was, and :attr:`ExportedController.fault` says why
-(``None`` on a good sample). The next good reading
-computes from the state before the fault, so one bad sample costs one sample.
+Faults and limits. :func:`load` checks the whole export before it returns (every field present, every array
+of its shape, finite, gains >= 0, alpha in [0, 1], dt and limits > 0, the reference's arrays of one length, a
+Hybrid with both its parts): a bad file is a one-line ``ValueError`` naming the file and the field. At run time
+every sample passes the export's ``safety`` block before its command reaches the motors: a reading that is not
+finite, a joint outside its range (the MJCF's less a margin), a speed past the hardware's limit, a command that
+is not finite (``qd = 1e308``) or that changes faster than the torque-rate limit is a fault. A faulty sample
+returns the last good command (zero before the first), leaves the integrator as it was, and
+:attr:`ExportedController.fault` says why (``None`` on a good sample); the next good reading computes from
+the state before the fault, so one bad sample costs one sample. ``trip_after_samples`` faults in a row trip
+the runtime: from then on it returns the export's safe state (``"hold"``: the last good command; ``"zero"``:
+no torque) until :meth:`~ExportedController.reset`, and :attr:`~ExportedController.tripped` says why.
+
+Start and phase. :meth:`ExportedController.step` is the hardware loop's call: ``tau = ctrl.step(t, q, qd)``
+with ``t`` the sample's time on any monotonic clock (s). Before the start it returns zero torque (the
+exoskeleton transparent while the wearer sits); the start is :meth:`~ExportedController.start` (an explicit
+command) or, with the export's ``start.trigger = "trunk_lean"``, the first reading whose trunk pitch from the
+joints (:func:`trunk_lean`) reaches ``start.lean_threshold_rad``; the law then runs at sample
+``k = start.event_sample + round((t - t_start) / dt)`` (the reference's own sample of that event, 0 for a
+command), and past the last sample holds the last row. :func:`joint_permutation` maps the export's joints to a
+model's names (by name, never by position).
 """
 
 from __future__ import annotations
@@ -45,6 +56,43 @@ import numpy as np
 
 SCHEMA = "sts_jax.controller/1"
 """The export format this implementation reads (the same string as :data:`sts_jax.export.schema.SCHEMA`)."""
+
+
+SAFE_STATES: tuple[str, ...] = ("hold", "zero")
+"""What a tripped runtime sends: the last good command, or zero torque."""
+
+TRIGGERS: tuple[str, ...] = ("command", "trunk_lean")
+"""What starts the law: an explicit start command, or the trunk's lean (:func:`trunk_lean`) past a threshold."""
+
+TRIP_AFTER_SAMPLES = 5
+"""Consecutive faulty samples that trip the runtime when the export does not say (exports written before the
+``safety`` block carried it)."""
+
+
+def trunk_lean(q: np.ndarray) -> float:
+    """The trunk's forward pitch from vertical, rad, from the joint angles alone (feet flat, export order hip,
+    knee, ankle per side; flexion and dorsiflexion positive): hip - knee + ankle, the mean of both sides.
+    Zero standing; it rises as the wearer leans forward to rise from the seat."""
+    q = np.asarray(q, dtype=float).reshape(-1, 3)
+    return float(np.mean(q[:, 0] - q[:, 1] + q[:, 2]))
+
+
+def joint_permutation(joints: tuple[str, ...] | list[str], names: tuple[str, ...] | list[str]) -> np.ndarray:
+    """Where each of the export's ``joints`` sits among a model's ``names`` (its joints or actuators, in the
+    model's own order): ``names[p[i]] == joints[i]``, so ``x_model[p] = x_export`` and ``x_export = x_model[p]``.
+
+    Raises:
+        ValueError: a joint the model does not name (or names twice), in one line naming it.
+    """
+    names = list(names)
+    out = []
+    for j in joints:
+        hits = [i for i, n in enumerate(names) if n == j]
+        if len(hits) != 1:
+            how = "has no" if not hits else "names twice the"
+            raise ValueError(f"the model {how} joint {j!r} of the export (the model's names: {', '.join(names)})")
+        out.append(hits[0])
+    return np.asarray(out, dtype=int)
 
 
 @dataclass
@@ -63,10 +111,17 @@ class ExportedController:
         tau_limit: Motor limits, N m, (6,).
         t: Reference times, s, (N,). q_ref, qd_ref: reference angles (rad) and velocities (rad/s), (N, 6).
         integral: The PID integrator I, rad s, (6,): the state (:meth:`reset` zeroes it).
-        safety: The export's ``safety`` block: ``joint_range_rad`` (6, 2) and ``max_speed_rad_s`` (the bounds
-            outside which the package counts a fall), as written; ``{}`` when the export has none.
+        safety: The export's ``safety`` block, as read: ``joint_range_rad`` (6, 2), ``max_speed_rad_s``,
+            ``max_torque_rate_Nm_per_s``, ``safe_state``, ``trip_after_samples`` (each optional; ``{}``: no
+            checks but the finite ones).
+        start_info: The export's ``start`` block: ``trigger``, ``event_sample`` and, for ``"trunk_lean"``,
+            ``lean_threshold_rad`` (a command at sample 0 when the export has none).
         last_torque: The last good command, N m, (6,) (what a faulty sample returns).
-        fault: Why the last sample was not computed (a non-finite reading or command), or ``None``.
+        fault: Why the last sample's command is not the law's (a fault or the safe state), or ``None``.
+        tripped: Why the runtime is in its safe state (the fault that tripped it), or ``None``.
+        fault_counts: Faulty samples since :meth:`reset`, by kind (``non_finite``, ``joint_range``, ``speed``,
+            ``command``, ``torque_rate``, ``safe_state``).
+        t_start: Time of the start, s (``None`` before it).
     """
 
     name: str
@@ -85,8 +140,14 @@ class ExportedController:
     qd_ref: np.ndarray
     integral: np.ndarray = field(default_factory=lambda: np.zeros(6))
     safety: dict = field(default_factory=dict)
+    start_info: dict = field(default_factory=lambda: {"trigger": "command", "event_sample": 0})
     last_torque: np.ndarray = field(default_factory=lambda: np.zeros(6))
     fault: str | None = None
+    tripped: str | None = None
+    fault_counts: dict[str, int] = field(default_factory=dict)
+    t_start: float | None = None
+    _bad_in_a_row: int = 0
+    _k_last: int | None = None
 
     @property
     def samples(self) -> int:
@@ -98,22 +159,64 @@ class ExportedController:
         """Whether the law has a PID term (and an integrator)."""
         return self.kind in ("pid", "hybrid")
 
+    @property
+    def phase(self) -> str:
+        """``"waiting"`` (before the start), ``"running"``, ``"past_end"`` (holding the last row) or
+        ``"tripped"`` (the safe state)."""
+        if self.tripped is not None:
+            return "tripped"
+        if self.t_start is None:
+            return "waiting"
+        return "past_end" if self._k_last is not None and self._k_last >= self.samples - 1 else "running"
+
     def reset(self) -> None:
-        """Zero the integrator and the last command, clear the fault (the state at the start of the motion)."""
+        """Zero the integrator and the last command, clear the fault, the trip and the start (the state before
+        the motion)."""
         self.integral = np.zeros_like(self.tau_limit)
         self.last_torque = np.zeros_like(self.tau_limit)
         self.fault = None
+        self.tripped = None
+        self.fault_counts = {}
+        self.t_start = None
+        self._bad_in_a_row = 0
+        self._k_last = None
 
     def sample_index(self, t: float) -> int:
         """The control sample of time ``t`` (s): round((t - t[0]) / dt), clipped to the reference."""
         return int(np.clip(round((t - float(self.t[0])) / self.dt), 0, self.samples - 1))
 
+    def start(self, t: float) -> None:
+        """Start the law at time ``t`` (s, the clock :meth:`step` reads): an explicit start command."""
+        if self.t_start is None:
+            self.t_start = float(t)
+
+    def phase_index(self, t: float) -> int:
+        """The law's sample at time ``t`` (s) after the start: ``start.event_sample + round((t - t_start) / dt)``,
+        not clipped (:meth:`torque` holds the last row past the end)."""
+        if self.t_start is None:
+            raise ValueError("the law has not started (call start(t), or step() until its trigger fires)")
+        return int(self.start_info.get("event_sample", 0)) + int(round((float(t) - self.t_start) / self.dt))
+
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The torque at time ``t`` (s) for the reading ``q`` (rad), ``qd`` (rad/s): zero torque until the start
+        (:meth:`start`, or the export's trunk-lean trigger firing on this reading), then :meth:`torque` at
+        :meth:`phase_index`."""
+        if self.t_start is None and self.start_info.get("trigger") == "trunk_lean":
+            q_arr = np.asarray(q, dtype=float)
+            if np.isfinite(q_arr).all() and trunk_lean(q_arr) >= float(self.start_info["lean_threshold_rad"]):
+                self.t_start = float(t)
+        if self.t_start is None:
+            self.fault = None
+            return np.zeros_like(self.tau_limit)
+        return self.torque(self.phase_index(t), q, qd)
+
     def torque(self, k: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The torque of control sample ``k`` (N m, (6,)) for the measured ``q`` (rad) and ``qd`` (rad/s);
         advances the integrator. Past the last sample the last row of the reference (and of K(t), u_ff(t))
-        is used. A reading that is not finite, or a command that is not, returns the last good command and
-        leaves the integrator alone (:attr:`fault` says why)."""
-        k = int(np.clip(k, 0, self.samples - 1))
+        is used. A sample that fails the safety block returns the last good command and leaves the integrator
+        alone (:attr:`fault` says why); once tripped, the safe state (see the module docstring)."""
+        k_raw = int(k)
+        k = int(np.clip(k_raw, 0, self.samples - 1))
         n = self.tau_limit.size
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         if q.shape != (n,) or qd.shape != (n,):
@@ -122,10 +225,12 @@ class ExportedController:
             )
         if not (np.isfinite(q).all() and np.isfinite(qd).all()):
             bad = [self.joints[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
-            return self._faulty(f"sample {k}: non-finite reading on {', '.join(bad)}")
+            return self._faulty("non_finite", f"sample {k}: non-finite reading on {', '.join(bad)}")
         outside = self._outside_safety(q, qd)
         if outside:
-            return self._faulty(f"sample {k}: {outside} (the export's safety block)")
+            return self._faulty(outside[0], f"sample {k}: {outside[1]} (the export's safety block)")
+        if self.tripped is not None:
+            return self._faulty("safe_state", f"sample {k}: in the safe state since {self.tripped}")
         e = self.q_ref[k] - q
         e_dot = self.qd_ref[k] - qd
         with np.errstate(over="ignore", invalid="ignore"):
@@ -139,30 +244,52 @@ class ExportedController:
             else:
                 tau_cmd = tau_lqr
         if not np.isfinite(tau_cmd).all():
-            return self._faulty(f"sample {k}: the command is not finite (reading out of any physical range)")
+            return self._faulty("command", f"sample {k}: the command is not finite (reading out of any physical range)")
+        tau = np.clip(tau_cmd, -self.tau_limit, self.tau_limit)
+        rate = self.safety.get("max_torque_rate_Nm_per_s")
+        if rate is not None and self._k_last is not None:
+            # the step allowed since the last good command (a dropped sample allows two periods' worth)
+            gap = max(k_raw - self._k_last, 1)
+            step = np.abs(tau - self.last_torque)
+            if (step > rate * self.dt * gap).any():
+                i = int(np.argmax(step))
+                why = f"{self.joints[i]}'s command jumps {step[i]:.4g} N m, past the torque-rate limit {rate:g} N m/s"
+                return self._faulty("torque_rate", f"sample {k}: {why} (the export's safety block)")
         if self.has_pid:
             winding = (np.abs(tau_cmd) > self.tau_limit) & (e * tau_cmd > 0)
             self.integral = np.where(winding, self.integral, self.integral + e * self.dt)
         self.fault = None
-        self.last_torque = np.clip(tau_cmd, -self.tau_limit, self.tau_limit)
+        self._bad_in_a_row = 0
+        self._k_last = k_raw
+        self.last_torque = tau
         return self.last_torque.copy()
 
-    def _faulty(self, why: str) -> np.ndarray:
+    def _faulty(self, kind: str, why: str) -> np.ndarray:
         self.fault = why
+        self.fault_counts[kind] = self.fault_counts.get(kind, 0) + 1
+        self._bad_in_a_row += 1
+        trip_after = int(self.safety.get("trip_after_samples", TRIP_AFTER_SAMPLES))
+        if self.tripped is None and self._bad_in_a_row >= trip_after and self.safety:
+            self.tripped = f"{why} ({self._bad_in_a_row} faulty samples in a row)"
+        if self.tripped is not None and self.safety.get("safe_state", "hold") == "zero":
+            return np.zeros_like(self.tau_limit)
         return self.last_torque.copy()
 
-    def _outside_safety(self, q: np.ndarray, qd: np.ndarray) -> str | None:
-        """What of a finite reading lies outside the ``safety`` block's joint range or speed bound, or ``None``."""
+    def _outside_safety(self, q: np.ndarray, qd: np.ndarray) -> tuple[str, str] | None:
+        """Which limit of the ``safety`` block a finite reading breaks, and how, or ``None``."""
         rng = self.safety.get("joint_range_rad")
         if rng is not None:
             out = np.flatnonzero((q <= rng[:, 0]) | (q >= rng[:, 1]))
             if out.size:
                 i = int(out[0])
-                return f"{self.joints[i]} at {q[i]:.4g} rad, outside its range [{rng[i, 0]:.4g}, {rng[i, 1]:.4g}]"
+                return (
+                    "joint_range",
+                    f"{self.joints[i]} at {q[i]:.4g} rad, outside its range [{rng[i, 0]:.4g}, {rng[i, 1]:.4g}]",
+                )
         bound = self.safety.get("max_speed_rad_s")
         if bound is not None and (np.abs(qd) >= bound).any():
             i = int(np.argmax(np.abs(qd)))
-            return f"{self.joints[i]} at {qd[i]:.4g} rad/s, past the speed bound {bound:g}"
+            return "speed", f"{self.joints[i]} at {qd[i]:.4g} rad/s, past the speed bound {bound:g}"
         return None
 
 
@@ -283,8 +410,28 @@ def load(path: str | os.PathLike) -> ExportedController:
         if (rng[:, 0] >= rng[:, 1]).any():
             raise r.fail("safety.joint_range_rad: every lower bound must be below its upper bound")
         safety["joint_range_rad"] = rng
-    if "max_speed_rad_s" in safety:
-        safety["max_speed_rad_s"] = float(r.array("safety.max_speed_rad_s", safety["max_speed_rad_s"], ((),), "> 0"))
+    for key in ("max_speed_rad_s", "max_torque_rate_Nm_per_s"):
+        if key in safety:
+            safety[key] = float(r.array(f"safety.{key}", safety[key], ((),), "> 0"))
+    if safety.get("safe_state", "hold") not in SAFE_STATES:
+        raise r.fail(f"safety.safe_state must be one of {', '.join(SAFE_STATES)}, got {safety['safe_state']!r}")
+    if "trip_after_samples" in safety:
+        trip = safety["trip_after_samples"]
+        if isinstance(trip, bool) or not isinstance(trip, int) or trip < 1:
+            raise r.fail(f"safety.trip_after_samples must be a whole number >= 1, got {trip!r}")
+    start = doc.get("start", {"trigger": "command", "event_sample": 0})
+    if not isinstance(start, dict):
+        raise r.fail("start must be an object")
+    start = dict(start)
+    if start.get("trigger") not in TRIGGERS:
+        raise r.fail(f"start.trigger must be one of {', '.join(TRIGGERS)}, got {start.get('trigger')!r}")
+    event = start.get("event_sample", 0)
+    if isinstance(event, bool) or not isinstance(event, int) or not 0 <= event < N:
+        raise r.fail(f"start.event_sample must be a whole number in [0, {N}), got {event!r}")
+    if start["trigger"] == "trunk_lean":
+        start["lean_threshold_rad"] = float(
+            r.array("start.lean_threshold_rad", r.get("start", "lean_threshold_rad"), ((),))
+        )
     name = doc.get("name", path.stem)
     return ExportedController(
         name=str(name),
@@ -303,5 +450,6 @@ def load(path: str | os.PathLike) -> ExportedController:
         qd_ref=qd_ref,
         integral=zeros.copy(),
         safety=safety,
+        start_info=start,
         last_torque=zeros.copy(),
     )

@@ -48,7 +48,9 @@ KEYS: dict[str, str] = {
     "tvlqr": "where K(t) (N, 6, 12) and u_ff(t) (N, 6) are in the .npz, and how they were designed (tvlqr)",
     "reference": "where t, q_ref, qd_ref at the control rate are in the .npz, and what to do past the last sample",
     "arrays": "the .npz file beside the json and every array in it: shape, unit, meaning",
-    "safety": "the joint range of motion and speed bound outside which the package counts a fall",
+    "safety": "the limits the runtime enforces (joint range less a margin, joint speed, torque rate), its safe "
+    "state and when it trips, and the package's fall criterion",
+    "start": "what starts the law (a command or the trunk's lean), its sample at the start, before and past the end",
     "provenance": "package version, study, plant, backend, precision, wearer and the loop it was tuned in",
 }
 """Every top-level key of an export, with what it holds."""
