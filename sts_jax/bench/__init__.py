@@ -42,7 +42,8 @@ float64), :mod:`~sts_jax.bench.ensemble_cost` (the ensemble evaluation), :mod:`~
 JSON document), :mod:`~sts_jax.bench.table` (the printed table), :mod:`~sts_jax.bench.cli` (the flags;
 ``__main__`` calls its :func:`main`), :mod:`~sts_jax.bench.gpu` (the one-command GPU runner),
 :mod:`~sts_jax.bench.scaling` (``python -m sts_jax.bench.scaling``: the same batches over 1, 2, ... devices and
-processes, weak and strong scaling).
+processes, weak and strong scaling), :mod:`~sts_jax.bench.c_law` (``python -m sts_jax.bench.c_law``: an exported
+law's time per control sample in C, through ``ctypes`` and in the NumPy runtime).
 """
 
 from sts_jax._exports import lazy
@@ -59,6 +60,7 @@ _EXPORTS = {
     "ensemble_cost": "",
     "gpu": "",
     "scaling": "",
+    "c_law": "",
     "DTYPES": "problem",
     "N_GAINS": "problem",
     "GRAD_MODES": "problem",

@@ -118,6 +118,7 @@ class ExportedController:
             ``lean_threshold_rad`` (a command at sample 0 when the export has none).
         last_torque: The last good command, N m, (6,) (what a faulty sample returns).
         fault: Why the last sample's command is not the law's (a fault or the safe state), or ``None``.
+        fault_kind: That fault's kind (a key of :attr:`fault_counts`), or ``None``.
         tripped: Why the runtime is in its safe state (the fault that tripped it), or ``None``.
         fault_counts: Faulty samples since :meth:`reset`, by kind (``non_finite``, ``joint_range``, ``speed``,
             ``command``, ``torque_rate``, ``safe_state``).
@@ -143,6 +144,7 @@ class ExportedController:
     start_info: dict = field(default_factory=lambda: {"trigger": "command", "event_sample": 0})
     last_torque: np.ndarray = field(default_factory=lambda: np.zeros(6))
     fault: str | None = None
+    fault_kind: str | None = None
     tripped: str | None = None
     fault_counts: dict[str, int] = field(default_factory=dict)
     t_start: float | None = None
@@ -174,7 +176,7 @@ class ExportedController:
         the motion)."""
         self.integral = np.zeros_like(self.tau_limit)
         self.last_torque = np.zeros_like(self.tau_limit)
-        self.fault = None
+        self.fault = self.fault_kind = None
         self.tripped = None
         self.fault_counts = {}
         self.t_start = None
@@ -206,7 +208,7 @@ class ExportedController:
             if np.isfinite(q_arr).all() and trunk_lean(q_arr) >= float(self.start_info["lean_threshold_rad"]):
                 self.t_start = float(t)
         if self.t_start is None:
-            self.fault = None
+            self.fault = self.fault_kind = None
             return np.zeros_like(self.tau_limit)
         return self.torque(self.phase_index(t), q, qd)
 
@@ -258,14 +260,14 @@ class ExportedController:
         if self.has_pid:
             winding = (np.abs(tau_cmd) > self.tau_limit) & (e * tau_cmd > 0)
             self.integral = np.where(winding, self.integral, self.integral + e * self.dt)
-        self.fault = None
+        self.fault = self.fault_kind = None
         self._bad_in_a_row = 0
         self._k_last = k_raw
         self.last_torque = tau
         return self.last_torque.copy()
 
     def _faulty(self, kind: str, why: str) -> np.ndarray:
-        self.fault = why
+        self.fault, self.fault_kind = why, kind
         self.fault_counts[kind] = self.fault_counts.get(kind, 0) + 1
         self._bad_in_a_row += 1
         trip_after = int(self.safety.get("trip_after_samples", TRIP_AFTER_SAMPLES))
