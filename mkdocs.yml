@@ -11,14 +11,24 @@ extra_css:
   - css/extra.css
 nav:
   - Home: index.md
+  - Results:
+      - The paper, retuned, on held-out wearers: results.md
+      - Beyond the paper: beyond-the-paper.md
+      - A plant that can fall: contact.md
+      - Designing on the contact plant: guide/contact-design.md
+      - One law for the population: guide/contact-robust.md
   - User guide:
       - Running studies: guide/running.md
       - Your own data and models: guide/own-data.md
+      - The plant: guide/plant.md
       - Use it as a library: guide/library.md
+      - Time series: guide/time-series.md
       - Taking a controller to hardware: guide/hardware.md
-      - Designing on the contact plant: guide/contact-design.md
-      - One law for the population: guide/contact-robust.md
       - Quickstart notebook: guide/quickstart.md
+  - Engineering:
+      - Performance: performance.md
+      - Scale-out: scale-out.md
+      - Layout: layout.md
   - Research notes:
       - Designing on the contact plant: notes/contact-design-findings.md
   - API reference:
