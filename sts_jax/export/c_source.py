@@ -306,3 +306,43 @@ def compile_command(source: str | os.PathLike, library: str | os.PathLike, cc: s
     error, -O2)."""
     flags: Iterable[str] = ("-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC")
     return [cc, *flags, "-o", str(library), str(source), "-lm"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sts_jax.export.c_source``: the export with the hardware's limits, its ``.h`` and ``.c``, in
+    ``--out`` (``--check``: compile the source with the system compiler, strict C99, to an object file)."""
+    import argparse
+    import subprocess
+    import sys
+
+    from sts_jax.export import limits
+
+    p = argparse.ArgumentParser(prog="python -m sts_jax.export.c_source", description=(__doc__ or "").splitlines()[0])
+    p.add_argument("--controller", type=Path, required=True, help="an export's JSON (controllers/<name>.json)")
+    p.add_argument("--out", type=Path, required=True, help="folder for the export, <stem>.h and <stem>.c")
+    p.add_argument("--hardware", type=Path, default=None, help="a TOML file whose [hardware] table sets the limits")
+    p.add_argument("--check", action="store_true", help="compile <stem>.c to <stem>.o (cc -std=c99 -pedantic -Werror)")
+    a = p.parse_args(argv)
+    try:
+        hw = None if a.hardware is None else limits.load_hardware(a.hardware)
+        h, c = write(limits.harden_file(a.controller, a.out, hw), a.out)
+    except (ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(h)
+    print(c)
+    if a.check:
+        cmd = compile_command(c, c.with_suffix(".o"))
+        cmd = [x for x in cmd if x not in ("-shared", "-lm")] + ["-c"]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if out.returncode:
+            print(f"error: {' '.join(cmd)} failed: {out.stderr.strip()[-2000:]}", file=sys.stderr)
+            return 1
+        print(c.with_suffix(".o"))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -14,7 +14,10 @@ NumPy and the config section only.
 from __future__ import annotations
 
 import copy
+import json
+import os
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -117,3 +120,67 @@ def harden(doc: Mapping[str, Any], q_ref: Any, hardware: Hardware | None = None)
     out["safety"] = safety_block(hw, fall["joint_range_rad"], float(fall.get("max_speed_rad_s", QD_FALL_RAD_S)))
     out["start"] = start_block(hw, q_ref)
     return out
+
+
+def harden_file(controller: str | os.PathLike, out: str | os.PathLike, hardware: Hardware | None = None) -> Path:
+    """The export at ``controller`` (its JSON, the ``.npz`` beside it) copied into the folder ``out``, with
+    ``hardware``'s ``safety`` and ``start`` blocks (:func:`harden`) where it has no hardware limits yet (an
+    export written before them); one that has them is copied as it is. Returns the copy's JSON (written
+    atomically, checked by :func:`sts_jax.export.runtime.load`).
+
+    Raises:
+        ValueError: the export does not load (one line naming the file and the field).
+    """
+    from sts_jax.export.runtime import load
+    from sts_jax.fileio import write_bytes, write_text
+
+    controller, out = Path(controller), Path(out)
+    ctrl = load(controller)
+    doc = json.loads(controller.read_text(encoding="utf-8"))
+    if "max_torque_rate_Nm_per_s" not in ctrl.safety or hardware is not None:
+        doc = harden(doc, ctrl.q_ref, hardware)
+    npz = controller.with_name(doc["arrays"]["file"])
+    out.mkdir(parents=True, exist_ok=True)
+    if npz.resolve() != (out / npz.name).resolve():
+        write_bytes(out / npz.name, npz.read_bytes())
+    path = out / controller.name
+    write_text(path, json.dumps(doc, indent=1, default=lambda a: np.asarray(a).tolist()) + "\n")
+    load(path)
+    return path
+
+
+def load_hardware(path: str | os.PathLike) -> Hardware:
+    """The ``[hardware]`` table of the TOML file at ``path`` as a checked :class:`Hardware` (the defaults for
+    keys it leaves out, all of them where it has no such table).
+
+    Raises:
+        ConfigError: an unknown key, a value of the wrong type or out of range (the message names
+            ``hardware.<key>``).
+    """
+    import dataclasses
+    import tomllib
+
+    from sts_jax.config.base import check_choices
+    from sts_jax.config.errors import ConfigError
+
+    try:
+        table = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("hardware", {})
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise ConfigError(f"{Path(path).name}: cannot read the [hardware] table ({e})") from None
+    fields = {f.name: f for f in dataclasses.fields(Hardware)}
+    values: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise ConfigError(f"unknown key hardware.{key}; keys are {', '.join(fields)}")
+        want = type(getattr(Hardware(), key))
+        ok = isinstance(value, want) or (want is float and isinstance(value, int))
+        if isinstance(value, bool) and want is not bool:
+            ok = False
+        if not ok:
+            noun = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}[want]
+            raise ConfigError(f"hardware.{key} must be {noun}, got {value!r}")
+        values[key] = float(value) if want is float else value
+    hw = Hardware(**values)
+    check_choices("hardware", hw)
+    hw.check()
+    return hw

@@ -71,21 +71,6 @@ def mjcf_of(doc: dict[str, Any]) -> Path:
     return Path(str(importlib.resources.files("sts_jax.mjcf") / f"{plant}.xml"))
 
 
-def prepare(controller: Path, out: Path) -> Path:
-    """The export the run uses: ``controller`` with the hardware's blocks where it has none, in ``out``."""
-    doc = json.loads(controller.read_text(encoding="utf-8"))
-    ctrl = runtime.load(controller)  # checks the export (one-line error)
-    if "max_torque_rate_Nm_per_s" not in ctrl.safety:
-        doc = limits.harden(doc, ctrl.q_ref)
-    npz = controller.with_name(doc["arrays"]["file"])
-    out.mkdir(parents=True, exist_ok=True)
-    write_bytes(out / npz.name, npz.read_bytes())
-    path = out / controller.name
-    write_text(path, json.dumps(doc, indent=1, default=lambda a: np.asarray(a).tolist()) + "\n")
-    runtime.load(path)
-    return path
-
-
 def parse_inject(text: str) -> dict[str, int]:
     """``"late:1000,drop:1500,spike:2000"`` -> ``{"late": 1000, ...}`` (sample numbers); ``""``: none."""
     out: dict[str, int] = {}
@@ -374,10 +359,13 @@ def report(
     inject: dict[str, int] | None = None,
     deadline_s: float | None = None,
     realtime: bool = True,
+    hardware: Any = None,
 ) -> dict[str, Any]:
-    """Both runs, the offline rollout and the report (see the module docstring); returns the report."""
+    """Both runs, the offline rollout and the report (see the module docstring); returns the report.
+    ``hardware``: the limits (a :class:`~sts_jax.config.sections.Hardware`; default: the export's own, or the
+    section's defaults where it has none)."""
     inject = parse_inject(INJECT_DEFAULT) if inject is None else inject
-    path = prepare(controller, out)
+    path = limits.harden_file(controller, out, hardware)
     ctrl = runtime.load(path)
     doc = json.loads(path.read_text())
     mjcf = mjcf_of(doc)
@@ -531,6 +519,7 @@ def main(argv: list[str] | None = None) -> int:
         "--inject", default=INJECT_DEFAULT, help=f"faults of the second run (default {INJECT_DEFAULT}; '' none)"
     )
     p.add_argument("--deadline-ms", type=float, default=None, help="reply deadline after each tick (default 0.9 dt)")
+    p.add_argument("--hardware", type=Path, default=None, help="a TOML file whose [hardware] table sets the limits")
     p.add_argument(
         "--no-realtime",
         dest="realtime",
@@ -541,6 +530,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     try:
         inject = parse_inject(a.inject)
+        hw = None if a.hardware is None else limits.load_hardware(a.hardware)
         res = report(
             a.controller,
             a.out,
@@ -549,6 +539,7 @@ def main(argv: list[str] | None = None) -> int:
             inject,
             None if a.deadline_ms is None else a.deadline_ms * 1e-3,
             a.realtime,
+            hw,
         )
     except (ValueError, RuntimeError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)

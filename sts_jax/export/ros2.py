@@ -1,0 +1,155 @@
+"""An exported law as a ros2_control-style parameter file (YAML, written by hand: no YAML library needed).
+
+:func:`yaml_text` gives the file a ``controller_manager`` reads at start-up: its ``update_rate`` (the law's
+control rate, Hz) and the controller's entry (``type``), then the controller's own ``ros__parameters``: the
+joints it claims (``effort`` commands, ``position`` and ``velocity`` states, names as in the model: a hardware
+interface maps them by name), the law's kind and gains, the torque limits, the ``safety`` and ``start`` blocks
+the runtime enforces, and where the arrays indexed by control sample are (the ``.npz`` and the C source's
+tables; ROS 2 parameters are one-dimensional, so K is written row-major beside its shape). Numbers are written in
+their shortest round-trip form (``repr``): the file holds the export's float64 values exactly.
+
+``python -m sts_jax.export.ros2 --controller results/paper/controllers/Hybrid.json --out build/hybrid``
+writes ``<stem>.yaml`` beside the export it was made from (given the ``[hardware]`` limits where it had none).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sts_jax.export.c_source import prefix_of
+from sts_jax.export.runtime import ExportedController, load
+from sts_jax.fileio import write_text
+
+CONTROLLER_TYPE = "sts_jax/ExportedSitToStandController"
+"""The ``type`` the file names (a plugin that runs the exported C law; the name is this package's choice)."""
+
+
+def _scalar(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        x = float(v)
+        if not np.isfinite(x):
+            raise ValueError(f"a parameter cannot be {x}")
+        return repr(x)
+    if isinstance(v, str):
+        return json.dumps(v)  # a double-quoted YAML string (JSON's escapes are YAML's)
+    raise TypeError(f"not a parameter value: {type(v).__name__}")
+
+
+def _list(values: Iterable[Any]) -> str:
+    return "[" + ", ".join(_scalar(v) for v in values) + "]"
+
+
+def _emit(lines: list[str], node: Mapping[str, Any], indent: int) -> None:
+    pad = " " * indent
+    for key, v in node.items():
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key):
+            raise ValueError(f"parameter name {key!r} is not a ROS 2 name")
+        if isinstance(v, Mapping):
+            lines.append(f"{pad}{key}:")
+            _emit(lines, v, indent + 2)
+        elif isinstance(v, (list, tuple, np.ndarray)):
+            lines.append(f"{pad}{key}: {_list(np.ravel(np.asarray(v, dtype=object)))}")
+        else:
+            lines.append(f"{pad}{key}: {_scalar(v)}")
+
+
+def parameters(ctrl: ExportedController, stem: str) -> dict[str, Any]:
+    """The controller's ``ros__parameters`` (SI units; per-joint lists in the order of ``joints``)."""
+    n = ctrl.tau_limit.size
+    p: dict[str, Any] = {
+        "joints": list(ctrl.joints),
+        "command_interfaces": ["effort"],
+        "state_interfaces": ["position", "velocity"],
+        "kind": ctrl.kind,
+        "name": ctrl.name,
+        "control_dt_s": ctrl.dt,
+        "samples": ctrl.samples,
+        "torque_limit_Nm": ctrl.tau_limit,
+        "alpha": np.broadcast_to(np.asarray(ctrl.alpha, dtype=float), (n,)),
+    }
+    if ctrl.has_pid:
+        p["pid"] = {"kp_Nm_per_rad": ctrl.kp, "ki_Nm_per_rad_s": ctrl.ki, "kd_Nms_per_rad": ctrl.kd}
+    if ctrl.kind in ("lqr", "hybrid"):
+        p["lqr"] = {"K_rows": n, "K_cols": 2 * n, "K_row_major": ctrl.K, "u_op_Nm": ctrl.u}
+    s = ctrl.safety
+    safety: dict[str, Any] = {}
+    if "joint_range_rad" in s:
+        safety["joint_range_lower_rad"] = s["joint_range_rad"][:, 0]
+        safety["joint_range_upper_rad"] = s["joint_range_rad"][:, 1]
+    for key in ("max_speed_rad_s", "max_torque_rate_Nm_per_s", "safe_state", "trip_after_samples"):
+        if key in s:
+            safety[key] = s[key]
+    p["safety"] = safety
+    p["start"] = {k: v for k, v in ctrl.start_info.items() if k in ("trigger", "event_sample", "lean_threshold_rad")}
+    arrays: dict[str, Any] = {"file": f"{stem}.npz", "c_source": f"{stem}.c", "c_prefix": prefix_of(stem)}
+    arrays["q_ref_shape"] = [ctrl.samples, n]
+    arrays["qd_ref_shape"] = [ctrl.samples, n]
+    if ctrl.kind == "tvlqr":
+        arrays["K_shape"] = [ctrl.samples, n, 2 * n]
+        arrays["u_ff_shape"] = [ctrl.samples, n]
+    p["arrays"] = arrays
+    return p
+
+
+def yaml_text(ctrl: ExportedController, stem: str, node: str | None = None) -> str:
+    """The parameter file of ``ctrl`` (see the module docstring); ``node``: the controller's name (default
+    the C prefix of ``stem``)."""
+    node = node or prefix_of(stem)
+    lines = [
+        f"# {ctrl.name} ({ctrl.kind}): generated by sts_jax.export.ros2 from {stem}.json (sts_jax.controller/1).",
+        "# SI units: rad, rad/s, N m, s; per-joint lists in the order of `joints`; K row-major (K_rows x K_cols).",
+        "# The arrays indexed by control sample (reference, and K(t), u_ff(t) for tvlqr) are in `arrays.file`",
+        "# and, as static tables, in `arrays.c_source`.",
+    ]
+    _emit(
+        lines,
+        {
+            "controller_manager": {
+                "ros__parameters": {"update_rate": int(round(1.0 / ctrl.dt)), node: {"type": CONTROLLER_TYPE}}
+            },
+            node: {"ros__parameters": parameters(ctrl, stem)},
+        },
+        0,
+    )
+    return "\n".join(lines) + "\n"
+
+
+def write(export: str | Path, out: str | Path) -> Path:
+    """``<stem>.yaml`` of the export at ``export`` (its JSON) in the folder ``out``."""
+    export = Path(export)
+    return write_text(Path(out) / f"{export.stem}.yaml", yaml_text(load(export), export.stem))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sts_jax.export.ros2``: the export with the hardware's limits and its YAML, in ``--out``."""
+    from sts_jax.export import limits
+
+    p = argparse.ArgumentParser(prog="python -m sts_jax.export.ros2", description=(__doc__ or "").splitlines()[0])
+    p.add_argument("--controller", type=Path, required=True, help="an export's JSON (controllers/<name>.json)")
+    p.add_argument("--out", type=Path, required=True, help="folder for the export and its YAML")
+    p.add_argument("--hardware", type=Path, default=None, help="a TOML file whose [hardware] table sets the limits")
+    a = p.parse_args(argv)
+    try:
+        hw = None if a.hardware is None else limits.load_hardware(a.hardware)
+        path = limits.harden_file(a.controller, a.out, hw)
+        print(write(path, a.out))
+    except (ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
