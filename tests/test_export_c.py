@@ -75,6 +75,8 @@ def compare(ctrl: runtime.ExportedController, law: c_runtime.CLaw, q: np.ndarray
     assert err <= RTOL, err
     np.testing.assert_allclose(tau_c, tau_np, rtol=RTOL, atol=RTOL * scale)
     assert [c_runtime.CODES.get(int(c)) for c in codes] == kinds
+    assert law.fault_counts == ctrl.fault_counts and (law.tripped is None) == (ctrl.tripped is None)
+    np.testing.assert_allclose(law.integral, ctrl.integral, rtol=RTOL, atol=1e-15)
     return {"relative_error": err, "faults": int(np.count_nonzero(codes)), "tripped": ctrl.tripped}
 
 

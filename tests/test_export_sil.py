@@ -3,7 +3,8 @@
 A short rise (0.3 s at 1 kHz, two runs) on the default scheduler: what is checked is behaviour, not timing
 (this machine's timing is the report's business). The clean run is the offline rollout exactly up to its first
 deadline miss (and all through when there is none); the injected late reply and dropped sample are deadline
-misses the plant answers by holding its last command; the sensor spike is the safety layer's torque-rate fault.
+misses the plant answers by holding its last command; the sensor spike is the safety layer's torque-rate fault;
+the stuck encoder trips it into its safe state.
 """
 
 import json
@@ -18,7 +19,7 @@ from sts_jax.export import sil
 
 ROOT = Path(__file__).resolve().parents[1]
 HYBRID = ROOT / "results" / "paper" / "controllers" / "Hybrid.json"
-INJECT = {"late": 100, "drop": 150, "spike": 200}
+INJECT = {"late": 100, "drop": 150, "spike": 200, "stuck": 250}
 
 
 @pytest.fixture(scope="module")
@@ -67,13 +68,17 @@ def test_injected_faults_and_the_safety_layers_response(run):
     if not miss[k]:
         assert resp["spike"]["safety_layer"] == "torque_rate" and codes[k] == 5
         np.testing.assert_array_equal(tau[k], tau[k - 1])  # the law's last good command
-    # the controller's own count, whatever the plant's deadlines did: the spike, one torque-rate fault
-    assert resp["after_all"]["fault_counts"] == {"torque_rate": 1} and resp["after_all"]["tripped"] is None
+    # the controller's own count, whatever the plant's deadlines did: the spike, one torque-rate fault; the
+    # stuck encoder, a joint-range fault every sample from 250 on, tripping the safe state (hold) at the fifth
+    after = resp["after_all"]
+    assert after["fault_counts"] == {"torque_rate": 1, "joint_range": 50}
+    assert "knee_r" in after["tripped"] and "5 faulty samples in a row" in after["tripped"]
+    assert (tau[250:] == tau[250]).all()  # the last good command, held to the end
     assert res["faults"]["timing"]["stale_replies_discarded"] >= 1  # the late reply, thrown away
 
 
 def test_bad_input_is_one_line(tmp_path):
-    with pytest.raises(ValueError, match="--inject: 'jam:5' is not late:K, drop:K or spike:K"):
+    with pytest.raises(ValueError, match="--inject: 'jam:5' is not late:K, drop:K, spike:K or stuck:K"):
         sil.parse_inject("late:3,jam:5")
     bad = tmp_path / "Hybrid.json"
     bad.write_text("{}")

@@ -30,20 +30,40 @@ def compiler() -> str | None:
     return shutil.which(name)
 
 
+def state_type(joints: int) -> type[ctypes.Structure]:
+    """The ``ctypes`` mirror of the generated ``<prefix>_state`` struct for ``joints`` joints."""
+
+    class State(ctypes.Structure):
+        _fields_ = [
+            ("integral", ctypes.c_double * joints),
+            ("last_torque", ctypes.c_double * joints),
+            ("k_last", ctypes.c_long),
+            ("has_last", ctypes.c_int),
+            ("bad_in_a_row", ctypes.c_int),
+            ("tripped", ctypes.c_int),
+            ("started", ctypes.c_int),
+            ("t_start", ctypes.c_double),
+            ("fault_counts", ctypes.c_long * 8),
+        ]
+
+    return State
+
+
 class CLaw:
     """A compiled law: the shared library and its functions, with one ``state`` struct."""
 
     def __init__(self, library: Path, prefix: str, joints: int, samples: int) -> None:
         self.library, self.prefix, self.n, self.samples = library, prefix, joints, samples
         self._lib = ctypes.CDLL(str(library))
-        # the state struct's size is not needed exactly: a generous buffer (it holds 2n + 8 doubles and ints)
-        self._state = ctypes.create_string_buffer(8 * (2 * joints + 16))
+        self.state = state_type(joints)()
+        self._state = ctypes.byref(self.state)
         d, i, lg = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_long
-        self._torque = self._fn("torque", i, [ctypes.c_void_p, lg, d, d, d])
-        self._step = self._fn("step", i, [ctypes.c_void_p, ctypes.c_double, d, d, d])
-        self._start = self._fn("start", None, [ctypes.c_void_p, ctypes.c_double])
-        self._reset = self._fn("reset", None, [ctypes.c_void_p])
-        self._run = self._fn("run", lg, [ctypes.c_void_p, lg, ctypes.POINTER(lg), d, d, d, ctypes.POINTER(i)])
+        st = ctypes.POINTER(type(self.state))
+        self._torque = self._fn("torque", i, [st, lg, d, d, d])
+        self._step = self._fn("step", i, [st, ctypes.c_double, d, d, d])
+        self._start = self._fn("start", None, [st, ctypes.c_double])
+        self._reset = self._fn("reset", None, [st])
+        self._run = self._fn("run", lg, [st, lg, ctypes.POINTER(lg), d, d, d, ctypes.POINTER(i)])
         self.dt = float(ctypes.c_double.in_dll(self._lib, f"{prefix}_dt_s").value)
         self.fault: int = 0
         self.reset()
@@ -56,6 +76,21 @@ class CLaw:
     @staticmethod
     def _ptr(a: np.ndarray) -> ctypes._Pointer:
         return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    @property
+    def tripped(self) -> str | None:
+        """The fault kind that tripped the safe state, or ``None``."""
+        return CODES.get(int(self.state.tripped)) if self.state.tripped else None
+
+    @property
+    def fault_counts(self) -> dict[str, int]:
+        """Faulty samples since :meth:`reset`, by kind (as the runtime's)."""
+        return {CODES[c]: int(self.state.fault_counts[c]) for c in CODES if self.state.fault_counts[c]}
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The PID integrator, rad s."""
+        return np.array(self.state.integral[:])
 
     def reset(self) -> None:
         """The state before the motion."""

@@ -13,8 +13,9 @@ control rate on the wall clock, and a report of what happened.
    physics step); a command in time is applied, a missing one is a deadline miss and the last command is held
    (what a motor drive does); then it steps the physics and sleeps (the last 0.2 ms spinning) to T_{k+1}.
    Sample 0 carries the start command.
-4. Two runs: ``clean`` (nothing injected) and ``faults`` (a late reply, a dropped sample and a sensor spike, at
-   the samples ``--inject`` names); then the offline rollout: the same law and plant in a plain loop.
+4. Two runs: ``clean`` (nothing injected) and ``faults`` (a late reply, a dropped sample, a sensor spike and,
+   near the end, a failed encoder whose reading sticks past the joint's range, at the samples ``--inject``
+   names); then the offline rollout: the same law and plant in a plain loop.
 5. The report, ``sil_report.json`` and ``sil_report.md`` (each written atomically), and each run's
    trajectories (``sil_<run>.npz``): latency (send to reply, at the plant) and tick jitter (wake-up after T_k),
    median, 99th and 99.9th percentile, max; deadline misses; the controller's compute time; the clean run's
@@ -50,9 +51,11 @@ from sts_jax.fileio import write_bytes, write_text
 
 SCHEMA = "sts_jax.sil/1"
 ROOT = Path(__file__).resolve().parents[2]
-INJECT_DEFAULT = "late:1000,drop:1500,spike:2000"
+INJECT_DEFAULT = "late:1000,drop:1500,spike:2000,stuck:2800"
 SPIKE_RAD = 0.2
 """The injected sensor spike: added to the knee_r reading of one sample, rad."""
+STUCK_PAST_RAD = 0.05
+"""The failed encoder: from its sample on, the knee_r reading is this far past the top of its range, rad."""
 SPIN_S = 2e-4
 """The last part of each wait spent spinning rather than sleeping, s (the OS's sleep overshoots)."""
 CODES = {v: k for k, v in c_source.FAULTS.items()} | {c_source.WAITING: "waiting"}
@@ -72,12 +75,13 @@ def mjcf_of(doc: dict[str, Any]) -> Path:
 
 
 def parse_inject(text: str) -> dict[str, int]:
-    """``"late:1000,drop:1500,spike:2000"`` -> ``{"late": 1000, ...}`` (sample numbers); ``""``: none."""
+    """``"late:1000,drop:1500,spike:2000,stuck:2800"`` -> ``{"late": 1000, ...}`` (sample numbers); ``""``:
+    none."""
     out: dict[str, int] = {}
     for part in (p.strip() for p in text.split(",") if p.strip()):
         kind, _, k = part.partition(":")
-        if kind not in ("late", "drop", "spike") or not k.isdigit():
-            raise ValueError(f"--inject: {part!r} is not late:K, drop:K or spike:K (K a sample number)")
+        if kind not in ("late", "drop", "spike", "stuck") or not k.isdigit():
+            raise ValueError(f"--inject: {part!r} is not late:K, drop:K, spike:K or stuck:K (K a sample number)")
         out[kind] = int(k)
     return out
 
@@ -211,6 +215,8 @@ def _loop(
         last_wake = wake
         Q[k], QD[k] = plant.read()
         q_meas = Q[k].copy()
+        if "stuck" in inject and k >= inject["stuck"]:
+            q_meas[1] = ctrl.safety["joint_range_rad"][1, 1] + STUCK_PAST_RAD
         if inject.get("spike") == k:
             q_meas[1] += SPIKE_RAD
         flags = (START if k == 0 else 0) | (LATE if inject.get("late") == k else 0)
@@ -316,6 +322,8 @@ def _faults(clean: dict[str, Any], hit: dict[str, Any], inject: dict[str, int], 
         "drop": "the sample never reached the controller (a lost packet): the plant missed its deadline and held "
         "the last command; the next sample's phase follows its time stamp (the index skips one)",
         "spike": f"the knee_r reading of this sample was {SPIKE_RAD} rad off (the true state was not)",
+        "stuck": f"from this sample on the knee_r reading stuck {STUCK_PAST_RAD} rad past the top of its range (a "
+        "failed encoder)",
     }
     order = sorted((k, kind) for kind, k in inject.items() if k < n)
     for i, (k, kind) in enumerate(order):

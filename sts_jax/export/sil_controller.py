@@ -109,10 +109,8 @@ def _loop(sock: socket.socket, ctrl: Any, c_law: Any, late_s: float) -> int:
             return 1
         k, t, flags, *x = REQUEST.unpack(msg)
         if flags & STOP:
-            if c_law is not None:  # the C law's faults are its reply codes (the plant counts them)
-                info: dict = {"fault_counts": None, "tripped": None}
-            else:
-                info = {"fault_counts": ctrl.fault_counts, "tripped": ctrl.tripped}
+            law = ctrl if c_law is None else c_law
+            info = {"fault_counts": law.fault_counts, "tripped": law.tripped}
             sock.sendall(json.dumps(info).encode())
             return 0
         t0 = time.perf_counter()
