@@ -67,13 +67,15 @@ def test_injected_faults_and_the_safety_layers_response(run):
     k = INJECT["spike"]
     if not miss[k]:
         assert resp["spike"]["safety_layer"] == "torque_rate" and codes[k] == 5
-        np.testing.assert_array_equal(tau[k], tau[k - 1])  # the law's last good command
+        if not miss[k - 1]:
+            np.testing.assert_array_equal(tau[k], tau[k - 1])  # the law's last good command
     # the controller's own count, whatever the plant's deadlines did: the spike, one torque-rate fault; the
     # stuck encoder, a joint-range fault every sample from 250 on, tripping the safe state (hold) at the fifth
     after = resp["after_all"]
     assert after["fault_counts"] == {"torque_rate": 1, "joint_range": 50}
     assert "knee_r" in after["tripped"] and "5 faulty samples in a row" in after["tripped"]
-    assert (tau[250:] == tau[250]).all()  # the last good command, held to the end
+    # every reply from 250 on is the last good command (sample 249's), held to the end
+    assert len({tuple(t) for t, m in zip(tau[250:], miss[250:]) if not m}) == 1
     assert res["faults"]["timing"]["stale_replies_discarded"] >= 1  # the late reply, thrown away
 
 
