@@ -3,8 +3,14 @@ implementation that runs them, and rollouts as OpenSim storage and tidy CSV time
 
 * ``schema``: the export format ``sts_jax.controller/1`` (its keys, the law in words, its structure).
 * ``controller``: a law's parameters and scenario -> ``controllers/<stem>.json`` + ``.npz``.
-* ``runtime``: reads an export and computes torques at each control sample (NumPy only: no JAX, no MuJoCo).
+* ``runtime``: reads an export and computes torques at each control sample (NumPy only: no JAX, no MuJoCo),
+  enforcing its ``safety`` block and following its ``start`` block; ``joint_permutation`` maps joints by name.
+* ``limits``: the config's ``[hardware]`` section -> an export's ``safety`` and ``start`` blocks.
+* ``c_source``: an export -> a dependency-free C99 header and source; ``c_runtime`` builds and calls it (ctypes).
+* ``ros2``: an export -> a ros2_control-style parameter YAML.
+* ``sil``, ``sil_controller``: software in the loop, in real time, against native MuJoCo, and its report.
 * ``timeseries``: a rollout -> ``rollouts/<controller>.sto`` and ``.csv``, and back.
+* ``lqg``, ``lqg_runtime``: the contact-designed LQG's export and its NumPy runtime.
 """
 
 from sts_jax._exports import lazy
@@ -14,10 +20,18 @@ _EXPORTS = {
     "runtime": "",
     "schema": "",
     "timeseries": "",
+    "limits": "",
+    "c_source": "",
+    "c_runtime": "",
+    "ros2": "",
+    "sil": "",
+    "sil_controller": "",
     "ControllerExport": "controller",
     "npz_bytes": "controller",
     "ExportedController": "runtime",
     "load": "runtime",
+    "joint_permutation": "runtime",
+    "trunk_lean": "runtime",
     "SCHEMA": "schema",
     "KINDS": "schema",
     "KEYS": "schema",
