@@ -9,10 +9,12 @@ control rate on the wall clock, and a report of what happened.
    compiled C law through ``ctypes``) is started and connected by a Unix socket pair.
 3. The plant (this process: ``mujoco.mj_step`` on the export's MJCF, joints and actuators mapped by name) runs
    a real-time loop: at each tick T_k = T_0 + k dt it reads the joints, sends the sample (time stamp k dt) and
-   waits for the command until the deadline T_k + ``deadline`` (default 0.9 dt: the rest of the period is the
+   polls for the command until the deadline T_k + ``deadline`` (default 0.9 dt: the rest of the period is the
    physics step); a command in time is applied, a missing one is a deadline miss and the last command is held
    (what a motor drive does); then it steps the physics and sleeps (the last 0.2 ms spinning) to T_{k+1}.
-   Sample 0 carries the start command.
+   100 ticks of pings (no law, no physics) come first, so both processes are awake and in step at sample 0;
+   the controller sleeps between samples and polls from 0.15 ms before the next is due (a sleeping CPU of a
+   virtual machine wakes late). Sample 0 carries the start command.
 4. Two runs: ``clean`` (nothing injected) and ``faults`` (a late reply, a dropped sample, a sensor spike and,
    near the end, a failed encoder whose reading sticks past the joint's range, at the samples ``--inject``
    names); then the offline rollout: the same law and plant in a plain loop.
@@ -34,7 +36,6 @@ import io
 import json
 import os
 import platform
-import select
 import socket
 import subprocess
 import sys
@@ -45,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from sts_jax.export import c_source, limits, runtime
-from sts_jax.export.sil_controller import LATE, REPLY, REQUEST, START, STOP
+from sts_jax.export.sil_controller import LATE, PING, REPLY, REQUEST, START, STOP
 from sts_jax.export.sil_controller import realtime as rt_block
 from sts_jax.fileio import write_bytes, write_text
 
@@ -150,6 +151,21 @@ def _versus(run: dict[str, Any], ref: dict[str, np.ndarray]) -> dict[str, Any]:
     }
 
 
+WARM_UP_TICKS = 100
+"""Ticks of pings (no law, no physics) before sample 0."""
+
+
+def _poll(sock: socket.socket, deadline: float) -> bytes | None:
+    """The next reply before ``deadline`` (perf_counter s), polled (the plant's CPU stays awake through the short
+    wait), or ``None``."""
+    while time.perf_counter() < deadline:
+        try:
+            return sock.recv(REPLY.size, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            pass
+    return None
+
+
 def _wait_until(t: float) -> None:
     while True:
         left = t - time.perf_counter()
@@ -203,7 +219,14 @@ def _loop(
     miss = np.zeros(n, dtype=bool)
     stale = 0
     tau = np.zeros(6)
-    t_zero = time.perf_counter() + 0.05
+    scratch = plant.mujoco.MjData(plant.m)  # the physics' first-call costs, paid now
+    for _ in range(50):
+        plant.mujoco.mj_step(plant.m, scratch)
+    t_zero = time.perf_counter() + WARM_UP_TICKS * ctrl.dt
+    for i in range(WARM_UP_TICKS):  # the loop's rhythm before sample 0: both processes awake and in step
+        _wait_until(t_zero + (i - WARM_UP_TICKS) * ctrl.dt)
+        ours.send(REQUEST.pack(-1 - i, 0.0, PING, *np.zeros(12)))
+        _poll(ours, time.perf_counter() + deadline_s)
     last_wake = None
     for k in range(n):
         tick = t_zero + k * dt
@@ -226,10 +249,10 @@ def _loop(
             ours.send(REQUEST.pack(k, k * dt, flags, *q_meas, *QD[k]))
             deadline = tick + deadline_s
             while True:
-                left = deadline - time.perf_counter()
-                if left <= 0 or not select.select([ours], [], [], left)[0]:
+                msg = _poll(ours, deadline)
+                if msg is None:
                     break
-                kr, code, compute, *u = REPLY.unpack(ours.recv(REPLY.size))
+                kr, code, compute, *u = REPLY.unpack(msg)
                 if kr != k:
                     stale += 1  # a late reply to an earlier sample: too late to use
                     continue

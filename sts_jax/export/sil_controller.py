@@ -20,6 +20,7 @@ import ctypes
 import gc
 import json
 import os
+import select
 import socket
 import struct
 import sys
@@ -40,8 +41,12 @@ REQUEST = struct.Struct("<qdI6d6d")
 REPLY = struct.Struct("<qid6d")
 """k, fault code, compute time (s), tau (6, N m)."""
 
-START, LATE, STOP = 1, 2, 4
-"""Request flags: the start command; answer late (an injected overrun); end the process."""
+START, LATE, STOP, PING = 1, 2, 4, 8
+"""Request flags: the start command; answer late (an injected overrun); end the process; answer at once
+without the law (the loop's warm-up before its first sample)."""
+
+SPIN_S = 1.5e-4
+"""How long before a request is due the controller stops sleeping and polls, s."""
 
 
 @contextlib.contextmanager
@@ -96,18 +101,49 @@ def serve(fd: int, controller: Path, law: str, late_s: float, rt: bool) -> int:
             c_law = c_runtime.build_law(ctrl, tmp, controller.stem)
         try:
             with realtime(cpu=1) if rt else contextlib.nullcontext("default scheduler") as sched:
+                warm_up(ctrl if c_law is None else c_law, ctrl)
                 sock.sendall(json.dumps({"ready": True, "law": law, "scheduler": sched}).encode())
                 return _loop(sock, ctrl, c_law, late_s)
         finally:
             sock.close()
 
 
+def warm_up(law: Any, ctrl: Any, samples: int = 200) -> None:
+    """Run ``law`` over the reference's first samples, then reset it: the first calls' one-off costs (lazy
+    set-ups, first page touches) are paid before the run, not in its first samples."""
+    law.start(0.0)
+    for k in range(min(samples, ctrl.samples)):
+        law.step(k * ctrl.dt, ctrl.q_ref[k], ctrl.qd_ref[k])
+    law.reset()
+
+
+def _receive(sock: socket.socket, expected: float | None) -> bytes:
+    """The next request: a blocking wait until :data:`SPIN_S` before the ``expected`` arrival (perf_counter
+    s), then polling (a sleeping CPU wakes late; one already running does not), blocking again after 2 ms."""
+    if expected is not None:
+        left = expected - SPIN_S - time.perf_counter()
+        if left > 0:
+            select.select([sock], [], [], left)
+        until = time.perf_counter() + 0.002
+        while time.perf_counter() < until:
+            try:
+                return sock.recv(REQUEST.size, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                pass
+    return sock.recv(REQUEST.size)
+
+
 def _loop(sock: socket.socket, ctrl: Any, c_law: Any, late_s: float) -> int:
+    expected = None
     while True:
-        msg = sock.recv(REQUEST.size)
+        msg = _receive(sock, expected)
+        expected = time.perf_counter() + ctrl.dt
         if len(msg) != REQUEST.size:
             return 1
         k, t, flags, *x = REQUEST.unpack(msg)
+        if flags & PING:
+            sock.sendall(REPLY.pack(k, 0, 0.0, *np.zeros(6)))
+            continue
         if flags & STOP:
             law = ctrl if c_law is None else c_law
             info = {"fault_counts": law.fault_counts, "tripped": law.tripped}
