@@ -6,7 +6,9 @@ For each export (default: the paper study's PID, LQR and Hybrid and the TVLQR st
 too) it writes the C law (:mod:`sts_jax.export.c_source`), compiles it with the system compiler at -O2 and
 times (a) the C law over all the reference's samples in one call (``run``: the law's own cost, no Python),
 ``repeats`` times, median; (b) one ``ctypes`` call per sample (what a Python loop around the C law pays);
-(c) the NumPy runtime's ``torque`` per sample. The readings are the reference with a fixed, seeded offset
+(c) the NumPy runtime's ``torque`` per sample. The contact study's LQG laws (format ``sts_jax.contact_lqg/1``,
+estimator included) are timed the same way in C (tables cut to their first 500 samples) and in NumPy. The
+readings are the reference with a fixed, seeded offset
 per joint (about 0.2 deg, 0.6 deg/s rms): no fault fires. Prints a table and writes a JSON file (atomically).
 
 Speed is reported, never asserted; the machine's CPU is named in the file.
@@ -37,6 +39,12 @@ DEFAULT = (
     ROOT / "results" / "paper" / "controllers" / "Hybrid.json",
     ROOT / "results" / "tvlqr" / "controllers" / "TVLQR_paper.json",
 )
+LQG_DEFAULT = (
+    ROOT / "results" / "contact_design" / "controllers" / "contact_lqg_ideal.json",
+    ROOT / "results" / "contact_design" / "controllers" / "contact_lqg_realistic.json",
+)
+LQG_SAMPLES = 500
+"""Samples the contact LQG's C tables are cut to for the benchmark (the whole law is a 70 MB source)."""
 
 
 def _cpu() -> str:
@@ -60,6 +68,10 @@ def with_hardware(ctrl: runtime.ExportedController, doc: dict[str, Any]) -> runt
     }
     ctrl.start_info = hard["start"]
     return ctrl
+
+
+def _us(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
 
 
 def measure(path: Path, repeats: int, folder: Path) -> dict[str, Any]:
@@ -98,6 +110,39 @@ def measure(path: Path, repeats: int, folder: Path) -> dict[str, Any]:
     }
 
 
+def measure_lqg(path: Path, repeats: int, folder: Path) -> dict[str, Any]:
+    """The contact LQG law's times per sample, us: the C law (tables cut to :data:`LQG_SAMPLES`) over them in
+    one call, median of ``repeats``, and the NumPy runtime's ``command``; the measurements are the nominal's
+    (C X[k]) with a seeded offset."""
+    from sts_jax.export import lqg_c, lqg_runtime
+
+    law = lqg_runtime.load(path)
+    n = min(LQG_SAMPLES, law.samples)
+    c_law = lqg_c.build(path, folder, samples=n)
+    y = law.X[:n] @ law.C.T + np.random.default_rng(0).normal(0.0, 1e-3, law.C.shape[0])
+    k = np.arange(n)
+    runs = []
+    for _ in range(repeats):
+        c_law.reset()
+        t0 = time.perf_counter()
+        c_law.run(k, y)
+        runs.append((time.perf_counter() - t0) / n * 1e6)
+    law.reset()
+    t0 = time.perf_counter()
+    for i in range(n):
+        law.command(i, y[i])
+    numpy_us = (time.perf_counter() - t0) / n * 1e6
+    return {
+        "kind": "contact_lqg",
+        "samples": n,
+        "faults": 0,
+        "c_run_us_per_sample_median": statistics.median(runs),
+        "c_run_us_per_sample_min": min(runs),
+        "c_ctypes_call_us_per_sample": None,
+        "numpy_runtime_us_per_sample": numpy_us,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Time the laws the flags name, print the table, write the JSON; the exit status."""
     p = argparse.ArgumentParser(prog="python -m sts_jax.bench.c_law", description=(__doc__ or "").splitlines()[0])
@@ -112,17 +157,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     res: dict[str, Any] = {"schema": SCHEMA, "cpu": _cpu(), "compiler": c_runtime.compiler(), "laws": {}}
     with tempfile.TemporaryDirectory() as tmp:
-        for path in args.controller or list(DEFAULT):
+        for path in args.controller or [*DEFAULT, *(p for p in LQG_DEFAULT if p.exists())]:
             try:
-                res["laws"][path.stem] = measure(path, args.repeats, Path(tmp))
-            except (ValueError, RuntimeError) as e:
+                lqg = json.loads(path.read_text()).get("format") == "sts_jax.contact_lqg/1"
+                res["laws"][path.stem] = (measure_lqg if lqg else measure)(path, args.repeats, Path(tmp))
+            except (ValueError, RuntimeError, OSError) as e:
                 print(f"error: {e}", file=sys.stderr)
                 return 2
     write_text(args.out, json.dumps(res, indent=1) + "\n")
-    print(f"{'law':<14} {'C run us':>9} {'C ctypes us':>12} {'NumPy us':>9}   ({res['cpu']})")
+    print(f"{'law':<22} {'C run us':>9} {'C ctypes us':>12} {'NumPy us':>9}   ({res['cpu']})")
     for name, r in res["laws"].items():
         print(
-            f"{name:<14} {r['c_run_us_per_sample_median']:>9.3f} {r['c_ctypes_call_us_per_sample']:>12.2f} "
+            f"{name:<22} {r['c_run_us_per_sample_median']:>9.3f} {_us(r['c_ctypes_call_us_per_sample']):>12} "
             f"{r['numpy_runtime_us_per_sample']:>9.1f}"
         )
     return 0

@@ -10,7 +10,7 @@ implementation that runs them, and rollouts as OpenSim storage and tidy CSV time
 * ``ros2``: an export -> a ros2_control-style parameter YAML.
 * ``sil``, ``sil_controller``: software in the loop, in real time, against native MuJoCo, and its report.
 * ``timeseries``: a rollout -> ``rollouts/<controller>.sto`` and ``.csv``, and back.
-* ``lqg``, ``lqg_runtime``: the contact-designed LQG's export and its NumPy runtime.
+* ``lqg``, ``lqg_runtime``, ``lqg_c``: the contact-designed LQG's export, its NumPy runtime and its C99 law.
 """
 
 from sts_jax._exports import lazy
@@ -24,6 +24,7 @@ _EXPORTS = {
     "c_source": "",
     "c_runtime": "",
     "ros2": "",
+    "lqg_c": "",
     "sil": "",
     "sil_controller": "",
     "ControllerExport": "controller",
