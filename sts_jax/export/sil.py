@@ -88,28 +88,40 @@ def parse_inject(text: str) -> dict[str, int]:
 
 
 class Plant:
-    """The native plant: the model, its data and the export's joints and actuators found by name."""
+    """The native plant: the model at the export's physics step (``timing.physics_dt_s``, ``physics_substeps``
+    steps a control period), its data, and the export's joints and actuators found by name, with the export's
+    ``conventions.mjcf_sign``."""
 
-    def __init__(self, mjcf: Path, ctrl: runtime.ExportedController) -> None:
+    def __init__(self, mjcf: Path, ctrl: runtime.ExportedController, doc: dict[str, Any]) -> None:
         import mujoco
 
         self.mujoco = mujoco
         self.m = mujoco.MjModel.from_xml_path(str(mjcf))
-        if abs(self.m.opt.timestep - ctrl.dt) > 1e-12:
-            raise ValueError(f"{mjcf.name}: time step {self.m.opt.timestep} s, the export's control period {ctrl.dt} s")
+        timing = doc.get("timing", {})
+        self.m.opt.timestep = float(timing.get("physics_dt_s", ctrl.dt))
+        self.substeps = int(timing.get("physics_substeps", 1))
+        if abs(self.m.opt.timestep * self.substeps - ctrl.dt) > 1e-12:
+            raise ValueError(
+                f"timing: {self.substeps} physics steps of {self.m.opt.timestep} s are not the control period "
+                f"{ctrl.dt} s"
+            )
+        self.sign = np.asarray(doc.get("conventions", {}).get("mjcf_sign", np.ones(len(ctrl.joints))), dtype=float)
         names = [self.m.joint(i).name for i in range(self.m.njnt)]
         self.qpos = self.m.jnt_qposadr[runtime.joint_permutation(ctrl.joints, names)]
         self.qvel = self.m.jnt_dofadr[runtime.joint_permutation(ctrl.joints, names)]
         self.act = runtime.joint_permutation(ctrl.joints, [self.m.actuator(i).name for i in range(self.m.nu)])
         self.d = mujoco.MjData(self.m)
-        self.d.qpos[self.qpos], self.d.qvel[self.qvel] = ctrl.q_ref[0], ctrl.qd_ref[0]
+        self.d.qpos[self.qpos], self.d.qvel[self.qvel] = ctrl.q_ref[0] * self.sign, ctrl.qd_ref[0] * self.sign
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.d.qpos[self.qpos].copy(), self.d.qvel[self.qvel].copy()
+        """The joints' angles (rad) and speeds (rad/s), the export's order and sign."""
+        return self.d.qpos[self.qpos] * self.sign, self.d.qvel[self.qvel] * self.sign
 
     def step(self, tau: np.ndarray) -> None:
-        self.d.ctrl[self.act] = tau
-        self.mujoco.mj_step(self.m, self.d)
+        """Apply ``tau`` (N m, the export's order and sign) over one control period."""
+        self.d.ctrl[self.act] = tau * self.sign
+        for _ in range(self.substeps):
+            self.mujoco.mj_step(self.m, self.d)
 
 
 def offline(path: Path, mjcf: Path, n: int, law: str = "numpy") -> dict[str, np.ndarray]:
@@ -118,7 +130,7 @@ def offline(path: Path, mjcf: Path, n: int, law: str = "numpy") -> dict[str, np.
     import tempfile
 
     ctrl = runtime.load(path)
-    plant = Plant(mjcf, ctrl)
+    plant = Plant(mjcf, ctrl, json.loads(path.read_text(encoding="utf-8")))
     Q, QD, TAU = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
     with tempfile.TemporaryDirectory() as tmp:
         if law == "c":
@@ -180,7 +192,7 @@ def run_once(
 ) -> dict[str, Any]:
     """One real-time run of ``n`` samples (see the module docstring); its records and the controller's word."""
     ctrl = runtime.load(path)
-    plant = Plant(mjcf, ctrl)
+    plant = Plant(mjcf, ctrl, json.loads(path.read_text(encoding="utf-8")))
     ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
     argv = [sys.executable, "-m", "sts_jax.export.sil_controller", "--fd", str(theirs.fileno())]
     argv += ["--controller", str(path), "--law", law] + (["--realtime"] if realtime else [])
