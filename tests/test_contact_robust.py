@@ -237,3 +237,33 @@ def test_report_writes_tables_csv_and_figure_and_names_a_missed_target(tmp_path)
     assert "missed by 57 points" in (tmp_path / "tables.md").read_text()
     rows = (tmp_path / "members.csv").read_text().splitlines()
     assert len(rows) == n + 1 and "fits_limits" in rows[0]
+
+
+def test_a_per_wearer_design_is_judged_as_the_study_judges_its_own(small_law):
+    """A design passed to ``designed_members`` (one compile for every per-wearer design) gives the study's own
+    outcome when it is the study's design, and a wearer's scenario keeps the package's segment proportions."""
+    scn, sim, model, law, spec, start, limit, q0 = small_law
+    q = np.asarray(q0)
+    plan = contact_nominal.Plan(q, np.zeros_like(q), np.zeros(N), np.zeros(N))
+    knots = contact_nominal.Knots(np.array([0.0, 0.02, 0.04, 0.06]))
+    nominal = contact_nominal.Nominal(
+        np.zeros(3), q, np.zeros_like(q), np.asarray(law.X), np.asarray(law.U), *([None] * 4)
+    )
+    got = contact_design.Designed(
+        sim, model, np.asarray(limit), q, 900.0, plan, knots, nominal, start, (spec,), {spec.name: law}
+    )
+    bench = study.Bench(got, spec, scn)
+    heavy = study.wearer_scenario(scn, 95.0, 1.85)
+    assert float(heavy.plant_params.body_mass) == 95.0 and heavy.config.wearer.height_m == 1.85
+    np.testing.assert_array_equal(
+        np.asarray(heavy.plant_params.segment_length_scale), np.asarray(scn.plant_params.segment_length_scale)
+    )
+    params = jax.tree.map(lambda a, b: jnp.stack([a, b]), scn.plant_params, heavy.plant_params)
+    members = study.Members(params, [75.0, 95.0], [1.75, 1.85], jax.random.split(jax.random.key(1), 2))
+    theta = jnp.zeros(robust.size(knots)).at[3].set(-2.0)  # a knee offset: the PD part acts
+    own = bench.members(theta, 0.5, members)
+    again = bench.designed_members(got, (75.0, 1.75), theta, 0.5, members)
+    for k in ("fall_s", "min_com_margin_m", "rmse_vs_target_deg", "saturated_share"):
+        np.testing.assert_allclose(again[k], own[k], rtol=1e-12, atol=1e-12, equal_nan=True)
+    with pytest.raises(ValueError, match="feed-forward share"):
+        study.per_wearer(scn, knots, theta.at[-1].set(0.5), 95.0, 1.85)

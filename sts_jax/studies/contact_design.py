@@ -287,10 +287,12 @@ def designed(
     progress: tuning.ProgressFn = tuning.no_progress,
     clock: Clock | None = None,
     offsets_deg: Any = None,
+    gains: tuple[Any, Any] | None = None,
 ) -> Designed:
     """Re-plan, shooting search, linearisation and the two LQG designs for ``scn``'s wearer (its config's
     ``[contact_design]``); ``clock`` (if given) marks each stage. With ``offsets_deg`` (the knots' offsets a
-    search found, deg) the search is skipped and the nominal is the PD's rollout with them."""
+    search found, deg) the search is skipped and the nominal is the PD's rollout with them, with the PD's
+    stiffness and damping per joint ``gains`` (N m/rad, N m s/rad, (6,) each; default the config's)."""
     cfg = scn.config
     cd = cfg.contact_design
     clock = clock or Clock()
@@ -323,8 +325,8 @@ def designed(
             replanned,
             knots,
             offsets_deg,
-            kp=cd.kp_Nm_per_rad,
-            kd=cd.kd_Nms_per_rad,
+            kp=cd.kp_Nm_per_rad if gains is None else gains[0],
+            kd=cd.kd_Nms_per_rad if gains is None else gains[1],
             limit=jnp.asarray(limit),
         )
     else:

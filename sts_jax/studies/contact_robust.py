@@ -25,6 +25,7 @@ Files: ``tables.md``, ``members.csv`` (every test member's body, headroom and ou
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from pathlib import Path
 from typing import Any
@@ -56,27 +57,48 @@ class Bench:
         self.m0, self.h0 = cfg.wearer.body_mass_kg, cfg.wearer.height_m
         self.motion = contact_nominal.motion_samples(got.nominal.X.shape[0])
         self._members = jax.jit(jax.vmap(self._one, in_axes=(None, None, 0, 0, 0, 0)))
+        self._designed: Any = None
 
     def _one(self, theta: Any, alpha: Any, params: Any, mass: Any, height: Any, key: Any) -> robust.Outcome:
+        got = self.got
+        return self._designed_one(
+            got.laws[self.spec.name], got.model, got.plan, self.m0, self.h0, theta, alpha, params, mass, height, key
+        )
+
+    def _designed_one(
+        self,
+        law: Any,
+        design_model: Any,
+        plan: contact_nominal.Plan,
+        m0: Any,
+        h0: Any,
+        theta: Any,
+        alpha: Any,
+        params: Any,
+        mass: Any,
+        height: Any,
+        key: Any,
+    ) -> robust.Outcome:
+        """One member's outcome under the blend of ``law`` (designed on ``design_model``, for a wearer of
+        body mass ``m0`` kg and stature ``h0`` m) with the PD of ``theta`` about ``plan``."""
         got, spec = self.got, self.spec
         sim = got.sim
-        law = got.laws[spec.name]
         model = sim.prepare(params)
         pd = robust.pd_part(
             robust.unpack(theta, got.knots),
-            got.plan,
+            plan,
             got.knots,
             law.U,
             self.kp,
             self.kd,
-            robust.mass_stature_scale(mass, height, self.m0, self.h0),
+            robust.mass_stature_scale(mass, height, m0, h0),
             sim.dt,
         )
         start = sim.init(model, pd.q_target[0], pd.qd_target[0])
         rec = robust.rollout(
             sim,
             model,
-            robust.member_law(sim, got.model, model, law),
+            robust.member_law(sim, design_model, model, law),
             pd,
             alpha,
             start,
@@ -89,6 +111,32 @@ class Bench:
         return robust.outcome(
             rec, sim, sim.weight(model), params.torque_limit, pd.q_target, jnp.asarray(got.q_moco), self.motion
         )
+
+    def designed_members(
+        self,
+        design: contact_design.Designed,
+        wearer: tuple[float, float],
+        theta: Any,
+        alpha: float,
+        members: Members,
+    ) -> dict[str, np.ndarray]:
+        """Every member's outcome (numpy, leading axis N) under another design of the same shapes (a
+        per-wearer one: its law for this loop, its model and re-plan, made for ``wearer`` = (body mass kg,
+        stature m)), one compile for every such design."""
+        if self._designed is None:
+            self._designed = jax.jit(jax.vmap(self._designed_one, in_axes=(None,) * 7 + (0,) * 4))
+        plan = contact_nominal.Plan(design.plan.q, design.plan.qd, design.plan.seat_gap_m, design.plan.heel_margin_m)
+        out = self._designed(
+            design.laws[self.spec.name],
+            design.model,
+            jax.tree.map(jnp.asarray, plan),
+            jnp.asarray(wearer[0]),
+            jnp.asarray(wearer[1]),
+            jnp.asarray(theta),
+            jnp.asarray(alpha),
+            *members.args,
+        )
+        return {k: np.asarray(v) for k, v in out._asdict().items()}
 
     def members(self, theta: Any, alpha: float, members: Members) -> dict[str, np.ndarray]:
         """Every member's outcome (numpy, leading axis N)."""
@@ -171,6 +219,32 @@ def _need(sim: Any, params: Any, q: Any, qd: Any, qdd: Any) -> Any:
         return jnp.max(jnp.abs(tau), axis=0) / p.torque_limit
 
     return jax.vmap(one)(params)
+
+
+def wearer_scenario(scn: scenario.Scenario, body_mass_kg: float, height_m: float) -> scenario.Scenario:
+    """``scn`` for a wearer known by body mass (kg) and stature (m) alone, as a clinic knows one: the
+    package's segment proportions, the config's other ``[wearer]`` keys."""
+    w = dataclasses.replace(scn.config.wearer, body_mass_kg=float(body_mass_kg), height_m=float(height_m))
+    cfg = dataclasses.replace(scn.config, wearer=w)
+    return dataclasses.replace(scn, config=cfg, plant_params=scenario.wearer_params(scn.plant, w))
+
+
+def per_wearer(
+    scn: scenario.Scenario, knots: contact_nominal.Knots, theta: Any, body_mass_kg: float, height_m: float
+) -> contact_design.Designed:
+    """The design re-made for one wearer from their mass and stature: ``contact_design``'s pipeline on
+    :func:`wearer_scenario` (the reference re-planned for that body), its nominal the PD of design vector
+    ``theta`` (the knots' offsets and gain factors; no search) about that re-plan, and both LQG laws
+    redesigned along it. The PD of ``theta`` must have no feed-forward (the shooting PD has none)."""
+    d = robust.unpack(jnp.asarray(theta), knots)
+    if float(d.feedforward) != 0.0:
+        raise ValueError(f"per_wearer: the design's feed-forward share is {float(d.feedforward):g}, not 0")
+    g = np.tile(np.exp(np.asarray(d.log_gain)), 2)
+    cd = scn.config.contact_design
+    w = wearer_scenario(scn, body_mass_kg, height_m)
+    return contact_design.designed(
+        w, offsets_deg=np.asarray(d.offsets_deg), gains=(cd.kp_Nm_per_rad * g, cd.kd_Nms_per_rad * g)
+    )
 
 
 def welded_rows(scn: scenario.Scenario, test: ensemble.Ensemble) -> dict[str, np.ndarray]:

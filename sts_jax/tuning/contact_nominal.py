@@ -226,9 +226,16 @@ class Fitness(NamedTuple):
 
 
 def pd_rollout(
-    sim: ContactSimulator, model: mjx.Model, q_target: Array, qd_target: Array, kp: float, kd: float, limit: Array
+    sim: ContactSimulator,
+    model: mjx.Model,
+    q_target: Array,
+    qd_target: Array,
+    kp: ArrayLike,
+    kd: ArrayLike,
+    limit: Array,
 ) -> tuple[Array, Array, Array, Array, contact_outcomes.ContactObservation]:
-    """The stiff PD ``kp (q_target - q) + kd (qd_target - qd)`` (N m/rad, N m s/rad), clipped at ``limit``
+    """The stiff PD ``kp (q_target - q) + kd (qd_target - qd)`` (N m/rad, N m s/rad; scalars or per joint
+    (6,)), clipped at ``limit``
     (N m), from the targets' first sample with the feet at rest: per sample the state before it
     ([qpos, qvel]), the delivered torque (canonical), the warm start, the joint angles (canonical, rad), and
     the observation after it."""
@@ -364,12 +371,13 @@ def nominal_of(
     knots: Knots,
     theta_deg: ArrayLike,
     *,
-    kp: float,
-    kd: float,
+    kp: ArrayLike,
+    kd: ArrayLike,
     limit: Array,
 ) -> Nominal:
     """The :class:`Nominal` of the knots' offsets ``theta_deg`` (deg): the PD's rollout about ``plan`` with
-    them (what :func:`search` returns for its best; fitness NaN, no history, here)."""
+    them (what :func:`search` returns for its best; fitness NaN, no history, here), stiffness ``kp`` (N m/rad)
+    and damping ``kd`` (N m s/rad), scalars or one per joint (6,)."""
     pq, pqd = jnp.asarray(plan.q), jnp.asarray(plan.qd)
     n = pq.shape[0]
     theta = np.asarray(theta_deg, dtype=float)
