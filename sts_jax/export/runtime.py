@@ -7,9 +7,12 @@ is the file to read, or port to C, when the controller moves to the exoskeleton:
 
     ctrl = load("results/paper/controllers/Hybrid.json")
     ctrl.reset()
-    for k in range(n_samples):             # every control period dt = ctrl.dt, from the start of the motion
+    ctrl.start(clock())                    # the start command (s, any monotonic clock)
+    while running:                         # every control period dt = ctrl.dt
         q, qd = read_encoders()            # rad, rad/s, flexion positive, joint order ctrl.joints
-        apply_torques(ctrl.torque(k, q, qd))   # N m, held until the next sample
+        apply_torques(ctrl.step(clock(), q, qd))   # N m, held until the next sample; ctrl.fault says why not
+
+``ctrl.torque(k, q, qd)`` is the law at control sample ``k`` itself (what ``step`` calls at the phase's sample).
 
 The law (the JSON's ``"law"`` says the same in words), at control sample k with e = q_ref[k] - q and
 e_dot = qd_ref[k] - qd::
