@@ -46,6 +46,7 @@ _EXPORTS = {
     "WearerEffort": "loader",
     "ContactDesign": "loader",
     "ContactRobust": "loader",
+    "Hardware": "loader",
     "Ensemble": "loader",
     "Config": "loader",
     "SECTIONS": "loader",

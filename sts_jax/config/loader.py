@@ -29,6 +29,7 @@ from sts_jax.config.sections import (
     AlphaGrid,
     Ensemble,
     Gradient,
+    Hardware,
     Hybrid,
     Loop,
     PIDTuning,
@@ -82,6 +83,7 @@ __all__ = [
     "WearerEffort",
     "ContactDesign",
     "ContactRobust",
+    "Hardware",
     "Ensemble",
     "Config",
     "SECTIONS",
@@ -134,6 +136,7 @@ class Config:
     wearer_effort: WearerEffort = WearerEffort()
     contact_design: ContactDesign = ContactDesign()
     contact_robust: ContactRobust = ContactRobust()
+    hardware: Hardware = Hardware()
     ensemble: Ensemble = Ensemble()
 
 

@@ -21,7 +21,6 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from sts_jax import conventions
-from sts_jax.config.sections import Hardware
 from sts_jax.controllers.pid_lqr import HybridParams, LQRParams, PIDParams
 from sts_jax.controllers.tvlqr import TVLQRHybridParams, TVLQRParams
 from sts_jax.export import limits
@@ -196,9 +195,8 @@ def build(
     }
     doc["arrays"] = {"file": f"{stem}.npz", "format": "numpy .npz (numpy.load), float64", "entries": entries}
     cfg = scn.config
-    hardware = getattr(cfg, "hardware", None) or Hardware()
-    doc["safety"] = limits.safety_block(hardware, scn.sim.joint_range, QD_BOUND_RAD_S)
-    doc["start"] = limits.start_block(hardware, q_ref)
+    doc["safety"] = limits.safety_block(cfg.hardware, scn.sim.joint_range, QD_BOUND_RAD_S)
+    doc["start"] = limits.start_block(cfg.hardware, q_ref)
     doc["provenance"] = {
         "sts_jax_version": __import__("sts_jax").__version__,
         "study": cfg.scenario.name,
