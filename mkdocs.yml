@@ -24,6 +24,7 @@ nav:
       - Use it as a library: guide/library.md
       - Time series: guide/time-series.md
       - Taking a controller to hardware: guide/hardware.md
+      - 'Hardware: runtime, C and SIL': guide/hardware-runtime.md
       - Quickstart notebook: guide/quickstart.md
   - Engineering:
       - Performance: performance.md

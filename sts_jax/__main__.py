@@ -25,6 +25,18 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "sts_jax.bench.contact_population",
         "the contact_robust laws on a large held-out population (python -m sts_jax.bench.contact_population)",
     ),
+    "bench-per-wearer": (
+        "sts_jax.bench.per_wearer",
+        "per-wearer design against one law for all on held-out wearers (python -m sts_jax.bench.per_wearer)",
+    ),
+    "bench-c-law": ("sts_jax.bench.c_law", "the exported laws' C time per sample (python -m sts_jax.bench.c_law)"),
+    "export-c": ("sts_jax.export.c_source", "a study's export as C99 source (python -m sts_jax.export.c_source)"),
+    "export-lqg-c": ("sts_jax.export.lqg_c", "the contact LQG as C99 source (python -m sts_jax.export.lqg_c)"),
+    "export-ros2": (
+        "sts_jax.export.ros2",
+        "a study's export as ros2_control parameters (python -m sts_jax.export.ros2)",
+    ),
+    "sil": ("sts_jax.export.sil", "software in the loop at 1 kHz against native MuJoCo (python -m sts_jax.export.sil)"),
     "mjcf-build": ("sts_jax.plant.mjcf_build", "write the package's MJCF models (python -m sts_jax.plant.mjcf_build)"),
     "reference-generate": (
         "sts_jax.reference.generate",

@@ -30,6 +30,7 @@ RANK = {
     "bench": 8,
     "tune": 9,
     "view": 9,
+    "__main__": 10,
 }
 """The floors of the package, bottom up: a room imports only rooms on its own floor or below."""
 
