@@ -31,7 +31,7 @@ from sts_jax.conventions import CONTACT_MODELS, MOTION_DURATION_S
 from sts_jax.loop import actuation, sensing
 from sts_jax.loop import wearer as wearer_effort
 from sts_jax.loop.rollout import Loop, LoopParams, Trajectory
-from sts_jax.plant import model, simulator
+from sts_jax.plant import anthropometry, model, simulator
 from sts_jax.plant.model import Plant, PlantParams
 from sts_jax.plant.simulator import Simulator
 from sts_jax.reference.processing import CUTOFF_HZ
@@ -157,16 +157,49 @@ class Scenario:
         return build(cfg)
 
 
-def wearer_params(plant: Plant, wearer: Wearer) -> PlantParams:
-    """Plant parameters of a wearer (body mass kg, stature m, joint damping N m s/rad)."""
-    p = model.default_params(plant)
-    return model.check_params(
-        p._replace(
-            body_mass=jnp.asarray(wearer.body_mass_kg),
-            height_scale=jnp.asarray(wearer.height_m / plant.nominal_height),
-            joint_damping=jnp.full(plant.joints.n, wearer.joint_damping_Nms_per_rad),
-        )
+def wearer_factors(wearer: Wearer) -> anthropometry.SegmentFactors:
+    """The wearer's per-segment factors: its ``anthropometrics`` CSV where it names one, else its
+    ``segment_*_scale`` keys.
+
+    Raises:
+        AnthropometricsError: a CSV that cannot be read (one line naming the file, line and column).
+    """
+    if wearer.anthropometrics:
+        return anthropometry.read_anthropometrics(wearer.anthropometrics)
+    return anthropometry.SegmentFactors(
+        wearer.segment_mass_scale, wearer.segment_length_scale, wearer.segment_com_scale
     )
+
+
+def wearer_params(plant: Plant, wearer: Wearer) -> PlantParams:
+    """Plant parameters of a wearer (body mass kg, stature m, joint damping N m s/rad, the per-segment factors
+    of :func:`wearer_factors` and the side factors).
+
+    Segment mass factors are renormalised over the plant's wearer parts so the wearer's mass stays
+    ``body_mass_kg``. A factor left at 1 everywhere leaves its field exactly as :func:`model.default_params`
+    gives it, so the defaults are today's parameters bit for bit.
+    """
+    p = model.default_params(plant)
+    factors = wearer_factors(wearer)
+    p = p._replace(
+        body_mass=jnp.asarray(wearer.body_mass_kg),
+        height_scale=jnp.asarray(wearer.height_m / plant.nominal_height),
+        joint_damping=jnp.full(plant.joints.n, wearer.joint_damping_Nms_per_rad),
+    )
+    ones = anthropometry.SegmentFactors()
+    if factors.mass != ones.mass:
+        mass, is_wearer, seg, _ = plant.all_parts
+        seg_mass = np.bincount(seg[is_wearer > 0], weights=mass[is_wearer > 0], minlength=len(model.SEGMENTS))
+        raw = np.asarray(factors.mass)
+        if seg_mass.sum() > 0:  # a plant without a wearer has nothing to scale
+            p = p._replace(segment_mass_scale=jnp.asarray(raw * seg_mass.sum() / (raw @ seg_mass)))
+    if factors.length != ones.length:
+        p = p._replace(segment_length_scale=jnp.asarray(factors.length))
+    if factors.com != ones.com:
+        p = p._replace(segment_com_scale=jnp.asarray(factors.com))
+    if tuple(wearer.side_mass_scale) != (1.0, 1.0):
+        p = p._replace(side_mass_scale=jnp.asarray(wearer.side_mass_scale))
+    return model.check_params(p)
 
 
 def load_reference(cfg: Config) -> reference.Reference:
@@ -270,6 +303,7 @@ def build(cfg: Config | None = None, **overrides: Any) -> Scenario:
     """
     cfg = Config() if cfg is None else cfg
     _check_precision(cfg)
+    wearer_factors(cfg.wearer)  # a bad anthropometrics file stops here, before the plant loads
     sc, lc = cfg.scenario, cfg.loop
     plant = model.load(sc.model)
     physics_hz = lc.control_hz * lc.physics_substeps

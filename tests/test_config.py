@@ -92,6 +92,10 @@ def test_committed_results_were_made_with_the_shipped_configs(study):
     defaults = report.to_jsonable(config.to_dict(config.Config()))
     for name in set(shipped) - set(summary["config"]):
         assert shipped.pop(name) == defaults[name], name
+    # A [wearer] key added after these results (the per-segment factors, the anthropometrics file) is left out
+    # of them; at its default (all 1, no file) the wearer's plant parameters are today's bit for bit.
+    for key in set(shipped["wearer"]) - set(summary["config"]["wearer"]):
+        assert shipped["wearer"].pop(key) == defaults["wearer"][key], f"wearer.{key}"
     assert summary["config"] == shipped  # as written: inf is null in strict JSON
     assert summary["config_file"] == f"tuning/{study}.toml" and summary["quick"] is False
 

@@ -15,6 +15,7 @@ from typing import Self
 from sts_jax.config.base import Section, check_at_least_one, check_members, check_positive, check_seed, divides_unit
 from sts_jax.config.errors import ConfigError
 from sts_jax.conventions import BACKENDS, CONTACT_MODELS, MODELS
+from sts_jax.plant.anthropometry import DE_LEVA_MALE
 
 LQR_RULES: tuple[str, ...] = ("inertia_scaled", "paper")
 """Rules that choose the LQR's Q and R (``tuning.lqr_weights_by_rule``)."""
@@ -90,18 +91,39 @@ class Scenario(Section):
             )
 
 
+_SEGMENTS: tuple[str, ...] = tuple(DE_LEVA_MALE)
+_SEGMENT_KEYS = ("segment_mass_scale", "segment_length_scale", "segment_com_scale")
+
+
 @dataclasses.dataclass(frozen=True)
 class Wearer(Section):
     """``[wearer]``: body mass, kg; height, m; passive joint damping, N m s/rad; ``effort_fraction``: the
-    share of the inverse-dynamics torque the wearer's muscles supply, in [0, 1] (0: passive)."""
+    share of the inverse-dynamics torque the wearer's muscles supply, in [0, 1] (0: passive).
+
+    The wearer's own segments (dimensionless factors on de Leva's wearer scaled by mass and stature, one per
+    segment in the order head, trunk, upper_arm, forearm, hand, thigh, shank, foot; all 1: de Leva's):
+    ``segment_mass_scale`` (renormalised so the wearer keeps ``body_mass_kg``), ``segment_length_scale`` (on
+    top of the stature: trunk, thigh and shank move the joints; head and arms follow the trunk; the welded foot
+    keeps its geometry) and ``segment_com_scale`` (each CoM's offset from its body's origin joint);
+    ``side_mass_scale``: [right, left] factors on every wearer part of that side (left/right asymmetry; the
+    total changes unless they average 1). ``anthropometrics``: a CSV file giving the three segment factors per
+    segment instead (columns ``segment``, ``mass_scale``, ``length_scale``, ``com_scale``:
+    :func:`sts_jax.plant.anthropometry.read_anthropometrics`); "" for none.
+    """
 
     body_mass_kg: float = 75.0
     height_m: float = 1.75
     joint_damping_Nms_per_rad: float = 0.0
     effort_fraction: float = 0.0
     allow_implausible: bool = False  # true: accept a body mass or stature outside PLAUSIBLE
+    segment_mass_scale: tuple[float, ...] = (1.0,) * len(_SEGMENTS)
+    segment_length_scale: tuple[float, ...] = (1.0,) * len(_SEGMENTS)
+    segment_com_scale: tuple[float, ...] = (1.0,) * len(_SEGMENTS)
+    side_mass_scale: tuple[float, ...] = (1.0, 1.0)
+    anthropometrics: str = ""
 
     PLAUSIBLE = {"body_mass_kg": (30.0, 200.0), "height_m": (1.0, 2.3)}
+    FILE_KEYS = ("anthropometrics",)
 
     def check(self) -> None:
         check_positive("wearer.body_mass_kg", self.body_mass_kg)
@@ -118,6 +140,23 @@ class Wearer(Section):
             raise ConfigError(
                 f"wearer.effort_fraction must lie in [0, 1] (0: passive wearer), got {self.effort_fraction}"
             )
+        names = {key: f"one per de Leva segment ({', '.join(_SEGMENTS)})" for key in _SEGMENT_KEYS}
+        names["side_mass_scale"] = "right then left"
+        for key, what in names.items():
+            v = getattr(self, key)
+            n = len(getattr(Wearer, key))
+            if len(v) != n:
+                raise ConfigError(f"wearer.{key} must list {n} factors, {what}; got {len(v)}: {list(v)}")
+            for x in v:
+                check_positive(f"wearer.{key}", x)
+        if self.anthropometrics:
+            if not self.anthropometrics.lower().endswith(".csv"):
+                raise ConfigError(f"wearer.anthropometrics must name a .csv file, got {self.anthropometrics!r}")
+            both = [k for k in _SEGMENT_KEYS if getattr(self, k) != getattr(Wearer, k)]
+            if both:
+                raise ConfigError(
+                    f"wearer.anthropometrics and wearer.{both[0]} both give segment factors: give them in one place"
+                )
 
 
 @dataclasses.dataclass(frozen=True)

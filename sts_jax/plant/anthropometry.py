@@ -13,7 +13,9 @@ Sources
 
 from __future__ import annotations
 
+import csv
 import math
+from pathlib import Path
 from typing import NamedTuple
 
 RHO_ALUMINIUM_6061 = 2700.0
@@ -300,3 +302,114 @@ def lumped_chain(
         )
         out[carrier] = LumpedBody(m, (cx, cz), inertia)
     return out
+
+
+# ---- A wearer's own segment factors (the ``[wearer]`` keys and the anthropometrics CSV) ---------------------
+
+SEGMENT_FACTOR_COLUMNS: dict[str, str] = {
+    "mass_scale": "factor on the segment's de Leva mass (the factors are renormalised so the wearer keeps the "
+    "configured body mass)",
+    "length_scale": "factor on the segment's length, on top of stature / 1.75 m (trunk, thigh and shank move "
+    "the joints; the welded foot keeps its geometry; head and arms ride on the trunk and follow its length)",
+    "com_scale": "factor on the segment's CoM offset from its body's origin joint (1.05: 5 % further along)",
+}
+"""The anthropometrics CSV's factor columns (dimensionless, finite, > 0; a column left out is all 1): each
+one of :class:`~sts_jax.plant.model.PlantParams`' per-segment factors. The file's other column is ``segment``."""
+
+
+class SegmentFactors(NamedTuple):
+    """A wearer's per-segment factors, one per de Leva segment in :data:`DE_LEVA_MALE`'s order (head, trunk,
+    upper_arm, forearm, hand, thigh, shank, foot); all 1 is de Leva's wearer scaled by mass and stature.
+
+    Attributes:
+        mass: Mass factors (``PlantParams.segment_mass_scale`` before renormalisation).
+        length: Length factors (``PlantParams.segment_length_scale``).
+        com: CoM-offset factors (``PlantParams.segment_com_scale``).
+    """
+
+    mass: tuple[float, ...] = (1.0,) * len(DE_LEVA_MALE)
+    length: tuple[float, ...] = (1.0,) * len(DE_LEVA_MALE)
+    com: tuple[float, ...] = (1.0,) * len(DE_LEVA_MALE)
+
+
+class AnthropometricsError(ValueError):
+    """A wearer anthropometrics CSV that cannot be read; the one-line message names the file, line and column."""
+
+
+def read_anthropometrics(path: str | Path) -> SegmentFactors:
+    """Read a wearer's per-segment factors from a CSV file.
+
+    The first line that is not blank and not a ``#`` comment is the header: ``segment`` and one or more of
+    :data:`SEGMENT_FACTOR_COLUMNS` (``mass_scale``, ``length_scale``, ``com_scale``), in any order. Each further
+    line is one de Leva segment (``head``, ``trunk``, ``upper_arm``, ``forearm``, ``hand``, ``thigh``, ``shank``,
+    ``foot``), at most once; a segment not listed, and a column left out, keep factor 1. Example::
+
+        # wearer 07: long shanks, heavy thighs
+        segment,mass_scale,length_scale,com_scale
+        thigh,1.10,1.00,1.00
+        shank,1.00,1.04,0.98
+
+    Raises:
+        AnthropometricsError: one line naming the file, the line (1-based, as an editor counts) and the column.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise AnthropometricsError(f"{path}: anthropometrics file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise AnthropometricsError(f"{path}: cannot read it as UTF-8 text ({e})") from None
+    segments = tuple(DE_LEVA_MALE)
+    allowed = ("segment", *SEGMENT_FACTOR_COLUMNS)
+    header: list[str] | None = None
+    values: dict[str, dict[str, float]] = {c: {} for c in SEGMENT_FACTOR_COLUMNS}
+    seen: set[str] = set()
+    for line_no, row in enumerate(csv.reader(text.splitlines()), start=1):
+        cells = [c.strip() for c in row]
+        if not any(cells) or cells[0].startswith("#"):
+            continue
+        where = f"{path}: line {line_no}"
+        if header is None:
+            for c in cells:
+                if c not in allowed:
+                    raise AnthropometricsError(
+                        f"{where}, column {c!r}: unknown column; columns are {', '.join(allowed)}"
+                    )
+                if cells.count(c) > 1:
+                    raise AnthropometricsError(f"{where}, column {c!r}: listed twice in the header")
+            if "segment" not in cells or len(cells) < 2:
+                raise AnthropometricsError(
+                    f"{where}: the header needs column 'segment' and at least one of "
+                    f"{', '.join(SEGMENT_FACTOR_COLUMNS)}"
+                )
+            header = cells
+            continue
+        if len(cells) != len(header):
+            raise AnthropometricsError(f"{where}: {len(cells)} fields, the header has {len(header)}")
+        row_of = dict(zip(header, cells))
+        seg = row_of["segment"]
+        if seg not in segments:
+            raise AnthropometricsError(
+                f"{where}, column 'segment': unknown segment {seg!r}; segments are {', '.join(segments)}"
+            )
+        if seg in seen:
+            raise AnthropometricsError(f"{where}, column 'segment': segment {seg!r} listed twice")
+        seen.add(seg)
+        for col in (c for c in header if c != "segment"):
+            raw = row_of[col]
+            try:
+                x = float(raw)
+            except ValueError:
+                raise AnthropometricsError(f"{where}, column {col!r}: {raw!r} is not a number") from None
+            if not (math.isfinite(x) and x > 0):
+                raise AnthropometricsError(f"{where}, column {col!r}: must be a finite factor > 0, got {raw}")
+            values[col][seg] = x
+    if header is None:
+        raise AnthropometricsError(
+            f"{path}: no header line; expected columns segment, {', '.join(SEGMENT_FACTOR_COLUMNS)}"
+        )
+
+    def column(col: str) -> tuple[float, ...]:
+        return tuple(values[col].get(s, 1.0) for s in segments)
+
+    return SegmentFactors(column("mass_scale"), column("length_scale"), column("com_scale"))
