@@ -6,6 +6,7 @@ keys and bad files stop with one line naming the key, or the file, line and colu
 """
 
 import copy
+import re
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -190,3 +191,44 @@ def test_a_bad_csv_stops_the_scenario_before_any_work(tmp_path, monkeypatch):
     monkeypatch.setattr(model, "load", no_plant)
     with pytest.raises(anth.AnthropometricsError, match=r"line 2, column 'length_scale'"):
         scenario.build(cfg)
+
+
+def test_mjcf_build_writes_the_wearer_that_the_keys_give(tmp_path):
+    """``mjcf_build`` with a wearer's mass, stature, CSV and side factors writes a human_exo whose simulated bodies
+    are those of the shipped model with the same wearer as ``[wearer]`` keys (native MuJoCo reads both)."""
+    from sts_jax.plant import mjcf_build
+
+    out = tmp_path / "mine"
+    argv = ["--out", str(out), "--body-mass-kg", "82", "--height-m", "1.81", "--anthropometrics", str(CSV)]
+    mjcf_build.main([*argv, "--side-mass-scale", "1.05", "0.95"])
+    assert sorted(p.name for p in out.iterdir()) == ["exo.xml", "human_exo.xml"]  # the contact plant: mass, stature
+    assert (out / "exo.xml").read_text() == mjcf_build.exo_xml()
+    built = model.load(str(out / "human_exo.xml"))
+    assert built.nominal_mass == pytest.approx(82.0, rel=1e-8)  # 9 significant digits per body
+    shipped = model.load("human_exo")
+    keys = _wearer(body_mass_kg=82.0, height_m=1.81, anthropometrics=str(CSV), side_mass_scale=[1.05, 0.95])
+    a = _native(shipped, scenario.wearer_params(shipped, keys))
+    b = _native(built, model.default_params(built))
+    for body in ("shank_r", "thigh_r", "pelvis_r", "shank_l", "thigh_l", "pelvis_l"):
+        i, k = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) for m in (a, b))
+        for field in ("body_pos", "body_mass", "body_ipos", "body_inertia"):
+            np.testing.assert_allclose(getattr(b, field)[k], getattr(a, field)[i], rtol=1e-7, atol=1e-9, err_msg=body)
+    for joint, anchor in _anchors(a).items():
+        np.testing.assert_allclose(_anchors(b)[joint], anchor, rtol=0, atol=1e-8, err_msg=joint)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--height-m", "1.8"], "a wearer of your own needs --out"),
+        (["--out", "x", "--segment-com-scale", "1", "1"], r"wearer\.segment_com_scale must list 8 factors"),
+        (["--out", "x", "--segment-length-scale", *["1.1"] * 8, "--models", "human_exo_contact"], "contact"),
+    ],
+)
+def test_mjcf_build_refuses_a_bad_wearer_in_one_line(argv, message, capsys):
+    from sts_jax.plant import mjcf_build
+
+    with pytest.raises(SystemExit):
+        mjcf_build.main(argv)
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("python -m sts_jax.plant.mjcf_build: error: ") and re.search(message, err)

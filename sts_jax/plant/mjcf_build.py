@@ -7,6 +7,10 @@ committed files equal this module's output. Regenerate with::
 
     python -m sts_jax.plant.mjcf_build            # writes mjcf/exo.xml, human_exo.xml, human_exo_contact.xml
 
+and write a wearer of your own (mass, stature, per-segment factors or an anthropometrics CSV: the ``[wearer]``
+keys, with their checks) into another folder with ``--out DIR --body-mass-kg ... --anthropometrics ...``
+(``--help`` lists the options; :func:`with_segment_factors` is how the factors enter the file).
+
 Frames: world x anterior, y left, z up. Hinge axes lie along y. Every joint's axis is signed so that
 ``qpos`` is the flexion-positive anatomical angle (hip and knee flexion, ankle dorsiflexion) in radians,
 zero at the standing pose.
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -578,15 +583,197 @@ def human_exo_contact_xml(body_mass: float = anth.SUBJECT_MASS, height: float = 
     return body + contact + _actuators() + key + "</mujoco>\n"
 
 
-MODELS = {"exo": exo_xml, "human_exo": human_exo_xml, "human_exo_contact": human_exo_contact_xml}
+MODELS: dict[str, Callable[..., str]] = {
+    "exo": exo_xml,
+    "human_exo": human_exo_xml,
+    "human_exo_contact": human_exo_contact_xml,
+}
+
+WEARER_MODELS = ("human_exo", "human_exo_contact")
+"""The models that carry a wearer (their builders take ``body_mass`` and ``height``)."""
+
+
+def with_segment_factors(
+    xml: str, factors: anth.SegmentFactors, side_mass_scale: tuple[float, float] = (1.0, 1.0)
+) -> str:
+    """A welded plant's MJCF (``human_exo_xml``'s) with a wearer's per-segment factors written into its bodies,
+    by the rules :func:`sts_jax.plant.model.body_properties` applies to ``PlantParams``' factors.
+
+    Each moving body follows the length factor of its heaviest wearer part's segment (pelvis: trunk; thigh;
+    shank): its welded parts' places, its wearer parts' CoMs (times their own segment's CoM factor) and inertias
+    (x length^2), and the joint at its far end (the next moving body's origin). Wearer masses take the mass
+    factors, renormalised so the wearer's total is unchanged, and the side factors; inertias follow the mass.
+    The exoskeleton links keep their masses, CoMs and inertias; the welded foot keeps its geometry. Capsules
+    (for the eye) stretch with their segment. All factors 1 returns ``xml`` unchanged.
+    """
+    import mujoco
+    import numpy as np
+
+    if factors == anth.SegmentFactors() and tuple(side_mass_scale) == (1.0, 1.0):
+        return xml
+    spec = mujoco.MjSpec.from_string(xml)
+    segments = tuple(anth.DE_LEVA_MALE)
+    world = spec.worldbody
+
+    def carrier(b):  # the nearest body with a joint at or above b (the world for the welded feet)
+        while b.name != world.name and not b.joints:
+            b = b.parent
+        return b
+
+    wearer = [b for b in spec.bodies if b.name.startswith("human_")]
+    if not wearer:
+        raise ValueError("the model has no wearer bodies (human_<segment>_<side>) to scale")
+    seg_of = {b.name: segments.index(b.name[len("human_") :].rpartition("_")[0]) for b in wearer}
+    side_of = {b.name: ("r", "l").index(b.name.rpartition("_")[2]) for b in wearer}
+    seg_mass = np.zeros(len(segments))
+    for b in wearer:
+        seg_mass[seg_of[b.name]] += b.mass
+    raw = np.asarray(factors.mass, dtype=float)
+    mass_scale = raw if np.all(raw == 1.0) else raw * seg_mass.sum() / (raw @ seg_mass)
+    heaviest: dict[str, tuple[float, int]] = {}
+    for b in wearer:
+        c = carrier(b)
+        if c.name != world.name and b.mass > heaviest.get(c.name, (-1.0, 0))[0]:
+            heaviest[c.name] = (b.mass, seg_of[b.name])
+
+    def length(body) -> float:
+        return factors.length[heaviest[body.name][1]] if body.name in heaviest else 1.0
+
+    # New values by body, from the unedited spec; written into the generator's own text (9 significant digits,
+    # its comments kept), not through MjSpec.to_xml (6 digits).
+    places: dict[str, np.ndarray] = {}  # body origin in its parent
+    inertials: dict[str, tuple[np.ndarray, float, np.ndarray, list[np.ndarray]]] = {}  # ipos, mass, inertia, fromtos
+    for b in spec.bodies:
+        if b.name == world.name:
+            continue
+        if b.joints:
+            places[b.name] = b.pos * (length(b.parent) if b.parent.joints else 1.0)
+            continue
+        c = carrier(b)
+        L = 1.0 if c.name == world.name else length(c)
+        places[b.name] = b.pos * L
+        if b.name in seg_of:
+            k = mass_scale[seg_of[b.name]] * side_mass_scale[side_of[b.name]]
+            ipos = b.ipos * L * factors.com[seg_of[b.name]]
+            inertials[b.name] = (ipos, b.mass * k, b.inertia * k * L**2, [g.fromto * L for g in b.geoms])
+    out, at = [], 0
+    for name, place in places.items():  # spec.bodies is in the document's order
+        m = re.compile(rf'<body name="{name}"( pos="[^"]*")?').search(xml, at)
+        if m is None:
+            raise ValueError(f"body {name!r} not found in the model's text")
+        own_end = min(i for i in (xml.find("<body", m.end()), xml.find("</body>", m.end())) if i >= 0)
+        own = xml[m.end() : own_end]  # the body's own elements, up to its first child or its end
+        if name in inertials:
+            ipos, mass, inertia, fromtos = inertials[name]
+            own = re.sub(
+                r'<inertial pos="[^"]*" mass="[^"]*" diaginertia="[^"]*"/>',
+                f'<inertial pos="{_f(*ipos)}" mass="{mass:.9g}" diaginertia="{_f(*inertia)}"/>',
+                own,
+                count=1,
+            )
+            for fromto in fromtos:
+                own = re.sub(r'fromto="[^"]*"', f'fromto="{_f(*fromto)}"', own, count=1)
+        out += [xml[at : m.start()], f'<body name="{name}"' + (f' pos="{_f(*place)}"' if m.group(1) else ""), own]
+        at = own_end
+    out.append(xml[at:])
+    note = (
+        "<!-- Written by `python -m sts_jax.plant.mjcf_build` with the wearer's segment factors (head, trunk, "
+        "upper_arm, forearm, hand, thigh, shank, foot):\n"
+        f"  mass {list(factors.mass)} (renormalised to the body mass), length {list(factors.length)}, "
+        f"CoM {list(factors.com)}, side mass (right, left) {list(side_mass_scale)}.\n"
+        "  The nominal model's own notes follow; the masses, CoMs and inertias below are the factored ones. -->\n"
+    )
+    text = "".join(out)
+    first, _, rest = text.partition("\n")
+    return first + "\n" + note + rest
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=MJCF_DIR, help="output folder (default: the repo's mjcf/)")
+    """Write the models: the shipped ones (no options), or those of a wearer of your own into ``--out``."""
+    from sts_jax.config import loader as config  # the wearer's keys, with their checks and one-line messages
+
+    parser = argparse.ArgumentParser(
+        prog="python -m sts_jax.plant.mjcf_build",
+        description="Write the package's MJCF models (exo.xml, human_exo.xml, human_exo_contact.xml) from the "
+        "numbers in sts_jax.plant.anthropometry; with no option, the shipped files in the repo's mjcf/. With wearer "
+        "options, write a wearer of your own instead: its mass, stature and per-segment factors "
+        "(as the [wearer] keys of a config, with the same checks and messages) built into human_exo.xml (and, for "
+        "mass and stature alone, human_exo_contact.xml); exo.xml, the exoskeleton alone, is the link table's "
+        "(there is no link-table option: the table is sts_jax.plant.anthropometry.EXO_LINKS).",
+        epilog="Example: python -m sts_jax.plant.mjcf_build --out my_models --body-mass-kg 82 --height-m 1.81 "
+        "--anthropometrics wearer_07.csv. A model built with length factors reads its own stature as 1.75 m x "
+        "its ankle-to-hip length over the shipped human_exo's (Plant.nominal_height): run it with that height_m "
+        "and the segment factors left at 1 in the config, or run the shipped model with the factors as [wearer] "
+        "keys instead (the same plant).",
+    )
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the repo's mjcf/)")
+    parser.add_argument(
+        "--config", type=Path, help="take the wearer from this config's [wearer] (the options below override it)"
+    )
+    parser.add_argument("--body-mass-kg", type=float, help="wearer body mass, kg (default 75)")
+    parser.add_argument("--height-m", type=float, help="wearer stature, m (default 1.75)")
+    per_segment = "8 factors, one per de Leva segment: head trunk upper_arm forearm hand thigh shank foot"
+    parser.add_argument(
+        "--segment-mass-scale", type=float, nargs="+", metavar="F", help=f"{per_segment} (renormalised)"
+    )
+    parser.add_argument("--segment-length-scale", type=float, nargs="+", metavar="F", help=per_segment)
+    parser.add_argument("--segment-com-scale", type=float, nargs="+", metavar="F", help=per_segment)
+    parser.add_argument("--side-mass-scale", type=float, nargs=2, metavar=("RIGHT", "LEFT"), help="side factors")
+    parser.add_argument(
+        "--anthropometrics",
+        type=Path,
+        help="CSV of per-segment factors: columns segment, mass_scale, length_scale, com_scale (docs: own data)",
+    )
+    parser.add_argument(
+        "--allow-implausible", action="store_true", help="accept a mass or stature outside the plausible range"
+    )
+    parser.add_argument(
+        "--models",
+        nargs="+",
+        choices=tuple(MODELS),
+        help="which models to write (default: all three; with segment or side factors, exo and human_exo: the "
+        "contact plant takes body mass and stature only)",
+    )
     args = parser.parse_args(argv)
-    for name, build in MODELS.items():
-        write_text(args.out / f"{name}.xml", build())
+    keys: dict[str, object] = {}
+    try:
+        if args.config is not None:
+            keys = {k: list(v) if isinstance(v, tuple) else v for k, v in vars(config.load(args.config).wearer).items()}
+        for key in ("body_mass_kg", "height_m", "segment_mass_scale", "segment_length_scale", "segment_com_scale"):
+            if getattr(args, key) is not None:
+                keys[key] = getattr(args, key)
+        if args.side_mass_scale is not None:
+            keys["side_mass_scale"] = args.side_mass_scale
+        if args.anthropometrics is not None:
+            keys["anthropometrics"] = str(args.anthropometrics)
+        if args.allow_implausible:
+            keys["allow_implausible"] = True
+        wearer = config.from_dict({"wearer": keys}).wearer
+        factors = (
+            anth.read_anthropometrics(wearer.anthropometrics)
+            if wearer.anthropometrics
+            else anth.SegmentFactors(wearer.segment_mass_scale, wearer.segment_length_scale, wearer.segment_com_scale)
+        )
+    except ValueError as e:  # ConfigError and AnthropometricsError: one line naming the key or the file
+        parser.error(str(e))
+    nominal = config.Config().wearer
+    shaped = factors != anth.SegmentFactors() or tuple(wearer.side_mass_scale) != (1.0, 1.0)
+    own = shaped or (wearer.body_mass_kg, wearer.height_m) != (nominal.body_mass_kg, nominal.height_m)
+    if own and args.out is None:
+        parser.error("a wearer of your own needs --out (the repo's mjcf/ holds the shipped models)")
+    models = args.models or (("exo", "human_exo") if shaped else tuple(MODELS))
+    if shaped and "human_exo_contact" in models:
+        parser.error("human_exo_contact takes --body-mass-kg and --height-m only, not segment or side factors")
+    side = (float(wearer.side_mass_scale[0]), float(wearer.side_mass_scale[1]))
+    for name in models:
+        build = MODELS[name]
+        if name not in WEARER_MODELS or not own:
+            xml = build()
+        else:
+            xml = build(wearer.body_mass_kg, wearer.height_m)
+            if name == "human_exo":
+                xml = with_segment_factors(xml, factors, side)
+        write_text((args.out or MJCF_DIR) / f"{name}.xml", xml)
 
 
 if __name__ == "__main__":
