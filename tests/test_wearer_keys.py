@@ -129,7 +129,9 @@ def test_the_anthropometrics_csv_gives_the_same_params_as_the_keys(tmp_path):
 
 def test_a_csv_may_leave_columns_and_segments_out(tmp_path):
     path = tmp_path / "w.csv"
-    path.write_text("\n# only the shank\nlength_scale,segment\n1.02,shank\n")
+    path.write_text(
+        "\ufeff\n# only the shank (a spreadsheet's byte-order mark first)\nlength_scale,segment\n1.02,shank\n"
+    )
     f = anth.read_anthropometrics(path)
     assert f.mass == f.com == (1.0,) * 8 and f.length[SEG["shank"]] == 1.02 and sum(f.length) == 7 + 1.02
 

@@ -354,7 +354,7 @@ def read_anthropometrics(path: str | Path) -> SegmentFactors:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a spreadsheet's byte-order mark is not a column name
     except FileNotFoundError:
         raise AnthropometricsError(f"{path}: anthropometrics file not found") from None
     except (OSError, UnicodeDecodeError) as e:
