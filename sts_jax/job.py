@@ -138,6 +138,10 @@ def _check_inputs(path: Path, cfg: Config) -> None:
         reference.check_ranges(ref, plants[cfg.scenario.model].joint_range)
     except (ValueError, FileNotFoundError) as e:
         raise InputError(f"{path}: scenario.reference: {_one_line(e)}") from None
+    try:
+        scenario.wearer_factors(cfg.wearer)
+    except (ValueError, FileNotFoundError) as e:
+        raise InputError(f"{path}: wearer.anthropometrics: {_one_line(e)}") from None
 
 
 def _one_line(e: BaseException) -> str:

@@ -234,3 +234,15 @@ def test_mjcf_build_refuses_a_bad_wearer_in_one_line(argv, message, capsys):
         mjcf_build.main(argv)
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("python -m sts_jax.plant.mjcf_build: error: ") and re.search(message, err)
+
+
+def test_the_run_refuses_a_bad_anthropometrics_file_before_any_work(tmp_path):
+    """The CLI's preflight names the config and the key of a CSV that cannot be read (one line, no traceback)."""
+    from sts_jax import job
+    from sts_jax.config import loader
+
+    (tmp_path / "bad.csv").write_text("segment,mass_scale\nthigh,abc\n")
+    (tmp_path / "bad.toml").write_text('[wearer]\nanthropometrics = "bad.csv"\n')
+    cfg = loader.load(tmp_path / "bad.toml")
+    with pytest.raises(job.InputError, match=r"bad\.toml: wearer\.anthropometrics: .*line 2, column 'mass_scale'"):
+        job.preflight(cfg, tmp_path / "bad.toml", tmp_path / "out")
