@@ -267,3 +267,18 @@ def test_a_per_wearer_design_is_judged_as_the_study_judges_its_own(small_law):
         np.testing.assert_allclose(again[k], own[k], rtol=1e-12, atol=1e-12, equal_nan=True)
     with pytest.raises(ValueError, match="feed-forward share"):
         study.per_wearer(scn, knots, theta.at[-1].set(0.5), 95.0, 1.85)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--members", "0"], "--members must be >= 1"),
+        (["--summary", "no/such/summary.json"], "not found"),
+    ],
+)
+def test_the_per_wearer_bench_refuses_bad_arguments_before_any_work(argv, message, capsys):
+    from sts_jax.bench import per_wearer
+
+    with pytest.raises(SystemExit):
+        per_wearer.main(argv)
+    assert message in capsys.readouterr().err
