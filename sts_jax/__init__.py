@@ -1,6 +1,6 @@
 """sts_jax: differentiable simulation and auto-tuning of sit-to-stand exoskeleton controllers.
 
-The stages, in the order data flows through them (one folder each; README, "Layout"):
+The stages, in the order data flows through them (one folder each; docs, "Layout"):
 
 * ``sts_jax.plant``: the model (MJCF -> MuJoCo), joint map, traced wearer parameters; the simulator backends.
 * ``sts_jax.reference``: the OpenSim Moco sit-to-stand reference and a loader for user files.
@@ -80,3 +80,8 @@ def __getattr__(name: str) -> Any:
         module, attr = _EXPORTS[name]
         return getattr(importlib.import_module(f"{__name__}.{module}"), attr)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """``dir(sts_jax)``: the module's own names and every lazily loaded one of ``__all__``."""
+    return sorted({*globals(), *__all__})

@@ -165,3 +165,9 @@ def test_every_public_name_imports_in_a_fresh_process():
     counts = json.loads(out.stdout.strip().splitlines()[-1])
     for package in PACKAGES:
         assert isinstance(counts[package], int) and counts[package] > 0, (package, counts[package])
+
+
+def test_dir_lists_the_lazy_public_names():
+    import sts_jax
+
+    assert set(sts_jax.__all__) <= set(dir(sts_jax)) and "Evaluator" in dir(sts_jax)
