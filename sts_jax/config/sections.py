@@ -404,7 +404,7 @@ class Ensemble(Section):
     asymmetry, the effort it actually supplies) and a loop (command delay, encoder noise with its own seed,
     motor lag), drawn uniformly and independently. The training ensemble (``train_seed``) is what tuners see;
     every reported ensemble number is on the test ensemble (``test_seed``), which no tuner sees. Ranges and
-    why (README, "Robust evaluation"): 50-110 kg and 1.50-1.95 m span about the 5th-percentile woman to the
+    why (docs, Results, held-out ensemble): 50-110 kg and 1.50-1.95 m span about the 5th-percentile woman to the
     95th-percentile man of adult anthropometric surveys; +-10 % per segment is the spread of segment mass
     fractions between de Leva's and Dempster's tables; +-5 % per segment length (beyond stature) and per CoM
     location (about 3 % sd) is the scatter of segment-length-to-stature ratios and of CoM locations about de

@@ -1,4 +1,4 @@
-"""Tables of results and the side-by-side comparison with the paper (the paper's Tables 4-5 and README's results).
+"""Tables of results and the side-by-side comparison with the paper (its Tables 4-5; the docs' Results page).
 
 Everything here works on plain Python / numpy data, never prints, and writes files atomically (a temp file
 in the target directory, then ``os.replace``), so an interrupted run never leaves a half-written result.

@@ -507,7 +507,7 @@ def alpha_band(
     ratios, alpha_star, lo: float = 0.60, hi: float = 0.70, target: float = 0.65, tol: float = 0.005
 ) -> dict[str, Any]:
     """Where alpha*(w2/w1) falls in [lo, hi], where it reaches ``target`` (within ``tol``, the grid's half
-    step) and between which sampled ratios it steps across ``target``: for the summary and README."""
+    step) and between which sampled ratios it steps across ``target``: for the summary and the docs."""
     r, a = np.asarray(ratios, float), np.asarray(alpha_star, float)
     inside = (a >= lo - 1e-12) & (a <= hi + 1e-12)
     hit = np.abs(a - target) <= tol + 1e-12
