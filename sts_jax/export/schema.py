@@ -5,9 +5,9 @@ timing, gains, limits, provenance) and ``<stem>.npz`` (the arrays indexed by con
 and, for TVLQR, K(t) and u_ff(t)); the JSON's ``"arrays"`` names the ``.npz`` and describes every array in
 it. Units are SI (rad, rad/s, N m, s) and every per-joint array is in the order of ``"joints"``.
 
-:data:`KEYS` describes every top-level key (the table of the docs' "Taking a controller to hardware" is this
-one); :data:`LAW` is the control law in words, exactly as :mod:`sts_jax.controllers` computes it; :func:`structure` reduces an export to its keys
-and the shapes and types of their values (what the schema's golden file in ``tests/data`` pins down).
+:data:`KEYS` describes every top-level key (the table of the docs' "Taking a controller to hardware" is this one);
+:data:`LAW` is the control law in words, exactly as :mod:`sts_jax.controllers` computes it; :func:`structure` reduces an
+export to its keys and the shapes and types of their values (what the schema's golden file in ``tests/data`` pins down).
 
 This module imports only NumPy.
 """
