@@ -24,6 +24,10 @@ JOINT_TYPES: tuple[str, ...] = ("hip", "knee", "ankle")
 SIDES: tuple[str, ...] = ("r", "l")
 """Sides, in the order they appear in :data:`JOINTS`."""
 
+SEGMENTS: tuple[str, ...] = ("head", "trunk", "upper_arm", "forearm", "hand", "thigh", "shank", "foot")
+"""The de Leva body segments, in the order of every per-segment list (``[wearer]``'s ``segment_*_scale`` keys,
+:class:`sts_jax.plant.anthropometry.SegmentFactors`)."""
+
 JOINTS: tuple[str, ...] = tuple(f"{jt}_{side}" for side in SIDES for jt in JOINT_TYPES)
 """Canonical joint order of every (6,)-shaped array: hip_r, knee_r, ankle_r, hip_l, knee_l, ankle_l."""
 

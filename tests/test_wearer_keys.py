@@ -246,3 +246,10 @@ def test_the_run_refuses_a_bad_anthropometrics_file_before_any_work(tmp_path):
     cfg = loader.load(tmp_path / "bad.toml")
     with pytest.raises(job.InputError, match=r"bad\.toml: wearer\.anthropometrics: .*line 2, column 'mass_scale'"):
         job.preflight(cfg, tmp_path / "bad.toml", tmp_path / "out")
+
+
+def test_the_config_lists_de_levas_segments_in_their_order():
+    from sts_jax import conventions
+    from sts_jax.plant.anthropometry import DE_LEVA_MALE
+
+    assert tuple(DE_LEVA_MALE) == conventions.SEGMENTS

@@ -14,8 +14,7 @@ from typing import Self
 
 from sts_jax.config.base import Section, check_at_least_one, check_members, check_positive, check_seed, divides_unit
 from sts_jax.config.errors import ConfigError
-from sts_jax.conventions import BACKENDS, CONTACT_MODELS, MODELS
-from sts_jax.plant.anthropometry import DE_LEVA_MALE
+from sts_jax.conventions import BACKENDS, CONTACT_MODELS, MODELS, SEGMENTS
 
 LQR_RULES: tuple[str, ...] = ("inertia_scaled", "paper")
 """Rules that choose the LQR's Q and R (``tuning.lqr_weights_by_rule``)."""
@@ -91,7 +90,7 @@ class Scenario(Section):
             )
 
 
-_SEGMENTS: tuple[str, ...] = tuple(DE_LEVA_MALE)
+_SEGMENTS: tuple[str, ...] = SEGMENTS
 _SEGMENT_KEYS = ("segment_mass_scale", "segment_length_scale", "segment_com_scale")
 
 
