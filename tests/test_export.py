@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 import pytest
 import scipy.linalg
+from doc_edit import set_at
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -289,16 +290,6 @@ def _copy_export(src: Path, dst: Path, edit=None, edit_arrays=None) -> Path:
     return dst / src.name
 
 
-def _set(*keys, value):
-    def edit(doc):
-        d = doc
-        for k in keys[:-1]:
-            d = d[k]
-        d[keys[-1]] = value
-
-    return edit
-
-
 def _drop(*keys):
     def edit(doc):
         d = doc
@@ -312,18 +303,18 @@ def _drop(*keys):
 @pytest.mark.parametrize(
     ("name", "edit", "edit_arrays", "message"),
     [
-        ("LQR", _set("lqr", "K", value=[[float("nan")] * 12] * 6), None, "lqr.K is not finite"),
-        ("Hybrid", _set("alpha", value=5.0), None, "alpha must be in \\[0, 1\\], got 5"),
-        ("Hybrid", _set("alpha", value=float("nan")), None, "alpha is not finite"),
-        ("PID", _set("pid", "kp_Nm_per_rad", value=[-1.0] * 6), None, "pid.kp_Nm_per_rad must be >= 0"),
-        ("PID", _set("timing", "control_dt_s", value=0.0), None, "timing.control_dt_s must be > 0"),
-        ("LQR", _set("torque_limit_Nm", value=[-150.0] * 6), None, "torque_limit_Nm must be > 0"),
+        ("LQR", set_at("lqr", "K", value=[[float("nan")] * 12] * 6), None, "lqr.K is not finite"),
+        ("Hybrid", set_at("alpha", value=5.0), None, "alpha must be in \\[0, 1\\], got 5"),
+        ("Hybrid", set_at("alpha", value=float("nan")), None, "alpha is not finite"),
+        ("PID", set_at("pid", "kp_Nm_per_rad", value=[-1.0] * 6), None, "pid.kp_Nm_per_rad must be >= 0"),
+        ("PID", set_at("timing", "control_dt_s", value=0.0), None, "timing.control_dt_s must be > 0"),
+        ("LQR", set_at("torque_limit_Nm", value=[-150.0] * 6), None, "torque_limit_Nm must be > 0"),
         ("PID", None, lambda a: a.update(t=a["t"][:10]), "t has 10 samples, timing.samples says 400"),
         ("Hybrid", _drop("lqr"), None, "missing field 'lqr'"),
         ("PID", _drop("timing"), None, "missing field 'timing'"),
         ("TVLQR", None, lambda a: a.update(K=a["K"][:, :, :6]), "K has shape"),
-        ("LQR", _set("lqr", "u_op_Nm", value=[1.0, 2.0]), None, "lqr.u_op_Nm has shape \\(2,\\)"),
-        ("PID", _set("safety", "max_speed_rad_s", value=-1.0), None, "safety.max_speed_rad_s must be > 0"),
+        ("LQR", set_at("lqr", "u_op_Nm", value=[1.0, 2.0]), None, "lqr.u_op_Nm has shape \\(2,\\)"),
+        ("PID", set_at("safety", "max_speed_rad_s", value=-1.0), None, "safety.max_speed_rad_s must be > 0"),
     ],
 )
 def test_runtime_refuses_a_bad_export_in_one_line(name, edit, edit_arrays, message, exported, tmp_path):

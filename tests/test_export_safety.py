@@ -12,6 +12,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from doc_edit import set_at
 
 from sts_jax.config import ConfigError
 from sts_jax.config.sections import Hardware
@@ -188,24 +189,14 @@ def test_joints_map_to_a_mujoco_model_by_name(path):
     assert "\n" not in str(err.value)
 
 
-def _set(*keys, value):
-    def edit(doc):
-        d = doc
-        for k in keys[:-1]:
-            d = d[k]
-        d[keys[-1]] = value
-
-    return edit
-
-
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (_set("safety", "safe_state", value="brake"), "safety.safe_state must be one of hold, zero, got 'brake'"),
-        (_set("safety", "trip_after_samples", value=0), "safety.trip_after_samples must be a whole number >= 1"),
-        (_set("safety", "max_torque_rate_Nm_per_s", value=0.0), "safety.max_torque_rate_Nm_per_s must be > 0"),
-        (_set("start", "trigger", value="voice"), "start.trigger must be one of command, trunk_lean, got 'voice'"),
-        (_set("start", "event_sample", value=99999), "start.event_sample must be a whole number in \\[0, 4000\\)"),
+        (set_at("safety", "safe_state", value="brake"), "safety.safe_state must be one of hold, zero, got 'brake'"),
+        (set_at("safety", "trip_after_samples", value=0), "safety.trip_after_samples must be a whole number >= 1"),
+        (set_at("safety", "max_torque_rate_Nm_per_s", value=0.0), "safety.max_torque_rate_Nm_per_s must be > 0"),
+        (set_at("start", "trigger", value="voice"), "start.trigger must be one of command, trunk_lean, got 'voice'"),
+        (set_at("start", "event_sample", value=99999), "start.event_sample must be a whole number in \\[0, 4000\\)"),
     ],
 )
 def test_a_bad_safety_or_start_block_is_one_line(tmp_path, edit, message):
