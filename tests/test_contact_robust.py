@@ -282,3 +282,12 @@ def test_the_per_wearer_bench_refuses_bad_arguments_before_any_work(argv, messag
     with pytest.raises(SystemExit):
         per_wearer.main(argv)
     assert message in capsys.readouterr().err
+
+
+def test_members_take_picks_and_repeats_members():
+    params = {"body_mass": jnp.array([55.0, 70.0, 90.0])}
+    members = study.Members(params, [55.0, 70.0, 90.0], [1.6, 1.7, 1.8], jax.random.split(jax.random.key(0), 3))
+    two = members.take([2, 2])
+    assert two.size == 2 and list(two.mass) == [90.0, 90.0] and list(two.height) == [1.8, 1.8]
+    np.testing.assert_array_equal(np.asarray(two.params["body_mass"]), [90.0, 90.0])
+    np.testing.assert_array_equal(jax.random.key_data(two.keys[0]), jax.random.key_data(members.keys[2]))

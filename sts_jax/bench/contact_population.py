@@ -60,8 +60,7 @@ def vector(design: dict[str, Any]) -> np.ndarray:
 def _part(pop: study.Members, lo: int, chunk: int, n: int) -> study.Members:
     """Members lo ... lo + chunk - 1, the last chunk padded with its last member (one shape for all)."""
     idx = np.arange(lo, min(lo + chunk, n))
-    idx = np.pad(idx, (0, chunk - idx.size), mode="edge")
-    return study.Members(jax.tree.map(lambda x: x[idx], pop.params), pop.mass[idx], pop.height[idx], pop.keys[idx])
+    return pop.take(np.pad(idx, (0, chunk - idx.size), mode="edge"))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -48,15 +48,6 @@ def _row(out: dict[str, np.ndarray], i: int = 0) -> dict[str, Any]:
     return {k: (bool(out[k][i]) if k == "stood" else float(out[k][i])) for k in FIELDS}
 
 
-def _one(members: study.Members, i: int) -> study.Members:
-    return study.Members(
-        jax.tree.map(lambda x: x[i : i + 1], members.params),
-        members.mass[i : i + 1],
-        members.height[i : i + 1],
-        members.keys[i : i + 1],
-    )
-
-
 def rates(rows: list[dict[str, Any]], fits: np.ndarray) -> dict[str, dict[str, float | None]]:
     """Per controller: the share of wearers that stood, over all and over those whose headroom fits."""
     out: dict[str, dict[str, float | None]] = {}
@@ -99,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     result: dict[str, Any] = {"schema": SCHEMA, "members": n, "wearers": rows}
     for i in range(n):
         t1 = time.perf_counter()
-        member = _one(test, i)
+        member = test.take([i])
         mass, height = float(test.mass[i]), float(test.height[i])
         design = study.per_wearer(scn, got.knots, theta, mass, height)
         t_design = time.perf_counter() - t1

@@ -179,6 +179,11 @@ class Members:
     def size(self) -> int:
         return int(self.mass.shape[0])
 
+    def take(self, idx: Any) -> Members:
+        """The members at the indices ``idx`` (an integer array; repeats allowed)."""
+        idx = np.asarray(idx)
+        return Members(jax.tree.map(lambda x: x[idx], self.params), self.mass[idx], self.height[idx], self.keys[idx])
+
     def __add__(self, other: Members) -> Members:
         params = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), self.params, other.params)
         keys = jnp.concatenate([self.keys, other.keys])
